@@ -1,0 +1,599 @@
+"""Scene description: plain frozen dataclasses over NumPy, validated on construction.
+
+This layer imports neither Warp, nor pxr, nor OpenImageIO. Everything the
+renderer needs is here, in the units of SPEC.md: lengths in world units unless
+a docstring says "local" (the volume's grid-local units), angles in degrees,
+4x4 matrices in the column-vector convention ``p_world = M @ [p, 1]``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import enum
+import math
+from dataclasses import dataclass, field
+from typing import ClassVar
+
+import numpy as np
+
+from .errors import InputError
+
+# ----------------------------------------------------------------------------- helpers
+
+
+def _vec(value, n: int, name: str, *, nonnegative: bool = False) -> tuple[float, ...]:
+    """A tuple of n finite floats, or an InputError naming the argument."""
+    try:
+        arr = np.asarray(value, dtype=np.float64).reshape(-1)
+    except (TypeError, ValueError) as exc:
+        raise InputError(f"{name}: expected {n} numbers, got {value!r}") from exc
+    if arr.size != n:
+        raise InputError(f"{name}: expected {n} numbers, got {arr.size}")
+    if not np.all(np.isfinite(arr)):
+        raise InputError(f"{name}: values must be finite, got {tuple(arr.tolist())}")
+    if nonnegative and np.any(arr < 0):
+        raise InputError(f"{name}: values must be >= 0, got {tuple(arr.tolist())}")
+    return tuple(float(v) for v in arr)
+
+
+def _scalar(value, name: str, *, minimum: float | None = None, maximum: float | None = None,
+            positive: bool = False) -> float:
+    try:
+        v = float(value)
+    except (TypeError, ValueError) as exc:
+        raise InputError(f"{name}: expected a number, got {value!r}") from exc
+    if not math.isfinite(v):
+        raise InputError(f"{name}: must be finite, got {v}")
+    if positive and not v > 0:
+        raise InputError(f"{name}: must be > 0, got {v}")
+    if minimum is not None and v < minimum:
+        raise InputError(f"{name}: must be >= {minimum}, got {v}")
+    if maximum is not None and v > maximum:
+        raise InputError(f"{name}: must be <= {maximum}, got {v}")
+    return v
+
+
+def _choice(value, name: str, options: tuple[str, ...]) -> str:
+    if not isinstance(value, str) or value not in options:
+        raise InputError(f"{name}: expected one of {', '.join(options)}; got {value!r}")
+    return value
+
+
+def _affine(matrix, name: str) -> np.ndarray:
+    """A read-only 4x4 float64 affine, invertible matrix."""
+    try:
+        m = np.array(matrix, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise InputError(f"{name}: expected a 4x4 matrix") from exc
+    if m.shape != (4, 4):
+        raise InputError(f"{name}: expected a 4x4 matrix, got shape {m.shape}")
+    if not np.all(np.isfinite(m)):
+        raise InputError(f"{name}: matrix entries must be finite")
+    if not np.array_equal(m[3], [0.0, 0.0, 0.0, 1.0]):
+        raise InputError(f"{name}: must be affine (last row 0, 0, 0, 1), got last row {m[3].tolist()}")
+    lin = m[:3, :3]
+    det = float(np.linalg.det(lin))
+    # Relative test: a 1e-6 uniform scale is fine, a rank-deficient matrix is not.
+    if det == 0.0 or not math.isfinite(det) or np.linalg.cond(lin) > 1e12:
+        raise InputError(f"{name}: linear part is singular (det = {det:g})")
+    m.setflags(write=False)
+    return m
+
+
+def _increasing(coords, name: str) -> np.ndarray:
+    try:
+        a = np.array(coords, dtype=np.float64).reshape(-1)
+    except (TypeError, ValueError) as exc:
+        raise InputError(f"{name}: expected a list of numbers") from exc
+    if a.size < 2:
+        raise InputError(f"{name}: needs at least 2 node coordinates, got {a.size}")
+    if not np.all(np.isfinite(a)):
+        raise InputError(f"{name}: coordinates must be finite")
+    bad = np.nonzero(np.diff(a) <= 0)[0]
+    if bad.size:
+        i = int(bad[0])
+        raise InputError(f"{name}: coordinates must be strictly increasing; "
+                         f"{name}[{i}] = {a[i]!r} >= {name}[{i + 1}] = {a[i + 1]!r}")
+    a.setflags(write=False)
+    return a
+
+
+# ----------------------------------------------------------------------------- grids
+
+
+class GridKind(enum.Enum):
+    UNIFORM = "uniform"
+    RECTILINEAR = "rectilinear"
+
+
+@dataclass(frozen=True)
+class UniformGrid:
+    """Node (i, j, k) at ``origin + (i, j, k) * spacing`` (local units)."""
+
+    origin: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    spacing: tuple[float, float, float] = (1.0, 1.0, 1.0)
+    kind: ClassVar[GridKind] = GridKind.UNIFORM
+
+    def __post_init__(self):
+        object.__setattr__(self, "origin", _vec(self.origin, 3, "UniformGrid.origin"))
+        sp = _vec(self.spacing, 3, "UniformGrid.spacing")
+        if any(s <= 0 for s in sp):
+            raise InputError(f"UniformGrid.spacing: must be > 0 on every axis, got {sp}")
+        object.__setattr__(self, "spacing", sp)
+
+    def axes(self, shape: tuple[int, int, int]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Node coordinates per axis (float64) for a data array of this shape."""
+        return tuple(self.origin[a] + np.arange(shape[a], dtype=np.float64) * self.spacing[a]
+                     for a in range(3))
+
+    def check_shape(self, shape) -> None:
+        pass
+
+
+@dataclass(frozen=True, eq=False)
+class RectilinearGrid:
+    """Node (i, j, k) at ``(x[i], y[j], z[k])``; each axis strictly increasing (local units)."""
+
+    x: np.ndarray
+    y: np.ndarray
+    z: np.ndarray
+    kind: ClassVar[GridKind] = GridKind.RECTILINEAR
+
+    def __post_init__(self):
+        for name in ("x", "y", "z"):
+            object.__setattr__(self, name, _increasing(getattr(self, name), f"RectilinearGrid.{name}"))
+
+    def axes(self, shape=None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        return (self.x, self.y, self.z)
+
+    def check_shape(self, shape) -> None:
+        for a, name in enumerate("xyz"):
+            n = getattr(self, name).size
+            if shape[a] != n:
+                raise InputError(f"RectilinearGrid.{name} has {n} coordinates but the data has "
+                                 f"{shape[a]} nodes along {name} (data shape {tuple(shape)})")
+
+
+# ----------------------------------------------------------------------------- volume
+
+
+def _check_values(values, nonfinite) -> np.ndarray:
+    if hasattr(values, "numpy") and not isinstance(values, np.ndarray):  # wp.array3d and friends
+        values = values.numpy()
+    try:
+        arr = np.asarray(values)
+    except Exception as exc:  # noqa: BLE001 - anything that is not array-like
+        raise InputError(f"Volume.values: expected a 3-D numeric array, got {type(values).__name__}") from exc
+    if arr.dtype == object or not (np.issubdtype(arr.dtype, np.number) or arr.dtype == np.bool_):
+        raise InputError(f"Volume.values: expected a numeric array, got dtype {arr.dtype}")
+    if np.issubdtype(arr.dtype, np.complexfloating):
+        raise InputError(f"Volume.values: complex data is not supported (dtype {arr.dtype})")
+    if arr.ndim != 3:
+        raise InputError(f"Volume.values: expected a 3-D array (nx, ny, nz), got shape {arr.shape}")
+    if min(arr.shape) < 2:
+        raise InputError(f"Volume.values: each axis needs at least 2 nodes, got shape {arr.shape}")
+    if np.issubdtype(arr.dtype, np.floating):
+        bad = ~np.isfinite(arr)
+        count = int(np.count_nonzero(bad))
+        if count:
+            if nonfinite is None:
+                first = tuple(int(i) for i in np.unravel_index(int(np.argmax(bad.reshape(-1))), arr.shape))
+                raise InputError(f"Volume.values: {count} non-finite value(s) (NaN/Inf); first at index "
+                                 f"[{first[0]}, {first[1]}, {first[2]}]; pass nonfinite=<value> to replace them")
+            arr = np.where(bad, float(nonfinite), arr)
+    return arr
+
+
+@dataclass(frozen=True, eq=False)
+class Volume:
+    """A scalar field at the nodes of a grid, placed in the world by an affine transform.
+
+    ``values[i, j, k]`` is the value at ``(x[i], y[j], z[k])`` (shape ``(nx, ny, nz)``).
+    Non-finite values are refused unless ``nonfinite`` gives a replacement value.
+    Identity-hashed: the renderer caches device copies and gradients per object.
+    """
+
+    values: np.ndarray
+    grid: UniformGrid | RectilinearGrid = field(default_factory=UniformGrid)
+    world_from_grid: np.ndarray = field(default_factory=lambda: np.eye(4))
+    nonfinite: float | None = None
+
+    def __post_init__(self):
+        if not isinstance(self.grid, (UniformGrid, RectilinearGrid)):
+            raise InputError(f"Volume.grid: expected UniformGrid or RectilinearGrid, got {type(self.grid).__name__}")
+        if self.nonfinite is not None:
+            object.__setattr__(self, "nonfinite", _scalar(self.nonfinite, "Volume.nonfinite"))
+        arr = _check_values(self.values, self.nonfinite)
+        self.grid.check_shape(arr.shape)
+        object.__setattr__(self, "values", arr)
+        object.__setattr__(self, "world_from_grid", _affine(self.world_from_grid, "Volume.world_from_grid"))
+
+    @property
+    def shape(self) -> tuple[int, int, int]:
+        return tuple(int(n) for n in self.values.shape)
+
+    def axes(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Node coordinates per axis, float64, local units."""
+        return self.grid.axes(self.shape)
+
+    def bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """Domain box (lo, hi) in local units."""
+        ax = self.axes()
+        return (np.array([a[0] for a in ax]), np.array([a[-1] for a in ax]))
+
+    def smallest_spacing(self) -> float:
+        """Smallest node spacing over all axes and cells (local units): the default L_ref."""
+        return float(min(np.min(np.diff(a)) for a in self.axes()))
+
+    def world_scale(self) -> float:
+        """``s = |det(linear part)|^(1/3)``: local lengths times s are world lengths (SPEC 4)."""
+        return float(abs(np.linalg.det(self.world_from_grid[:3, :3])) ** (1.0 / 3.0))
+
+    def corners_world(self) -> np.ndarray:
+        """The 8 corners of the domain box in world space, shape (8, 3)."""
+        lo, hi = self.bounds()
+        c = np.array([[(hi if (n >> a) & 1 else lo)[a] for a in range(3)] for n in range(8)])
+        return c @ self.world_from_grid[:3, :3].T + self.world_from_grid[:3, 3]
+
+
+# ----------------------------------------------------------------------------- transfer function, material
+
+
+def _knots(positions, name: str) -> np.ndarray:
+    try:
+        p = np.array(positions, dtype=np.float64).reshape(-1)
+    except (TypeError, ValueError) as exc:
+        raise InputError(f"{name}: expected a list of numbers") from exc
+    if p.size < 1:
+        raise InputError(f"{name}: needs at least one knot")
+    if not np.all(np.isfinite(p)):
+        raise InputError(f"{name}: knot positions must be finite")
+    bad = np.nonzero(np.diff(p) <= 0)[0]
+    if bad.size:
+        i = int(bad[0])
+        what = "duplicate" if p[i] == p[i + 1] else "unsorted"
+        raise InputError(f"{name}: knot positions must be strictly increasing ({what}: "
+                         f"{name}[{i}] = {p[i]!r}, {name}[{i + 1}] = {p[i + 1]!r})")
+    p.setflags(write=False)
+    return p
+
+
+@dataclass(frozen=True, eq=False)
+class TransferFunction:
+    """Colour and opacity knots over data values (SPEC 4).
+
+    ``opacities`` hold for a ray segment of length ``unit_distance`` (local units;
+    None: the volume's smallest node spacing). Between knots: "linear" or
+    "constant" (the lower knot's value); outside: clamped to the end knots.
+    """
+
+    color_positions: np.ndarray
+    colors: np.ndarray
+    opacity_positions: np.ndarray
+    opacities: np.ndarray
+    interpolation: str = "linear"
+    unit_distance: float | None = None
+
+    def __post_init__(self):
+        cp = _knots(self.color_positions, "TransferFunction.color_positions")
+        try:
+            c = np.array(self.colors, dtype=np.float64)
+        except (TypeError, ValueError) as exc:
+            raise InputError("TransferFunction.colors: expected a list of RGB triples") from exc
+        if c.ndim != 2 or c.shape[1] != 3:
+            raise InputError(f"TransferFunction.colors: expected shape (n, 3), got {c.shape}")
+        if c.shape[0] != cp.size:
+            raise InputError(f"TransferFunction.colors: {c.shape[0]} colours for {cp.size} color_positions")
+        if not np.all(np.isfinite(c)) or np.any(c < 0):
+            i = int(np.nonzero(~(np.isfinite(c) & (c >= 0)).all(axis=1))[0][0])
+            raise InputError(f"TransferFunction.colors[{i}] = {c[i].tolist()}: colours must be finite and >= 0")
+        op = _knots(self.opacity_positions, "TransferFunction.opacity_positions")
+        try:
+            o = np.array(self.opacities, dtype=np.float64).reshape(-1)
+        except (TypeError, ValueError) as exc:
+            raise InputError("TransferFunction.opacities: expected a list of numbers") from exc
+        if o.size != op.size:
+            raise InputError(f"TransferFunction.opacities: {o.size} opacities for {op.size} opacity_positions")
+        bad = np.nonzero(~(np.isfinite(o) & (o >= 0) & (o <= 1)))[0]
+        if bad.size:
+            i = int(bad[0])
+            raise InputError(f"TransferFunction.opacities[{i}] = {o[i]!r}: opacities must be in [0, 1]")
+        for a in (c, o):
+            a.setflags(write=False)
+        object.__setattr__(self, "color_positions", cp)
+        object.__setattr__(self, "colors", c)
+        object.__setattr__(self, "opacity_positions", op)
+        object.__setattr__(self, "opacities", o)
+        _choice(self.interpolation, "TransferFunction.interpolation", ("linear", "constant"))
+        if self.unit_distance is not None:
+            object.__setattr__(self, "unit_distance",
+                               _scalar(self.unit_distance, "TransferFunction.unit_distance", positive=True))
+
+    def color_at(self, values) -> np.ndarray:
+        """Linear RGB at data values (NumPy, float64), shape values.shape + (3,)."""
+        return np.stack([_piecewise(values, self.color_positions, self.colors[:, ch], self.interpolation)
+                         for ch in range(3)], axis=-1)
+
+    def opacity_at(self, values) -> np.ndarray:
+        return _piecewise(values, self.opacity_positions, self.opacities, self.interpolation)
+
+
+def _piecewise(v, xp, fp, interpolation):
+    v = np.asarray(v, dtype=np.float64)
+    if interpolation == "linear":
+        return np.interp(v, xp, fp)
+    i = np.clip(np.searchsorted(xp, v, side="right") - 1, 0, xp.size - 1)
+    return fp[i]
+
+
+@dataclass(frozen=True)
+class Material:
+    """Phong coefficients applied to every sample; ``shading=False``: emission-absorption only."""
+
+    ka: float = 0.1
+    kd: float = 0.7
+    ks: float = 0.2
+    shininess: float = 32.0
+    shading: bool = True
+
+    def __post_init__(self):
+        for name in ("ka", "kd", "ks", "shininess"):
+            object.__setattr__(self, name, _scalar(getattr(self, name), f"Material.{name}", minimum=0.0))
+        object.__setattr__(self, "shading", bool(self.shading))
+
+
+# ----------------------------------------------------------------------------- lights
+
+
+def _light_common(self, kind: str) -> None:
+    object.__setattr__(self, "color", _vec(self.color, 3, f"{kind}.color", nonnegative=True))
+    object.__setattr__(self, "intensity", _scalar(self.intensity, f"{kind}.intensity", minimum=0.0))
+    for name in ("diffuse", "specular"):
+        if hasattr(self, name):
+            object.__setattr__(self, name, _scalar(getattr(self, name), f"{kind}.{name}", minimum=0.0))
+
+
+def _unit(v, name: str) -> tuple[float, float, float]:
+    a = np.array(_vec(v, 3, name))
+    n = float(np.linalg.norm(a))
+    if not n > 0:
+        raise InputError(f"{name}: must be a non-zero vector")
+    return tuple(float(x) for x in a / n)
+
+
+@dataclass(frozen=True)
+class AmbientLight:
+    """Uniform environment light (an untextured UsdLux DomeLight): ``E = color * intensity``."""
+
+    color: tuple[float, float, float] = (1.0, 1.0, 1.0)
+    intensity: float = 1.0
+
+    def __post_init__(self):
+        _light_common(self, "AmbientLight")
+
+    @property
+    def strength(self) -> np.ndarray:
+        return np.asarray(self.color) * self.intensity
+
+
+@dataclass(frozen=True)
+class DirectionalLight:
+    """Light travelling along ``direction`` (world; normalised on construction)."""
+
+    direction: tuple[float, float, float] = (0.0, 0.0, -1.0)
+    color: tuple[float, float, float] = (1.0, 1.0, 1.0)
+    intensity: float = 1.0
+    diffuse: float = 1.0
+    specular: float = 1.0
+
+    def __post_init__(self):
+        object.__setattr__(self, "direction", _unit(self.direction, "DirectionalLight.direction"))
+        _light_common(self, "DirectionalLight")
+
+    @property
+    def strength(self) -> np.ndarray:
+        return np.asarray(self.color) * self.intensity
+
+
+@dataclass(frozen=True)
+class PointLight:
+    """Inverse-square point light at ``position`` (world); ``radius`` only bounds 1/r^2 near it."""
+
+    position: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    radius: float = 0.0
+    color: tuple[float, float, float] = (1.0, 1.0, 1.0)
+    intensity: float = 1.0
+    diffuse: float = 1.0
+    specular: float = 1.0
+
+    def __post_init__(self):
+        object.__setattr__(self, "position", _vec(self.position, 3, f"{type(self).__name__}.position"))
+        object.__setattr__(self, "radius", _scalar(self.radius, f"{type(self).__name__}.radius", minimum=0.0))
+        _light_common(self, type(self).__name__)
+
+    @property
+    def strength(self) -> np.ndarray:
+        return np.asarray(self.color) * self.intensity
+
+
+@dataclass(frozen=True)
+class SpotLight(PointLight):
+    """A point light shaped by a cone around ``axis`` (world; UsdLux ShapingAPI semantics, SPEC 5).
+
+    ``cone_angle`` is the half-angle in degrees, ``softness`` in [0, 1], ``focus`` >= 0.
+    """
+
+    axis: tuple[float, float, float] = (0.0, 0.0, -1.0)
+    cone_angle: float = 90.0
+    softness: float = 0.0
+    focus: float = 0.0
+    focus_tint: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+    def __post_init__(self):
+        super().__post_init__()
+        object.__setattr__(self, "axis", _unit(self.axis, "SpotLight.axis"))
+        object.__setattr__(self, "cone_angle", _scalar(self.cone_angle, "SpotLight.cone_angle",
+                                                       minimum=0.0, maximum=180.0))
+        object.__setattr__(self, "softness", _scalar(self.softness, "SpotLight.softness", minimum=0.0, maximum=1.0))
+        object.__setattr__(self, "focus", _scalar(self.focus, "SpotLight.focus", minimum=0.0))
+        object.__setattr__(self, "focus_tint", _vec(self.focus_tint, 3, "SpotLight.focus_tint", nonnegative=True))
+
+
+Light = AmbientLight | DirectionalLight | PointLight | SpotLight
+
+
+# ----------------------------------------------------------------------------- camera
+
+
+@dataclass(frozen=True, eq=False)
+class Camera:
+    """A UsdGeom.Camera: looks down its local -Z with +Y up (SPEC 6).
+
+    Focal length, apertures and offsets are in tenths of a scene unit (USD's
+    convention); ``clipping_range`` is (near, far) depth in world units.
+    """
+
+    world_from_camera: np.ndarray
+    projection: str = "perspective"
+    focal_length: float = 50.0
+    horizontal_aperture: float = 20.955
+    vertical_aperture: float = 15.2908
+    horizontal_aperture_offset: float = 0.0
+    vertical_aperture_offset: float = 0.0
+    clipping_range: tuple[float, float] = (1e-3, 1e6)
+    exposure_scale: float = 1.0
+
+    def __post_init__(self):
+        object.__setattr__(self, "world_from_camera", _affine(self.world_from_camera, "Camera.world_from_camera"))
+        _choice(self.projection, "Camera.projection", ("perspective", "orthographic"))
+        for name in ("focal_length", "horizontal_aperture", "vertical_aperture"):
+            object.__setattr__(self, name, _scalar(getattr(self, name), f"Camera.{name}", positive=True))
+        for name in ("horizontal_aperture_offset", "vertical_aperture_offset"):
+            object.__setattr__(self, name, _scalar(getattr(self, name), f"Camera.{name}"))
+        near, far = _vec(self.clipping_range, 2, "Camera.clipping_range")
+        if not far > near:
+            raise InputError(f"Camera.clipping_range: far must exceed near, got ({near}, {far})")
+        if self.projection == "perspective" and not near > 0:
+            raise InputError(f"Camera.clipping_range: a perspective camera needs near > 0, got {near}")
+        object.__setattr__(self, "clipping_range", (near, far))
+        object.__setattr__(self, "exposure_scale", _scalar(self.exposure_scale, "Camera.exposure_scale", minimum=0.0))
+
+    @classmethod
+    def look_at(cls, eye, target, up=(0.0, 1.0, 0.0), projection: str = "perspective",
+                focal_length: float = 50.0, horizontal_aperture: float = 20.955,
+                vertical_aperture: float = 15.2908, **kwargs) -> "Camera":
+        """A camera at ``eye`` looking at ``target`` with ``up`` roughly up (world)."""
+        eye = np.array(_vec(eye, 3, "Camera.look_at eye"))
+        target = np.array(_vec(target, 3, "Camera.look_at target"))
+        up = np.array(_vec(up, 3, "Camera.look_at up"))
+        fwd = target - eye
+        if not np.linalg.norm(fwd) > 0:
+            raise InputError("Camera.look_at: eye and target coincide")
+        fwd /= np.linalg.norm(fwd)
+        right = np.cross(fwd, up)
+        if not np.linalg.norm(right) > 1e-12:
+            raise InputError("Camera.look_at: up is parallel to the view direction")
+        right /= np.linalg.norm(right)
+        true_up = np.cross(right, fwd)
+        m = np.eye(4)
+        m[:3, 0], m[:3, 1], m[:3, 2], m[:3, 3] = right, true_up, -fwd, eye
+        return cls(m, projection=projection, focal_length=focal_length,
+                   horizontal_aperture=horizontal_aperture, vertical_aperture=vertical_aperture, **kwargs)
+
+    def basis(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(eye, right, up, forward) in world space; the three axes are unit vectors."""
+        m = self.world_from_camera
+        axes = [m[:3, c] / np.linalg.norm(m[:3, c]) for c in range(3)]
+        return m[:3, 3].copy(), axes[0], axes[1], -axes[2]
+
+    def conformed_apertures(self, width: int, height: int) -> tuple[float, float]:
+        """(horizontal, vertical) aperture expanded to the image aspect (UsdRender expandAperture)."""
+        hap, vap = self.horizontal_aperture, self.vertical_aperture
+        if width / height > hap / vap:
+            hap = vap * width / height
+        else:
+            vap = hap * height / width
+        return hap, vap
+
+
+# ----------------------------------------------------------------------------- scene and settings
+
+
+@dataclass(frozen=True, eq=False)
+class Scene:
+    volume: Volume
+    transfer: TransferFunction
+    camera: Camera
+    material: Material = field(default_factory=Material)
+    lights: tuple = ()
+
+    def __post_init__(self):
+        if not isinstance(self.volume, Volume):
+            raise InputError(f"Scene.volume: expected vrwarp.Volume, got {type(self.volume).__name__}")
+        if not isinstance(self.transfer, TransferFunction):
+            raise InputError(f"Scene.transfer: expected vrwarp.TransferFunction, got {type(self.transfer).__name__}")
+        if not isinstance(self.camera, Camera):
+            raise InputError(f"Scene.camera: expected vrwarp.Camera, got {type(self.camera).__name__}")
+        if not isinstance(self.material, Material):
+            raise InputError(f"Scene.material: expected vrwarp.Material, got {type(self.material).__name__}")
+        lights = tuple(self.lights)
+        for i, light in enumerate(lights):
+            if not isinstance(light, (AmbientLight, DirectionalLight, PointLight)):
+                raise InputError(f"Scene.lights[{i}]: expected a vrwarp light, got {type(light).__name__}")
+        object.__setattr__(self, "lights", lights)
+
+    def unit_distance(self) -> float:
+        """L_ref in local units: the transfer function's, else the smallest node spacing."""
+        u = self.transfer.unit_distance
+        return float(u) if u is not None else self.volume.smallest_spacing()
+
+    def replace(self, **changes) -> "Scene":
+        return dataclasses.replace(self, **changes)
+
+
+COMPOSITING_MODES = ("physical", "paper")
+PRECISIONS = ("float32", "float64")
+INTERPOLATIONS = ("trilinear", "nearest")
+
+
+@dataclass(frozen=True)
+class RenderSettings:
+    """How to render: image size, sampling, termination, compositing, precision, device.
+
+    ``sampling_distance`` is in the volume's local units (None: L_ref);
+    ``samples_per_ray`` (exactly that many planes over the volume's depth) wins over it.
+    """
+
+    width: int = 250
+    height: int = 250
+    samples_per_ray: int | None = None
+    sampling_distance: float | None = None
+    early_termination: float = 1e-4
+    compositing: str = "physical"
+    precision: str = "float32"
+    interpolation: str = "trilinear"
+    background: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    device: str = "cpu"
+
+    def __post_init__(self):
+        for name in ("width", "height"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
+                raise InputError(f"RenderSettings.{name}: expected a positive integer, got {v!r}")
+            object.__setattr__(self, name, int(v))
+        if self.samples_per_ray is not None:
+            v = self.samples_per_ray
+            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
+                raise InputError(f"RenderSettings.samples_per_ray: expected a positive integer or None, got {v!r}")
+            object.__setattr__(self, "samples_per_ray", int(v))
+        if self.sampling_distance is not None:
+            object.__setattr__(self, "sampling_distance",
+                               _scalar(self.sampling_distance, "RenderSettings.sampling_distance", positive=True))
+        object.__setattr__(self, "early_termination",
+                           _scalar(self.early_termination, "RenderSettings.early_termination", minimum=0.0, maximum=1.0))
+        _choice(self.compositing, "RenderSettings.compositing", COMPOSITING_MODES)
+        _choice(self.precision, "RenderSettings.precision", PRECISIONS)
+        _choice(self.interpolation, "RenderSettings.interpolation", INTERPOLATIONS)
+        object.__setattr__(self, "background", _vec(self.background, 3, "RenderSettings.background", nonnegative=True))
+        if not isinstance(self.device, str) or not (self.device == "cpu" or self.device.startswith("cuda")):
+            raise InputError(f"RenderSettings.device: expected 'cpu' or 'cuda[:N]', got {self.device!r}")
