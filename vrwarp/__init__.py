@@ -23,12 +23,9 @@ from .scene import (
 
 __version__ = "0.1.0"
 
-
-def render(scene: Scene, settings: RenderSettings | None = None):
-    """Render ``scene`` to a float32 ``(H, W, 4)`` array: linear RGB + alpha, row 0 at the top."""
-    from .render import render as _render
-
-    return _render(scene, settings if settings is not None else RenderSettings())
+# The driver module imports Warp only when a frame is rendered. Binding the function
+# after the submodule import keeps ``vrwarp.render`` the function.
+from .render import EffectSet, effect_set, render  # noqa: E402
 
 
 def load_usd(path, frame=None):
@@ -39,7 +36,7 @@ def load_usd(path, frame=None):
 
 
 __all__ = [
-    "AmbientLight", "Camera", "DirectionalLight", "GridKind", "InputError", "Material", "PointLight",
+    "AmbientLight", "Camera", "EffectSet", "effect_set", "DirectionalLight", "GridKind", "InputError", "Material", "PointLight",
     "RectilinearGrid", "RenderError", "RenderSettings", "Scene", "SceneFileError", "SpotLight",
     "TransferFunction", "UniformGrid", "Volume", "VrwarpError", "load_usd", "render", "__version__",
 ]

@@ -1,0 +1,193 @@
+"""Device-side arguments: scene dataclasses -> Warp arrays and argument structs.
+
+The volume's values and node gradients live on the render device and are
+cached per (Volume object, precision, device); gradients are computed only
+when a render first needs normals.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import threading
+import weakref
+from dataclasses import dataclass
+
+import numpy as np
+import warp as wp
+
+from .kernels.p3_gradient import node_gradient_kernel
+from .kernels.types import DTYPES, types_for
+from .scene import Camera, Material, TransferFunction, Volume
+
+_init_lock = threading.Lock()
+_initialized = False
+
+
+def ensure_warp() -> None:
+    """Initialise Warp once, quietly unless VRWARP_VERBOSE is set."""
+    global _initialized
+    if _initialized:
+        return
+    with _init_lock:
+        if not _initialized:
+            if not os.environ.get("VRWARP_VERBOSE"):
+                wp.config.log_level = wp.LOG_WARNING
+            wp.init()
+            _initialized = True
+
+
+def np_dtype(precision: str):
+    return np.float32 if precision == "float32" else np.float64
+
+
+# ----------------------------------------------------------------------------- volume
+
+
+@dataclass
+class DeviceVolume:
+    values: wp.array
+    axes: tuple  # wp.array per axis: node coordinates
+    gradients: wp.array | None = None
+    g_eps: float = 0.0
+
+
+_volume_cache: "weakref.WeakKeyDictionary[Volume, dict]" = weakref.WeakKeyDictionary()
+_volume_lock = threading.Lock()
+
+
+def device_volume(volume: Volume, precision: str, device: str, need_gradients: bool) -> DeviceVolume:
+    """Values (and node gradients when asked) of ``volume`` on ``device``, cached per object."""
+    key = (precision, str(device))
+    with _volume_lock:
+        per_volume = _volume_cache.setdefault(volume, {})
+        dv = per_volume.get(key)
+        if dv is None:
+            dt = np_dtype(precision)
+            values = wp.array(np.ascontiguousarray(volume.values, dtype=dt), dtype=DTYPES[precision], device=device)
+            axes = tuple(wp.array(a.astype(dt), dtype=DTYPES[precision], device=device) for a in volume.axes())
+            dv = per_volume[key] = DeviceVolume(values=values, axes=axes)
+        if need_gradients and dv.gradients is None:
+            dtype = DTYPES[precision]
+            vec3 = types_for(dtype).vec3
+            grads = wp.empty(volume.shape, dtype=vec3, device=device)
+            wp.launch(node_gradient_kernel(dtype), dim=volume.shape, inputs=[dv.values, *dv.axes],
+                      outputs=[grads], device=device)
+            norms = np.linalg.norm(grads.numpy().astype(np.float64).reshape(-1, 3), axis=1)
+            dv.g_eps = 1e-6 * float(norms.max()) if norms.size else 0.0
+            dv.gradients = grads
+        return dv
+
+
+_dummy_cache: dict = {}
+
+
+def dummy_gradients(precision: str, device: str) -> wp.array:
+    """A 1-node gradient volume for variants that compiled normals out."""
+    key = (precision, str(device))
+    if key not in _dummy_cache:
+        _dummy_cache[key] = wp.zeros((1, 1, 1), dtype=types_for(DTYPES[precision]).vec3, device=device)
+    return _dummy_cache[key]
+
+
+# ----------------------------------------------------------------------------- structs
+
+
+def grid_arg(volume: Volume, dv: DeviceVolume, precision: str):
+    T = types_for(DTYPES[precision])
+    lo, hi = volume.bounds()
+    g = T.GridArg()
+    g.lo = T.vec3(*lo)
+    g.hi = T.vec3(*hi)
+    spacing = getattr(volume.grid, "spacing", (1.0, 1.0, 1.0))
+    g.inv_spacing = T.vec3(*(1.0 / s for s in spacing))
+    g.node_count = wp.vec3i(*volume.shape)
+    g.x, g.y, g.z = dv.axes
+    return g
+
+
+def transfer_arg(tf: TransferFunction, precision: str, device: str):
+    T = types_for(DTYPES[precision])
+    dt = np_dtype(precision)
+    a = T.TransferArg()
+    a.color_x = wp.array(tf.color_positions.astype(dt), dtype=T.dtype, device=device)
+    a.color_rgb = wp.array(tf.colors.astype(dt), dtype=T.vec3, device=device)
+    a.opacity_x = wp.array(tf.opacity_positions.astype(dt), dtype=T.dtype, device=device)
+    a.opacity_a = wp.array(tf.opacities.astype(dt), dtype=T.dtype, device=device)
+    a.constant = 1 if tf.interpolation == "constant" else 0
+    return a
+
+
+def _arr(values, n_cols: int, dtype, vec, device):
+    """A device array with at least one row (absent kinds are compiled out, never read)."""
+    arr = np.asarray(values, dtype=np.float64).reshape(-1, n_cols) if len(values) else np.zeros((1, n_cols))
+    if n_cols == 1:
+        return wp.array(arr[:, 0], dtype=dtype, device=device)
+    return wp.array(arr, dtype=vec, device=device)
+
+
+def lights_arg(active: dict, precision: str, device: str):
+    T = types_for(DTYPES[precision])
+    dt, vec = T.dtype, T.vec3
+    a = T.LightsArg()
+    amb = np.zeros(3)
+    for light in active["ambient"]:
+        amb += light.strength
+    a.ambient_e = vec(*amb)
+
+    d = active["directional"]
+    a.dir_count = len(d)
+    a.dir_to_light = _arr([-np.asarray(l.direction) for l in d], 3, dt, vec, device)
+    a.dir_e = _arr([l.strength for l in d], 3, dt, vec, device)
+    a.dir_kd = _arr([l.diffuse for l in d], 1, dt, vec, device)
+    a.dir_ks = _arr([l.specular for l in d], 1, dt, vec, device)
+
+    for kind, prefix in (("point", "point"), ("spot", "spot")):
+        ls = active[kind]
+        setattr(a, f"{prefix}_count", len(ls))
+        setattr(a, f"{prefix}_pos", _arr([l.position for l in ls], 3, dt, vec, device))
+        setattr(a, f"{prefix}_e", _arr([l.strength for l in ls], 3, dt, vec, device))
+        setattr(a, f"{prefix}_rmin", _arr([max(l.radius, 1e-6) for l in ls], 1, dt, vec, device))
+        setattr(a, f"{prefix}_kd", _arr([l.diffuse for l in ls], 1, dt, vec, device))
+        setattr(a, f"{prefix}_ks", _arr([l.specular for l in ls], 1, dt, vec, device))
+    s = active["spot"]
+    a.spot_axis = _arr([l.axis for l in s], 3, dt, vec, device)
+    a.spot_cone = _arr([math.radians(l.cone_angle) for l in s], 1, dt, vec, device)
+    a.spot_softness = _arr([l.softness for l in s], 1, dt, vec, device)
+    a.spot_focus = _arr([l.focus for l in s], 1, dt, vec, device)
+    a.spot_tint = _arr([l.focus_tint for l in s], 3, dt, vec, device)
+    return a
+
+
+def shade_arg(material: Material, volume: Volume, g_eps: float, eps_t: float, precision: str):
+    T = types_for(DTYPES[precision])
+    s = T.ShadeArg()
+    s.ka, s.kd, s.ks, s.shininess = (T.dtype(v) for v in (material.ka, material.kd, material.ks, material.shininess))
+    normal_from_grid = np.linalg.inv(volume.world_from_grid[:3, :3]).T
+    s.normal_from_grid = T.mat33(*normal_from_grid.reshape(-1))
+    s.g_eps = T.dtype(g_eps)
+    s.eps_t = T.dtype(eps_t)
+    return s
+
+
+def view_arg(camera: Camera, volume: Volume, width: int, height: int, t_near: float, dt: float,
+             plane_count: int, ref_length_world: float, precision: str):
+    T = types_for(DTYPES[precision])
+    eye, right, up, forward = camera.basis()
+    hap, vap = camera.conformed_apertures(width, height)
+    grid_from_world = np.linalg.inv(volume.world_from_grid)
+    v = T.ViewArg()
+    v.eye, v.right, v.up, v.forward = (T.vec3(*a) for a in (eye, right, up, forward))
+    v.half_aperture = wp.types.vector(2, T.dtype)(hap / 2.0, vap / 2.0)
+    v.aperture_offset = wp.types.vector(2, T.dtype)(camera.horizontal_aperture_offset,
+                                                    camera.vertical_aperture_offset)
+    v.focal_length = T.dtype(camera.focal_length)
+    v.orthographic = 1 if camera.projection == "orthographic" else 0
+    v.width, v.height = width, height
+    v.grid_from_world = T.mat33(*grid_from_world[:3, :3].reshape(-1))
+    v.grid_from_world_t = T.vec3(*grid_from_world[:3, 3])
+    v.t_near = T.dtype(t_near)
+    v.dt = T.dtype(dt)
+    v.plane_count = plane_count
+    v.inv_ref_length = T.dtype(1.0 / ref_length_world)
+    return v

@@ -1,0 +1,103 @@
+"""Which effects a scene calls for (SPEC 7): the key of the specialized kernels.
+
+An effect is called for when it is present and not zero. The renderer compiles
+and runs only those code paths: an unshaded or ambient-only scene computes no
+gradient, a scene without spot lights contains no spot code. The key holds
+kinds, never values, so moving a light or editing a transfer function reuses
+the compiled variant.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, fields
+
+import numpy as np
+
+from .scene import AmbientLight, DirectionalLight, PointLight, RenderSettings, Scene, SpotLight
+
+GRID_UNIFORM = "uniform"
+GRID_RECTILINEAR = "rectilinear"
+
+
+@dataclass(frozen=True)
+class EffectSet:
+    precision: str = "float32"
+    grid: str = GRID_UNIFORM
+    interpolation: str = "trilinear"
+    compositing: str = "physical"
+    shading: bool = True  # False: emission-absorption only (I = c)
+    ambient: bool = False
+    diffuse: bool = False
+    specular: bool = False
+    directional: bool = False
+    point: bool = False
+    spot: bool = False
+
+    @property
+    def normals(self) -> bool:
+        """Gradients and normals are needed only by diffuse or specular terms."""
+        return self.shading and (self.diffuse or self.specular)
+
+    def describe(self) -> str:
+        on = [f.name for f in fields(self) if isinstance(getattr(self, f.name), bool) and getattr(self, f.name)]
+        if self.normals:
+            on.append("normals")
+        return (f"precision={self.precision} grid={self.grid} interpolation={self.interpolation} "
+                f"compositing={self.compositing} effects=[{', '.join(on) or 'emission-absorption only'}]")
+
+    def variant_name(self) -> str:
+        """A short stable name for the compiled variant."""
+        bits = "".join(c for c, on in zip("sadpPDS", (self.shading, self.ambient, self.diffuse, self.specular,
+                                                      self.point, self.directional, self.spot)) if on)
+        return f"{self.precision[-2:]}-{self.grid[0]}-{self.interpolation[0]}-{self.compositing[:2]}-{bits or 'ea'}"
+
+
+def _nonzero(v) -> bool:
+    return bool(np.any(np.asarray(v, dtype=np.float64) != 0))
+
+
+def active_lights(scene: Scene) -> dict[str, list]:
+    """The lights that contribute, by kind; lights with zero strength are dropped."""
+    out = {"ambient": [], "directional": [], "point": [], "spot": []}
+    mat = scene.material
+    if not mat.shading:
+        return out
+    for light in scene.lights:
+        if not _nonzero(light.strength):
+            continue
+        if isinstance(light, AmbientLight):
+            if mat.ka > 0:
+                out["ambient"].append(light)
+            continue
+        if not ((mat.kd > 0 and light.diffuse > 0) or (mat.ks > 0 and light.specular > 0)):
+            continue
+        if isinstance(light, SpotLight):
+            out["spot"].append(light)
+        elif isinstance(light, PointLight):
+            out["point"].append(light)
+        elif isinstance(light, DirectionalLight):
+            out["directional"].append(light)
+    return out
+
+
+def effect_set(scene: Scene, settings: RenderSettings) -> EffectSet:
+    """The effect set of ``scene`` rendered with ``settings``."""
+    mat = scene.material
+    lights = active_lights(scene)
+    surface = lights["directional"] + lights["point"] + lights["spot"]
+    diffuse = mat.shading and mat.kd > 0 and any(l.diffuse > 0 for l in surface)
+    specular = mat.shading and mat.ks > 0 and any(l.specular > 0 for l in surface)
+    grid = scene.volume.grid.kind.value
+    return EffectSet(
+        precision=settings.precision,
+        grid=grid,
+        interpolation=settings.interpolation,
+        compositing=settings.compositing,
+        shading=mat.shading,
+        ambient=bool(lights["ambient"]),
+        diffuse=diffuse,
+        specular=specular,
+        directional=bool(lights["directional"]) and (diffuse or specular),
+        point=bool(lights["point"]) and (diffuse or specular),
+        spot=bool(lights["spot"]) and (diffuse or specular),
+    )

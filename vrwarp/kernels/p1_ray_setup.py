@@ -1,0 +1,96 @@
+"""Process 1: per-pixel ray setup, vectorized over all pixels.
+
+For every pixel: the ray (SPEC 6), its sample position per unit depth in world
+and grid-local space (so the sample on plane k is ``origin + t_k * step``), the
+view vector, the opacity-correction exponent ``LEN / (s * L_ref)``, a
+conservative range of planes that can hold its samples, colour 0 and
+transmittance 1.
+"""
+
+
+import functools
+
+import warp as wp
+
+from .types import types_for
+
+
+@functools.cache
+def ray_setup_kernel(dtype):
+    T = types_for(dtype)
+    vec3 = T.vec3
+    zero = dtype(0.0)
+    one = dtype(1.0)
+    half = dtype(0.5)
+
+    @wp.func
+    def plane_range(origin_grid: vec3, step_grid: vec3, grid: T.GridArg, view: T.ViewArg):
+        """Planes [k_first, k_last] whose sample may lie in the domain; one plane of margin for rounding."""
+        t_lo = view.t_near - view.dt * dtype(2.0)
+        t_hi = view.t_near + view.dt * dtype(view.plane_count + 2)
+        t_in = t_lo
+        t_out = t_hi
+        for a in range(3):
+            if step_grid[a] != zero:
+                t1 = (grid.lo[a] - origin_grid[a]) / step_grid[a]
+                t2 = (grid.hi[a] - origin_grid[a]) / step_grid[a]
+                t_in = wp.max(t_in, wp.min(t1, t2))
+                t_out = wp.min(t_out, wp.max(t1, t2))
+            elif origin_grid[a] < grid.lo[a] or origin_grid[a] > grid.hi[a]:
+                t_out = t_lo - view.dt  # never inside: empty range
+        # plane k sits at depth t_near + (k + 0.5) dt
+        f_in = wp.clamp((t_in - view.t_near) / view.dt - half, dtype(-4.0), dtype(view.plane_count + 4))
+        f_out = wp.clamp((t_out - view.t_near) / view.dt - half, dtype(-4.0), dtype(view.plane_count + 4))
+        k_first = wp.max(int(wp.ceil(f_in)) - 1, 0)
+        k_last = wp.min(int(wp.floor(f_out)) + 1, view.plane_count - 1)
+        return wp.vec2i(k_first, k_last)
+
+    @wp.kernel(enable_backward=False, module="unique")
+    def setup_rays(
+        view: T.ViewArg,
+        grid: T.GridArg,
+        # outputs
+        origin_world_out: wp.array(dtype=vec3),
+        step_world_out: wp.array(dtype=vec3),
+        origin_grid_out: wp.array(dtype=vec3),
+        step_grid_out: wp.array(dtype=vec3),
+        view_dir_out: wp.array(dtype=vec3),
+        segment_ratio_out: wp.array(dtype=dtype),
+        plane_range_out: wp.array(dtype=wp.vec2i),
+        color_out: wp.array(dtype=vec3),
+        transmittance_out: wp.array(dtype=dtype),
+    ):
+        pixel = wp.tid()
+        col = pixel % view.width
+        row = pixel / view.width
+        ndc_x = dtype(2.0) * (dtype(col) + half) / dtype(view.width) - one
+        ndc_y = one - dtype(2.0) * (dtype(row) + half) / dtype(view.height)
+        film_x = ndc_x * view.half_aperture[0] + view.aperture_offset[0]
+        film_y = ndc_y * view.half_aperture[1] + view.aperture_offset[1]
+
+        origin = view.eye
+        direction = view.forward
+        if view.orthographic != 0:
+            origin = view.eye + dtype(0.1) * (film_x * view.right + film_y * view.up)
+        else:
+            direction = wp.normalize(film_x / view.focal_length * view.right
+                                     + film_y / view.focal_length * view.up + view.forward)
+        cos_fwd = wp.dot(direction, view.forward)  # > 0 for both projections
+        # sample at depth t: origin + ((t - depth(origin)) / cos_fwd) * direction
+        step_world = direction / cos_fwd
+        origin_world = origin - wp.dot(origin - view.eye, view.forward) * step_world
+        origin_grid = view.grid_from_world * origin_world + view.grid_from_world_t
+        step_grid = view.grid_from_world * step_world
+
+        origin_world_out[pixel] = origin_world
+        step_world_out[pixel] = step_world
+        origin_grid_out[pixel] = origin_grid
+        step_grid_out[pixel] = step_grid
+        view_dir_out[pixel] = -direction
+        # LEN = dt / cos_fwd (orthographic: cos_fwd = 1)
+        segment_ratio_out[pixel] = view.dt / cos_fwd * view.inv_ref_length
+        plane_range_out[pixel] = plane_range(origin_grid, step_grid, grid, view)
+        color_out[pixel] = vec3(zero, zero, zero)
+        transmittance_out[pixel] = one
+
+    return setup_rays

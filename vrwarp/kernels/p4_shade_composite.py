@@ -1,0 +1,317 @@
+"""Process 4: transfer function, Phong lighting and front-to-back compositing.
+
+One fused kernel per plane runs over the live list of process 2: reconstruct the
+value, look up colour and opacity, and, only where the opacity is not 0, the
+gradient (process 3) and the lights; then composite into the pixel. The
+kernel is specialized on the scene's :class:`~vrwarp.effects.EffectSet`: code
+for absent light kinds, specular, diffuse or normals does not exist in it.
+"""
+
+
+import functools
+from types import SimpleNamespace
+
+import warp as wp
+
+from ..effects import EffectSet
+from .p2_samples import sample_funcs
+from .p3_gradient import normal_funcs
+from .types import DTYPES, types_for
+
+
+@functools.cache
+def transfer_funcs(dtype):
+    T = types_for(dtype)
+    vec3 = T.vec3
+    one = dtype(1.0)
+
+    @wp.func
+    def knot_interval(x: wp.array(dtype=dtype), v: dtype):
+        """Index i with x[i] <= v < x[i+1], by bisection; -1 below the first knot, n-1 at/after the last."""
+        n = x.shape[0]
+        if v < x[0]:
+            return -1
+        if v >= x[n - 1]:
+            return n - 1
+        lo = int(0)
+        hi = n - 1
+        while hi - lo > 1:
+            mid = (lo + hi) / 2
+            if x[mid] <= v:
+                lo = mid
+            else:
+                hi = mid
+        return lo
+
+    @wp.func
+    def transfer_opacity(tf: T.TransferArg, v: dtype):
+        i = knot_interval(tf.opacity_x, v)
+        n = tf.opacity_x.shape[0]
+        if i < 0:
+            return tf.opacity_a[0]
+        if i >= n - 1 or tf.constant != 0:
+            return tf.opacity_a[i]
+        w = (v - tf.opacity_x[i]) / (tf.opacity_x[i + 1] - tf.opacity_x[i])
+        return tf.opacity_a[i] * (one - w) + tf.opacity_a[i + 1] * w
+
+    @wp.func
+    def transfer_color(tf: T.TransferArg, v: dtype):
+        i = knot_interval(tf.color_x, v)
+        n = tf.color_x.shape[0]
+        if i < 0:
+            return tf.color_rgb[0]
+        if i >= n - 1 or tf.constant != 0:
+            return tf.color_rgb[i]
+        w = (v - tf.color_x[i]) / (tf.color_x[i + 1] - tf.color_x[i])
+        return tf.color_rgb[i] * (one - w) + tf.color_rgb[i + 1] * w
+
+    return SimpleNamespace(transfer_opacity=transfer_opacity, transfer_color=transfer_color)
+
+
+@functools.cache
+def light_funcs(dtype, diffuse: bool, specular: bool):
+    """Phong terms per light kind (SPEC 5); diffuse/specular parts exist only if called for."""
+    T = types_for(dtype)
+    vec3 = T.vec3
+    zero = dtype(0.0)
+    one = dtype(1.0)
+    two = dtype(2.0)
+
+    @wp.func
+    def phong(n: vec3, to_light: vec3, view_dir: vec3, c: vec3, e: vec3, kd_l: dtype, ks_l: dtype,
+              shade: T.ShadeArg):
+        """E * (kd kd_l c max(N.L, 0) + ks ks_l max(R.V, 0)^n [N.L > 0]); zero when N.L <= 0."""
+        ndl = wp.dot(n, to_light)
+        out = vec3(zero, zero, zero)
+        if ndl > zero:
+            if wp.static(diffuse):
+                out = (shade.kd * kd_l * ndl) * c
+            if wp.static(specular):
+                r = two * ndl * n - to_light
+                out = out + vec3(one, one, one) * (shade.ks * ks_l * wp.pow(wp.max(wp.dot(r, view_dir), zero),
+                                                                           shade.shininess))
+            out = wp.cw_mul(out, e)
+        return out
+
+    @wp.func
+    def smoothstep(e0: dtype, e1: dtype, x: dtype):
+        if e0 == e1:
+            if x <= e0:
+                return zero
+            return one
+        t = wp.clamp((x - e0) / (e1 - e0), zero, one)
+        return t * t * (dtype(3.0) - two * t)
+
+    @wp.func
+    def directional_lights(lights: T.LightsArg, n: vec3, view_dir: vec3, c: vec3, shade: T.ShadeArg):
+        out = vec3(zero, zero, zero)
+        for l in range(lights.dir_count):
+            out = out + phong(n, lights.dir_to_light[l], view_dir, c, lights.dir_e[l], lights.dir_kd[l],
+                              lights.dir_ks[l], shade)
+        return out
+
+    @wp.func
+    def point_lights(lights: T.LightsArg, p: vec3, n: vec3, view_dir: vec3, c: vec3, shade: T.ShadeArg):
+        out = vec3(zero, zero, zero)
+        for l in range(lights.point_count):
+            d = lights.point_pos[l] - p
+            r = wp.length(d)
+            to_light = vec3(zero, zero, zero)
+            if r > zero:
+                to_light = d / r
+            rr = wp.max(r, lights.point_rmin[l])
+            e = lights.point_e[l] / (rr * rr)
+            out = out + phong(n, to_light, view_dir, c, e, lights.point_kd[l], lights.point_ks[l], shade)
+        return out
+
+    @wp.func
+    def spot_factor(to_light: vec3, axis: vec3, cone: dtype, softness: dtype, focus: dtype, tint: vec3):
+        """Cone (1 inside, smooth edge of width softness) times focus (per channel) at this direction."""
+        cos_t = wp.dot(-to_light, axis)
+        theta = wp.acos(wp.clamp(cos_t, -one, one))
+        if theta > cone:
+            return vec3(zero, zero, zero)
+        cone_f = one - smoothstep(cone * (one - softness), cone, theta)
+        f = wp.pow(wp.max(cos_t, zero), focus)
+        return cone_f * (tint + (vec3(one, one, one) - tint) * f)
+
+    @wp.func
+    def spot_lights(lights: T.LightsArg, p: vec3, n: vec3, view_dir: vec3, c: vec3, shade: T.ShadeArg):
+        out = vec3(zero, zero, zero)
+        for l in range(lights.spot_count):
+            d = lights.spot_pos[l] - p
+            r = wp.length(d)
+            if r > zero:  # r == 0: L = 0, so no diffuse or specular (SPEC 5)
+                to_light = d / r
+                if wp.dot(n, to_light) > zero:
+                    s = spot_factor(to_light, lights.spot_axis[l], lights.spot_cone[l], lights.spot_softness[l],
+                                    lights.spot_focus[l], lights.spot_tint[l])
+                    rr = wp.max(r, lights.spot_rmin[l])
+                    e = wp.cw_mul(lights.spot_e[l], s) / (rr * rr)
+                    out = out + phong(n, to_light, view_dir, c, e, lights.spot_kd[l], lights.spot_ks[l], shade)
+        return out
+
+    return SimpleNamespace(phong=phong, smoothstep=smoothstep, spot_factor=spot_factor,
+                           directional_lights=directional_lights, point_lights=point_lights,
+                           spot_lights=spot_lights)
+
+
+@functools.cache
+def shade_funcs(effects: EffectSet):
+    """The shaded colour I of one sample (SPEC 5), specialized on the effect set."""
+    dtype = DTYPES[effects.precision]
+    T = types_for(dtype)
+    vec3 = T.vec3
+    zero = dtype(0.0)
+    L = light_funcs(dtype, effects.diffuse, effects.specular)
+
+    @wp.func
+    def shade_sample(c: vec3, p_world: vec3, n: vec3, view_dir: vec3, lights: T.LightsArg, shade: T.ShadeArg):
+        """n is a unit normal or zero (no normal: only the ambient term remains)."""
+        if wp.static(not effects.shading):
+            return c
+        out = vec3(zero, zero, zero)
+        if wp.static(effects.ambient):
+            out = shade.ka * wp.cw_mul(c, lights.ambient_e)
+        if wp.static(effects.directional):
+            out = out + L.directional_lights(lights, n, view_dir, c, shade)
+        if wp.static(effects.point):
+            out = out + L.point_lights(lights, p_world, n, view_dir, c, shade)
+        if wp.static(effects.spot):
+            out = out + L.spot_lights(lights, p_world, n, view_dir, c, shade)
+        return out
+
+    return shade_sample
+
+
+@functools.cache
+def shade_composite_kernel(effects: EffectSet):
+    """The fused list kernel of one plane: processes 2 (reconstruction), 3 and 4."""
+    dtype = DTYPES[effects.precision]
+    T = types_for(dtype)
+    vec3 = T.vec3
+    zero = dtype(0.0)
+    one = dtype(1.0)
+    S = sample_funcs(dtype, effects.grid)
+    TF = transfer_funcs(dtype)
+    shading_normal = normal_funcs(dtype)
+    shade_sample = shade_funcs(effects)
+    nearest = effects.interpolation == "nearest"
+    paper = effects.compositing == "paper"
+    normals = effects.normals
+
+    @wp.kernel(enable_backward=False, module="unique")
+    def shade_composite_samples(
+        t_plane: dtype,
+        live_in: wp.array(dtype=wp.int32),
+        grid: T.GridArg,
+        values: wp.array3d(dtype=dtype),
+        gradients: wp.array3d(dtype=vec3),
+        tf: T.TransferArg,
+        lights: T.LightsArg,
+        shade: T.ShadeArg,
+        origin_world_in: wp.array(dtype=vec3),
+        step_world_in: wp.array(dtype=vec3),
+        origin_grid_in: wp.array(dtype=vec3),
+        step_grid_in: wp.array(dtype=vec3),
+        view_dir_in: wp.array(dtype=vec3),
+        segment_ratio_in: wp.array(dtype=dtype),
+        # outputs
+        color_out: wp.array(dtype=vec3),
+        transmittance_out: wp.array(dtype=dtype),
+        clamp_flag_out: wp.array(dtype=wp.int32),
+    ):
+        pixel = live_in[wp.tid()]
+        p_grid = origin_grid_in[pixel] + t_plane * step_grid_in[pixel]
+        cell, u = S.locate(p_grid, grid)
+        node = wp.vec3i(0, 0, 0)
+        if wp.static(nearest):
+            node = S.nearest_node(cell, u)
+            value = values[node[0], node[1], node[2]]
+        else:
+            value = S.trilinear(values, cell, u)
+
+        a = TF.transfer_opacity(tf, value)
+        t_old = transmittance_out[pixel]
+        ratio = segment_ratio_in[pixel]
+        if a > zero:
+            c = TF.transfer_color(tf, value)
+            view_dir = view_dir_in[pixel]
+            n = vec3(zero, zero, zero)
+            if wp.static(normals):
+                if wp.static(nearest):
+                    g = gradients[node[0], node[1], node[2]]
+                else:
+                    g = S.trilinear_vec3(gradients, cell, u)
+                n = shading_normal(g, view_dir, shade)
+            p_world = origin_world_in[pixel] + t_plane * step_world_in[pixel]
+            intensity = shade_sample(c, p_world, n, view_dir, lights, shade)
+            if wp.static(paper):
+                color_out[pixel] = color_out[pixel] + intensity * (a * t_old)
+            else:
+                big_a = wp.pow(one - a, ratio)
+                color_out[pixel] = color_out[pixel] + intensity * ((one - big_a) * t_old)
+                transmittance_out[pixel] = t_old * big_a
+        if wp.static(paper):
+            # the seed's T <- T * A * LEN / L_ref, for every live sample; never allowed to grow
+            t_new = t_old * (one - a) * ratio
+            if t_new > t_old:
+                t_new = t_old
+                clamp_flag_out[0] = 1
+            transmittance_out[pixel] = t_new
+
+    return shade_composite_samples
+
+
+@functools.cache
+def resolve_kernel(dtype):
+    """Final pixels: linear RGB ``exposure * (C + T * background)``, alpha ``1 - T``, float32, row 0 on top."""
+    T = types_for(dtype)
+    vec3 = T.vec3
+
+    @wp.kernel(enable_backward=False, module="unique")
+    def resolve_pixels(
+        width: wp.int32,
+        exposure: dtype,
+        background: vec3,
+        color_in: wp.array(dtype=vec3),
+        transmittance_in: wp.array(dtype=dtype),
+        # outputs
+        rgba_out: wp.array3d(dtype=wp.float32),
+    ):
+        pixel = wp.tid()
+        row = pixel / width
+        col = pixel % width
+        t = transmittance_in[pixel]
+        rgb = exposure * (color_in[pixel] + t * background)
+        rgba_out[row, col, 0] = wp.float32(rgb[0])
+        rgba_out[row, col, 1] = wp.float32(rgb[1])
+        rgba_out[row, col, 2] = wp.float32(rgb[2])
+        rgba_out[row, col, 3] = wp.float32(dtype(1.0) - t)
+
+    return resolve_pixels
+
+
+@functools.cache
+def light_terms_kernel(effects: EffectSet):
+    """Test/utility kernel: the shaded colour for given (colour, position, normal, view) samples."""
+    dtype = DTYPES[effects.precision]
+    T = types_for(dtype)
+    vec3 = T.vec3
+    shade_sample = shade_funcs(effects)
+
+    @wp.kernel(enable_backward=False, module="unique")
+    def shade_points(
+        lights: T.LightsArg,
+        shade: T.ShadeArg,
+        color_in: wp.array(dtype=vec3),
+        position_in: wp.array(dtype=vec3),
+        normal_in: wp.array(dtype=vec3),
+        view_dir_in: wp.array(dtype=vec3),
+        # outputs
+        intensity_out: wp.array(dtype=vec3),
+    ):
+        s = wp.tid()
+        intensity_out[s] = shade_sample(color_in[s], position_in[s], normal_in[s], view_dir_in[s], lights, shade)
+
+    return shade_points

@@ -1,0 +1,103 @@
+"""Device-side argument types, one set per precision (float32 / float64 from one source).
+
+Each concept gets a small ``@wp.struct`` (grid, camera + slabs, transfer function,
+lights, shading constants). Structs hold values that change per frame, so moving a
+light or editing a transfer function never recompiles anything.
+"""
+
+
+import functools
+from types import SimpleNamespace
+
+import warp as wp
+
+DTYPES = {"float32": wp.float32, "float64": wp.float64}
+
+
+@functools.cache
+def types_for(dtype) -> SimpleNamespace:
+    """Vector/matrix types and argument structs for ``dtype`` (wp.float32 or wp.float64)."""
+    vec3 = wp.types.vector(3, dtype)
+    mat33 = wp.types.matrix((3, 3), dtype)
+
+    @wp.struct
+    class GridArg:
+        """The grid's domain and node layout (local units)."""
+
+        lo: vec3  # domain box, closed
+        hi: vec3
+        inv_spacing: vec3  # uniform grids: 1 / spacing
+        node_count: wp.vec3i  # (nx, ny, nz)
+        x: wp.array(dtype=dtype)  # node coordinates per axis (all grid kinds)
+        y: wp.array(dtype=dtype)
+        z: wp.array(dtype=dtype)
+
+    @wp.struct
+    class ViewArg:
+        """Camera (world), the world->grid map and the slab planes (SPEC 6)."""
+
+        eye: vec3
+        right: vec3
+        up: vec3
+        forward: vec3
+        half_aperture: wp.types.vector(2, dtype)  # expanded apertures / 2, tenths of a unit
+        aperture_offset: wp.types.vector(2, dtype)
+        focal_length: dtype
+        orthographic: wp.int32
+        width: wp.int32
+        height: wp.int32
+        grid_from_world: mat33  # linear part of inverse(world_from_grid)
+        grid_from_world_t: vec3  # its translation
+        t_near: dtype  # depth of the first plane's slab start
+        dt: dtype  # slab spacing, world units
+        plane_count: wp.int32
+        inv_ref_length: dtype  # 1 / (s * L_ref), world units
+
+    @wp.struct
+    class TransferArg:
+        color_x: wp.array(dtype=dtype)
+        color_rgb: wp.array(dtype=vec3)
+        opacity_x: wp.array(dtype=dtype)
+        opacity_a: wp.array(dtype=dtype)
+        constant: wp.int32  # 1: lower knot's value between knots
+
+    @wp.struct
+    class LightsArg:
+        """Per-kind light arrays (world units); E already includes colour * intensity."""
+
+        ambient_e: vec3  # sum over ambient lights
+        dir_count: wp.int32
+        dir_to_light: wp.array(dtype=vec3)  # L = -direction, unit
+        dir_e: wp.array(dtype=vec3)
+        dir_kd: wp.array(dtype=dtype)
+        dir_ks: wp.array(dtype=dtype)
+        point_count: wp.int32
+        point_pos: wp.array(dtype=vec3)
+        point_e: wp.array(dtype=vec3)
+        point_rmin: wp.array(dtype=dtype)
+        point_kd: wp.array(dtype=dtype)
+        point_ks: wp.array(dtype=dtype)
+        spot_count: wp.int32
+        spot_pos: wp.array(dtype=vec3)
+        spot_e: wp.array(dtype=vec3)
+        spot_rmin: wp.array(dtype=dtype)
+        spot_kd: wp.array(dtype=dtype)
+        spot_ks: wp.array(dtype=dtype)
+        spot_axis: wp.array(dtype=vec3)  # unit, world
+        spot_cone: wp.array(dtype=dtype)  # half-angle, radians
+        spot_softness: wp.array(dtype=dtype)
+        spot_focus: wp.array(dtype=dtype)
+        spot_tint: wp.array(dtype=vec3)
+
+    @wp.struct
+    class ShadeArg:
+        ka: dtype
+        kd: dtype
+        ks: dtype
+        shininess: dtype
+        normal_from_grid: mat33  # inverse-transpose of world_from_grid's linear part
+        g_eps: dtype  # no normal when |grid-local gradient| <= g_eps
+        eps_t: dtype  # early ray termination threshold
+
+    return SimpleNamespace(dtype=dtype, vec3=vec3, mat33=mat33, GridArg=GridArg, ViewArg=ViewArg,
+                           TransferArg=TransferArg, LightsArg=LightsArg, ShadeArg=ShadeArg)
