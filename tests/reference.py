@@ -1,0 +1,610 @@
+"""An independent float64 NumPy reference renderer for SPEC.md sections 1-8.
+
+Independence is the point of this module: it reads only the raw input fields
+of vrwarp's scene dataclasses (``Volume.values/grid/world_from_grid``,
+``UniformGrid.origin/spacing``, ``RectilinearGrid.x/y/z``, the transfer
+function's knots, ``Material.*``, the lights' fields, ``Camera.*`` fields,
+``RenderSettings.*``) and re-derives everything else from the SPEC text. It
+calls no helper method of the package (no ``axes()``, ``bounds()``,
+``basis()``, ``conformed_apertures()``, ``color_at()``, ...).
+
+Structure: small plain functions (camera rays, cell lookup, trilinear and
+nearest reconstruction, node gradients, transfer function, lights, shading,
+opacity correction, compositing) that kernel-level tests can use one by one,
+and :func:`render_reference`, which strings them together the way SPEC 6
+describes: all pixel rays advance together, one plane parallel to the screen
+at a time, front to back.
+
+Interpretations of points where the SPEC leaves room (also noted inline):
+
+* Camera axes are the *normalised* columns of ``world_from_camera``
+  (right = col 0, up = col 1, forward = -col 2), used as given (no
+  re-orthogonalisation), as SPEC 6 says "the camera's unit axes".
+* The sample of ray ``o + s d`` on plane k solves ``dot(o + s d - eye, f) = t_k``,
+  i.e. ``s = (t_k - dot(o - eye, f)) / dot(d, f)``; for the orthographic camera
+  ``dot(o - eye, f) = 0`` so ``s = t_k``.
+* The spot-light cone compares angles in radians (``theta_c`` converted from
+  degrees); ``acos`` gets its argument clamped to [-1, 1].
+* For a spot, the point-light rule ``L = 0`` at ``r = 0`` gives ``cos_t = 0``;
+  that sample gets no diffuse or specular anyway.
+* Nearest reconstruction picks, per axis, node i of the cell when
+  ``p - x[i] <= x[i+1] - p`` (ties to the lower index), else node i+1.
+* ``g_eps`` uses the largest Euclidean norm over all node gradients of the
+  whole grid (grid-local units) and the test is on the *interpolated* local
+  sample gradient ``|g| <= g_eps``.
+* Paper mode: ``T <- T * min(A * LEN/(s L_ref), 1)`` i.e. clamped to at most
+  the previous T, applied to every live sample.
+* Early termination: on plane k a pixel is live when ``T >= eps_T`` with the T
+  left by planes 0..k-1; with ``eps_T = 0`` every in-domain sample is live.
+
+Besides the image, :func:`render_reference` can return diagnostics
+(``return_info=True``): per-pixel *margins* to every discontinuity of the
+model (domain faces, nearest-node midpoints, constant-TF knots, a hard spot
+cone edge, the ``N.L > 0`` specular switch, the early-termination threshold).
+Two correct implementations can legitimately differ where a sample sits
+within rounding of such a discontinuity; tests use the margins to check that
+their scenes avoid that, or to exclude the few pixels where it happens.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+__all__ = [
+    "grid_axes", "world_scale", "unit_distance", "camera_frame", "conform_apertures", "camera_rays",
+    "domain_corners", "slab_planes", "find_cell", "trilinear", "nearest", "node_gradients",
+    "max_gradient_norm", "world_gradient", "normals", "tf_eval", "smoothstep", "light_terms",
+    "shade", "opacity_correction", "composite_step", "composite", "render_reference",
+    "fragile_pixels",
+]
+
+
+# ----------------------------------------------------------------------------- volume geometry
+
+
+def grid_axes(grid, shape) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Node coordinates (float64, local units) per axis, from the grid's raw fields (SPEC 1).
+
+    Uniform: ``x[i] = origin.x + i*spacing.x``; rectilinear: the stored ``x, y, z``.
+    """
+    if hasattr(grid, "spacing"):
+        o = np.asarray(grid.origin, dtype=np.float64)
+        h = np.asarray(grid.spacing, dtype=np.float64)
+        return tuple(o[a] + np.arange(shape[a], dtype=np.float64) * h[a] for a in range(3))
+    axes = tuple(np.asarray(c, dtype=np.float64) for c in (grid.x, grid.y, grid.z))
+    for a in range(3):
+        assert axes[a].size == shape[a], "rectilinear axis length must match the data shape"
+    return axes
+
+
+def world_scale(world_from_grid) -> float:
+    """``s = |det(linear part)|^(1/3)`` (SPEC 4): local lengths times s are world lengths."""
+    lin = np.asarray(world_from_grid, dtype=np.float64)[:3, :3]
+    return float(abs(np.linalg.det(lin)) ** (1.0 / 3.0))
+
+
+def unit_distance(transfer, axes) -> float:
+    """L_ref in local units: the TF's ``unit_distance``, else the smallest node spacing (SPEC 4)."""
+    if transfer.unit_distance is not None:
+        return float(transfer.unit_distance)
+    return float(min(np.min(np.diff(a)) for a in axes))
+
+
+def domain_corners(axes, world_from_grid) -> np.ndarray:
+    """The 8 corners (8, 3) of the closed domain box, mapped to world by ``world_from_grid``."""
+    m = np.asarray(world_from_grid, dtype=np.float64)
+    lo = [a[0] for a in axes]
+    hi = [a[-1] for a in axes]
+    pts = np.array([[hi[0] if n & 1 else lo[0], hi[1] if n & 2 else lo[1], hi[2] if n & 4 else lo[2]]
+                    for n in range(8)])
+    return pts @ m[:3, :3].T + m[:3, 3]
+
+
+# ----------------------------------------------------------------------------- camera
+
+
+def camera_frame(camera):
+    """(eye, right, up, forward) in world space from ``world_from_camera`` (SPEC 6, UsdGeom).
+
+    The camera looks down its local -Z with +Y up: right = normalised column 0,
+    up = normalised column 1, forward = -(normalised column 2), eye = column 3.
+    """
+    m = np.asarray(camera.world_from_camera, dtype=np.float64)
+    cols = [m[:3, c] / np.linalg.norm(m[:3, c]) for c in range(3)]
+    return m[:3, 3].copy(), cols[0], cols[1], -cols[2]
+
+
+def conform_apertures(hap: float, vap: float, width: int, height: int) -> tuple[float, float]:
+    """UsdRender ``expandAperture``: if ``W/H > hap/vap`` then ``hap = vap*W/H``, else ``vap = hap*H/W``."""
+    if width / height > hap / vap:
+        return vap * width / height, vap
+    return hap, hap * height / width
+
+
+def camera_rays(camera, width: int, height: int):
+    """Pixel rays (SPEC 6): ``(origins, directions)``, each float64 (H, W, 3); directions are unit.
+
+    Pixel (col, row), row 0 at the top, through its centre:
+    ``ndc_x = 2(col+0.5)/W - 1``, ``ndc_y = 1 - 2(row+0.5)/H``,
+    ``fx = ndc_x*hap/2 + hoff``, ``fy = ndc_y*vap/2 + voff`` (apertures conformed).
+    Perspective: origin = eye, direction ``normalize(fx/F right + fy/F up + forward)``.
+    Orthographic: origin ``eye + 0.1 (fx right + fy up)``, direction = forward.
+    """
+    eye, right, up, fwd = camera_frame(camera)
+    hap, vap = conform_apertures(float(camera.horizontal_aperture), float(camera.vertical_aperture),
+                                 width, height)
+    col = np.arange(width, dtype=np.float64)
+    row = np.arange(height, dtype=np.float64)
+    ndc_x = 2.0 * (col + 0.5) / width - 1.0
+    ndc_y = 1.0 - 2.0 * (row + 0.5) / height
+    fx = (ndc_x * hap / 2.0 + float(camera.horizontal_aperture_offset))[None, :, None]  # (1, W, 1)
+    fy = (ndc_y * vap / 2.0 + float(camera.vertical_aperture_offset))[:, None, None]  # (H, 1, 1)
+    shape = (height, width, 3)
+    if camera.projection == "perspective":
+        F = float(camera.focal_length)
+        d = fx / F * right + fy / F * up + fwd
+        d = d / np.linalg.norm(d, axis=-1, keepdims=True)
+        o = np.broadcast_to(eye, shape).copy()
+    elif camera.projection == "orthographic":
+        o = eye + 0.1 * (fx * right + fy * up)
+        d = np.broadcast_to(fwd, shape).copy()
+    else:
+        raise ValueError(f"unknown projection {camera.projection!r}")
+    return np.ascontiguousarray(o), np.ascontiguousarray(d)
+
+
+def slab_planes(corners_world, eye, forward, clipping_range, *, dt_world=None, samples_per_ray=None):
+    """Slab set-up (SPEC 6): ``(t_near, t_far, dt, K)``, or ``None`` when ``t_far <= t_near``.
+
+    ``t_near/t_far`` are the min/max depth ``dot(q - eye, f)`` of the domain
+    corners, clipped to the clipping range. With ``samples_per_ray = N``:
+    ``dt = (t_far - t_near)/N`` and exactly N planes (it wins over ``dt_world``);
+    otherwise ``K = ceil((t_far - t_near)/dt)``. Plane k sits at
+    ``t_near + (k + 0.5) dt``.
+    """
+    depth = (np.asarray(corners_world) - eye) @ forward
+    t_near = max(float(depth.min()), float(clipping_range[0]))
+    t_far = min(float(depth.max()), float(clipping_range[1]))
+    if not t_far > t_near:
+        return None
+    if samples_per_ray is not None:
+        n = int(samples_per_ray)
+        return t_near, t_far, (t_far - t_near) / n, n
+    dt = float(dt_world)
+    return t_near, t_far, dt, int(math.ceil((t_far - t_near) / dt))
+
+
+# ----------------------------------------------------------------------------- reconstruction
+
+
+def find_cell(coords: np.ndarray, p: np.ndarray):
+    """Cell index i with ``x[i] <= p < x[i+1]`` (half-open; the last cell also takes ``p == x_last``)
+    and the local coordinate ``u = (p - x[i]) / (x[i+1] - x[i])`` (SPEC 2).
+
+    Points outside the domain are clamped into the first/last cell (u outside [0, 1]).
+    """
+    coords = np.asarray(coords, dtype=np.float64)
+    p = np.asarray(p, dtype=np.float64)
+    i = np.clip(np.searchsorted(coords, p, side="right") - 1, 0, coords.size - 2)
+    u = (p - coords[i]) / (coords[i + 1] - coords[i])
+    return i, u
+
+
+def trilinear(values: np.ndarray, x, y, z, p: np.ndarray) -> np.ndarray:
+    """Trilinear interpolation (SPEC 2) of node data at points p (M, 3), local units.
+
+    ``values`` is (nx, ny, nz) or (nx, ny, nz, C) (e.g. node gradients); the
+    result is (M,) or (M, C).
+    """
+    values = np.asarray(values, dtype=np.float64)
+    p = np.asarray(p, dtype=np.float64).reshape(-1, 3)
+    i, u = find_cell(x, p[:, 0])
+    j, v = find_cell(y, p[:, 1])
+    k, w = find_cell(z, p[:, 2])
+    if values.ndim == 4:
+        u, v, w = u[:, None], v[:, None], w[:, None]
+    out = 0.0
+    for di, wu in ((0, 1.0 - u), (1, u)):
+        for dj, wv in ((0, 1.0 - v), (1, v)):
+            for dk, ww in ((0, 1.0 - w), (1, w)):
+                out = out + wu * wv * ww * values[i + di, j + dj, k + dk]
+    return out
+
+
+def nearest_index(coords, p):
+    """Per-axis index of the nearest node (ties to the lower index), and the signed distance to the
+    cell midpoint relative to the cell width (0 at a tie; used as a robustness margin)."""
+    coords = np.asarray(coords, dtype=np.float64)
+    i, u = find_cell(coords, p)
+    lower = (p - coords[i]) <= (coords[i + 1] - p)
+    return np.where(lower, i, i + 1), u - 0.5
+
+
+def nearest(values: np.ndarray, x, y, z, p: np.ndarray) -> np.ndarray:
+    """Nearest-node reconstruction (SPEC 2): the value (or vector) of the nearest node, ties low."""
+    values = np.asarray(values, dtype=np.float64)
+    p = np.asarray(p, dtype=np.float64).reshape(-1, 3)
+    i, _ = nearest_index(x, p[:, 0])
+    j, _ = nearest_index(y, p[:, 1])
+    k, _ = nearest_index(z, p[:, 2])
+    return values[i, j, k]
+
+
+def _diff_axis(values: np.ndarray, coords: np.ndarray, axis: int) -> np.ndarray:
+    d = np.moveaxis(values, axis, 0)
+    c = np.asarray(coords, dtype=np.float64)
+    shape = (-1,) + (1,) * (d.ndim - 1)
+    g = np.empty_like(d)
+    g[1:-1] = (d[2:] - d[:-2]) / (c[2:] - c[:-2]).reshape(shape)
+    g[0] = (d[1] - d[0]) / (c[1] - c[0])
+    g[-1] = (d[-1] - d[-2]) / (c[-1] - c[-2])
+    return np.moveaxis(g, 0, axis)
+
+
+def node_gradients(values: np.ndarray, x, y, z) -> np.ndarray:
+    """Node gradients (SPEC 3), float64 (nx, ny, nz, 3), grid-local units.
+
+    Central differences ``(D[i+1]-D[i-1]) / (x[i+1]-x[i-1])`` inside, one-sided at
+    both ends; likewise y and z. (Not ``np.gradient``, whose non-uniform
+    formula differs.)
+    """
+    d = np.asarray(values, dtype=np.float64)
+    return np.stack([_diff_axis(d, c, a) for a, c in enumerate((x, y, z))], axis=-1)
+
+
+def max_gradient_norm(node_grads: np.ndarray) -> float:
+    """Largest Euclidean norm over all node gradients (``g_eps = 1e-6 *`` this, SPEC 3)."""
+    return float(np.max(np.sqrt(np.sum(node_grads * node_grads, axis=-1))))
+
+
+def world_gradient(g_local: np.ndarray, world_from_grid) -> np.ndarray:
+    """Carry local gradients (M, 3) to world: ``g_w = inv(L)^T g`` with L the linear part (SPEC 3)."""
+    lin = np.asarray(world_from_grid, dtype=np.float64)[:3, :3]
+    return np.asarray(g_local) @ np.linalg.inv(lin)  # row-vector form of inv(L)^T @ g
+
+
+def normals(g_local: np.ndarray, world_from_grid, view: np.ndarray, g_eps: float):
+    """Normals (SPEC 3): ``(N, has_normal)``.
+
+    ``N = -g_w/|g_w|`` flipped to face the viewer when ``dot(N, V) < 0``;
+    where the local ``|g| <= g_eps`` the sample has no normal and N is 0 (no NaN).
+    """
+    g_local = np.asarray(g_local, dtype=np.float64)
+    has = np.sqrt(np.sum(g_local * g_local, axis=-1)) > g_eps
+    gw = world_gradient(g_local, world_from_grid)
+    nrm = np.sqrt(np.sum(gw * gw, axis=-1))
+    safe = np.where(has & (nrm > 0), nrm, 1.0)
+    n = np.where((has & (nrm > 0))[:, None], -gw / safe[:, None], 0.0)
+    flip = np.sum(n * view, axis=-1) < 0
+    n = np.where(flip[:, None], -n, n)
+    return n, has
+
+
+# ----------------------------------------------------------------------------- transfer function
+
+
+def tf_eval(positions, knot_values, v, interpolation: str = "linear") -> np.ndarray:
+    """Piecewise transfer-function lookup (SPEC 4) of data values v (any shape).
+
+    ``knot_values`` is (n,) or (n, C). "linear": linear between knots;
+    "constant": the lower knot's value (a value exactly at a knot takes that
+    knot's). Outside the knots: clamped to the end knots.
+    """
+    xp = np.asarray(positions, dtype=np.float64).reshape(-1)
+    fp = np.asarray(knot_values, dtype=np.float64)
+    v = np.asarray(v, dtype=np.float64)
+    n = xp.size
+    if interpolation == "constant" or n == 1:
+        i = np.clip(np.searchsorted(xp, v, side="right") - 1, 0, n - 1)
+        return fp[i]
+    if interpolation != "linear":
+        raise ValueError(f"unknown TF interpolation {interpolation!r}")
+    i = np.clip(np.searchsorted(xp, v, side="right") - 1, 0, n - 2)
+    t = np.clip((v - xp[i]) / (xp[i + 1] - xp[i]), 0.0, 1.0)
+    shape = v.shape + (1,) * (fp.ndim - 1)
+    t = t.reshape(shape)
+    return (1.0 - t) * fp[i] + t * fp[i + 1]
+
+
+# ----------------------------------------------------------------------------- lights and shading
+
+
+def smoothstep(e0: float, e1: float, x):
+    """Clamped Hermite ``t*t*(3-2t)``, ``t = clamp((x-e0)/(e1-e0), 0, 1)``; for ``e0 == e1``:
+    0 for ``x <= e0`` and 1 for ``x > e0`` (SPEC 5)."""
+    x = np.asarray(x, dtype=np.float64)
+    if e0 == e1:
+        return np.where(x > e0, 1.0, 0.0)
+    t = np.clip((x - e0) / (e1 - e0), 0.0, 1.0)
+    return t * t * (3.0 - 2.0 * t)
+
+
+def light_kind(light) -> str:
+    """'ambient', 'directional', 'spot' or 'point', from the light's class name (SpotLight first)."""
+    names = [c.__name__ for c in type(light).__mro__]
+    for kind, cls in (("spot", "SpotLight"), ("point", "PointLight"),
+                      ("directional", "DirectionalLight"), ("ambient", "AmbientLight")):
+        if cls in names:
+            return kind
+    raise TypeError(f"not a vrwarp light: {type(light).__name__}")
+
+
+def light_strength(light) -> np.ndarray:
+    """``E = color * intensity`` (SPEC 10: the Python API's lights carry folded intensities)."""
+    return np.asarray(light.color, dtype=np.float64) * float(light.intensity)
+
+
+def light_terms(light, p: np.ndarray):
+    """For a non-ambient light at world points p (M, 3): ``(L, S, E)`` (SPEC 5).
+
+    ``L`` (M, 3) unit vector towards the light (0 where a point/spot light sits
+    exactly at the sample), ``S`` (M, 3) the attenuation x shaping factor per
+    channel, ``E`` (3,) the strength ``color * intensity``.
+    """
+    p = np.asarray(p, dtype=np.float64).reshape(-1, 3)
+    m = p.shape[0]
+    kind = light_kind(light)
+    e = light_strength(light)
+    if kind == "directional":
+        d = np.asarray(light.direction, dtype=np.float64)
+        d = d / np.linalg.norm(d)
+        return np.broadcast_to(-d, (m, 3)).copy(), np.ones((m, 3)), e
+    if kind not in ("point", "spot"):
+        raise ValueError(f"light_terms: {kind} lights have no direction")
+    pos = np.asarray(light.position, dtype=np.float64)
+    delta = pos - p
+    r = np.sqrt(np.sum(delta * delta, axis=-1))
+    L = np.where((r > 0)[:, None], delta / np.where(r > 0, r, 1.0)[:, None], 0.0)
+    r_min = max(float(light.radius), 1e-6)
+    atten = 1.0 / np.maximum(r, r_min) ** 2
+    S = np.repeat(atten[:, None], 3, axis=1)
+    if kind == "spot":
+        axis = np.asarray(light.axis, dtype=np.float64)
+        axis = axis / np.linalg.norm(axis)
+        cos_t = np.sum(-L * axis, axis=-1)
+        theta = np.arccos(np.clip(cos_t, -1.0, 1.0))
+        theta_c = math.radians(float(light.cone_angle))
+        soft = float(light.softness)
+        cone = np.where(theta > theta_c, 0.0, 1.0 - smoothstep(theta_c * (1.0 - soft), theta_c, theta))
+        ft = np.asarray(light.focus_tint, dtype=np.float64)
+        focus = ft + (1.0 - ft) * (np.maximum(cos_t, 0.0) ** float(light.focus))[:, None]
+        S = S * cone[:, None] * focus
+    return L, S, e
+
+
+def spot_cone_margin(light, p: np.ndarray) -> np.ndarray:
+    """|theta - theta_c| (radians) at points p for a hard-edged (softness 0) spot, else +inf."""
+    if light_kind(light) != "spot" or float(light.softness) != 0.0:
+        return np.full(np.asarray(p).reshape(-1, 3).shape[0], np.inf)
+    L, _, _ = light_terms(light, p)
+    axis = np.asarray(light.axis, dtype=np.float64)
+    axis = axis / np.linalg.norm(axis)
+    theta = np.arccos(np.clip(np.sum(-L * axis, axis=-1), -1.0, 1.0))
+    return np.abs(theta - math.radians(float(light.cone_angle)))
+
+
+def shade(c: np.ndarray, n: np.ndarray, has_normal: np.ndarray, view: np.ndarray, p: np.ndarray,
+          lights, material) -> np.ndarray:
+    """Phong shading (SPEC 5) of M samples: returns I (M, 3).
+
+    ``I = ka c sum(ambient E) + sum_l S_l E_l (kd kd_l c max(N.L, 0) + ks ks_l spec_l)``,
+    ``spec_l = max(R.V, 0)^n`` if ``N.L > 0`` else 0, ``R = 2(N.L)N - L``, ``0^0 = 1``,
+    specular untinted. Samples without a normal get the ambient term only.
+    """
+    c = np.asarray(c, dtype=np.float64)
+    n = np.where(np.asarray(has_normal)[:, None], n, 0.0)
+    ka, kd, ks, shin = (float(material.ka), float(material.kd), float(material.ks),
+                        float(material.shininess))
+    amb = np.zeros(3)
+    for light in lights:
+        if light_kind(light) == "ambient":
+            amb = amb + light_strength(light)
+    out = ka * c * amb
+    for light in lights:
+        if light_kind(light) == "ambient":
+            continue
+        L, S, e = light_terms(light, p)
+        nl = np.sum(n * L, axis=-1)
+        r = 2.0 * nl[:, None] * n - L
+        rv = np.maximum(np.sum(r * view, axis=-1), 0.0)
+        spec = np.where(nl > 0, rv ** shin, 0.0)
+        diff = kd * float(light.diffuse) * c * np.maximum(nl, 0.0)[:, None]
+        out = out + S * e * (diff + ks * float(light.specular) * spec[:, None])
+    return out
+
+
+# ----------------------------------------------------------------------------- compositing
+
+
+def opacity_correction(a, seg_len, s: float, l_ref: float):
+    """``A = (1 - a)^(LEN / (s L_ref))`` (SPEC 4); ``a = 1`` gives ``A = 0``."""
+    return (1.0 - np.asarray(a, dtype=np.float64)) ** (np.asarray(seg_len, dtype=np.float64) / (s * l_ref))
+
+
+def composite_step(C, T, I, a, seg_len, s: float, l_ref: float, mode: str = "physical"):
+    """One front-to-back step for live samples (SPEC 6); returns ``(C, T, clamped)``.
+
+    physical: ``A = (1-a)^(LEN/(s L_ref))``, ``C += I (1-A) T``, ``T *= A``.
+    paper:    ``A = 1-a``, ``C += I a T``, ``T *= A LEN/(s L_ref)`` clamped to at most the old T;
+    ``clamped`` (bool array) says where that clamp acted.
+    """
+    a = np.asarray(a, dtype=np.float64)
+    if mode == "physical":
+        A = opacity_correction(a, seg_len, s, l_ref)
+        return C + I * ((1.0 - A) * T)[..., None], T * A, np.zeros(np.shape(T), dtype=bool)
+    if mode == "paper":
+        A = 1.0 - a
+        factor = A * (np.asarray(seg_len, dtype=np.float64) / (s * l_ref))
+        clamped = factor > 1.0
+        return C + I * (a * T)[..., None], T * np.minimum(factor, 1.0), clamped
+    raise ValueError(f"unknown compositing mode {mode!r}")
+
+
+def composite(I, a, seg_len, inside, s: float, l_ref: float, mode: str = "physical", eps_t: float = 1e-4):
+    """Composite K planes of P rays front to back: ``I`` (K, P, 3), ``a`` (K, P), ``inside`` (K, P),
+    ``seg_len`` (P,) or (K, P). Returns ``(C (P, 3), T (P,))``.
+
+    A sample is live when ``inside`` and the ray's ``T >= eps_t`` (SPEC 6).
+    """
+    I = np.asarray(I, dtype=np.float64)
+    K, P = np.shape(a)
+    seg = np.broadcast_to(np.asarray(seg_len, dtype=np.float64), (K, P))
+    C = np.zeros((P, 3))
+    T = np.ones(P)
+    for k in range(K):
+        live = np.asarray(inside[k]) & (T >= eps_t)
+        c2, t2, _ = composite_step(C[live], T[live], I[k][live], np.asarray(a[k])[live], seg[k][live],
+                                   s, l_ref, mode)
+        C[live], T[live] = c2, t2
+    return C, T
+
+
+# ----------------------------------------------------------------------------- the renderer
+
+
+def _setting(settings, name, default):
+    return getattr(settings, name, default) if settings is not None else default
+
+
+def render_reference(scene, settings, *, return_info: bool = False):
+    """Render ``scene`` with ``settings`` per SPEC 1-8 in float64: (H, W, 4) linear RGB + alpha.
+
+    With ``return_info=True`` returns ``(image, info)`` where info holds the slab
+    set-up (``t_near, t_far, dt, n_planes``), ``s``, ``l_ref``, ``paper_clamped``
+    (bool: the paper-mode clamp acted somewhere), ``terminated`` (H, W bool: the
+    ray stopped on early termination before its last in-domain sample), and
+    ``margins``: a dict of (H, W) per-pixel minimum distances to the model's
+    discontinuities over the pixel's live samples (``inf`` where none):
+
+    * ``face``: box distance to the domain boundary (local units) / largest box extent;
+    * ``nearest``: |u - 0.5| of the nearest-node choice (nearest mode only);
+    * ``tf_knot``: |v - knot| / data value range for constant-TF knots (constant mode only);
+    * ``cone``: |theta - theta_c| in radians for hard-edged spots;
+    * ``n_dot_l``: |N.L| where the specular switch ``N.L > 0`` matters (ks > 0);
+    * ``termination``: |T - eps_T| / eps_T on in-domain planes (eps_T > 0 only).
+    """
+    width, height = int(settings.width), int(settings.height)
+    vol, tf, mat, cam = scene.volume, scene.transfer, scene.material, scene.camera
+    values = np.asarray(vol.values, dtype=np.float64)
+    axes = grid_axes(vol.grid, values.shape)
+    x, y, z = axes
+    m_wg = np.asarray(vol.world_from_grid, dtype=np.float64)
+    lin, trans = m_wg[:3, :3], m_wg[:3, 3]
+    lin_inv = np.linalg.inv(lin)
+    s = world_scale(m_wg)
+    l_ref = unit_distance(tf, axes)
+    lo = np.array([a[0] for a in axes])
+    hi = np.array([a[-1] for a in axes])
+    extent = float(np.max(hi - lo))
+    mode = settings.compositing
+    eps_t = float(settings.early_termination)
+    interp = settings.interpolation
+    background = np.asarray(settings.background, dtype=np.float64)
+    exposure = float(cam.exposure_scale)
+
+    eye, _, _, fwd = camera_frame(cam)
+    orig, dirs = camera_rays(cam, width, height)
+    P = width * height
+    orig = orig.reshape(P, 3)
+    dirs = dirs.reshape(P, 3)
+    cos_df = dirs @ fwd  # dot(d, f) > 0
+    base = (orig - eye) @ fwd  # dot(o - eye, f): 0 (perspective: exactly; orthographic: to rounding)
+
+    sd = settings.sampling_distance if settings.sampling_distance is not None else l_ref
+    slabs = slab_planes(domain_corners(axes, m_wg), eye, fwd, cam.clipping_range,
+                        dt_world=float(sd) * s, samples_per_ray=settings.samples_per_ray)
+
+    C = np.zeros((P, 3))
+    T = np.ones(P)
+    inf = np.full(P, np.inf)
+    margins = {k: inf.copy() for k in ("face", "nearest", "tf_knot", "cone", "n_dot_l", "termination")}
+    paper_clamped = False
+    ever_inside_after = np.zeros(P, dtype=bool)  # inside but dead by termination
+    info = {"s": s, "l_ref": l_ref, "t_near": None, "t_far": None, "dt": None, "n_planes": 0}
+
+    if slabs is not None:
+        t_near, t_far, dt, n_planes = slabs
+        info.update(t_near=t_near, t_far=t_far, dt=dt, n_planes=n_planes)
+        seg_len = dt / cos_df if cam.projection == "perspective" else np.full(P, dt)
+
+        shading = bool(mat.shading)
+        need_normals = shading and any(light_kind(l) != "ambient" for l in scene.lights)
+        grads = node_gradients(values, x, y, z) if need_normals else None
+        g_eps = 1e-6 * max_gradient_norm(grads) if need_normals else 0.0
+        recon = trilinear if interp == "trilinear" else nearest
+        if interp not in ("trilinear", "nearest"):
+            raise ValueError(f"unknown interpolation {interp!r}")
+        knots = np.concatenate([np.asarray(tf.color_positions, float), np.asarray(tf.opacity_positions, float)])
+        vrange = float(values.max() - values.min()) or 1.0
+
+        for k in range(n_planes):
+            tk = t_near + (k + 0.5) * dt
+            ray_s = (tk - base) / cos_df
+            pw = orig + ray_s[:, None] * dirs
+            pl = (pw - trans) @ lin_inv.T
+            box = np.max(np.maximum(lo - pl, pl - hi), axis=-1)  # <= 0 inside the closed box
+            inside = box <= 0.0
+            if eps_t > 0:
+                tm = np.abs(T - eps_t) / eps_t
+                margins["termination"][inside] = np.minimum(margins["termination"][inside], tm[inside])
+            live = inside & (T >= eps_t)
+            ever_inside_after |= inside & ~live
+            idx = np.nonzero(live)[0]
+            if idx.size == 0:
+                continue
+            q = pl[idx]
+            margins["face"][idx] = np.minimum(margins["face"][idx], np.abs(box[idx]) / extent)
+            if interp == "nearest":
+                mm = np.min(np.stack([np.abs(nearest_index(c, q[:, a])[1]) for a, c in enumerate(axes)]), axis=0)
+                margins["nearest"][idx] = np.minimum(margins["nearest"][idx], mm)
+            v = recon(values, x, y, z, q)
+            if tf.interpolation == "constant":
+                km = np.min(np.abs(v[:, None] - knots[None, :]), axis=1) / vrange
+                margins["tf_knot"][idx] = np.minimum(margins["tf_knot"][idx], km)
+            col = tf_eval(tf.color_positions, tf.colors, v, tf.interpolation)
+            a = tf_eval(tf.opacity_positions, tf.opacities, v, tf.interpolation)
+            if shading:
+                view = -dirs[idx]
+                if need_normals:
+                    g = recon(grads, x, y, z, q)
+                    nrm, has = normals(g, m_wg, view, g_eps)
+                else:
+                    nrm, has = np.zeros((idx.size, 3)), np.zeros(idx.size, dtype=bool)
+                I = shade(col, nrm, has, view, pw[idx], scene.lights, mat)
+                for light in scene.lights:
+                    if light_kind(light) == "spot":
+                        cm = spot_cone_margin(light, pw[idx])
+                        margins["cone"][idx] = np.minimum(margins["cone"][idx], cm)
+                    if light_kind(light) != "ambient" and float(mat.ks) > 0 and float(light.specular) > 0:
+                        L, _, _ = light_terms(light, pw[idx])
+                        nl = np.where(has, np.abs(np.sum(nrm * L, axis=-1)), np.inf)
+                        margins["n_dot_l"][idx] = np.minimum(margins["n_dot_l"][idx], nl)
+            else:
+                I = col
+            c2, t2, cl = composite_step(C[idx], T[idx], I, a, seg_len[idx], s, l_ref, mode)
+            C[idx], T[idx] = c2, t2
+            paper_clamped |= bool(np.any(cl))
+
+    rgb = exposure * (C + T[:, None] * background)
+    img = np.concatenate([rgb, (1.0 - T)[:, None]], axis=1).reshape(height, width, 4)
+    if not return_info:
+        return img
+    info["paper_clamped"] = paper_clamped
+    info["terminated"] = ever_inside_after.reshape(height, width)
+    info["margins"] = {k: m.reshape(height, width) for k, m in margins.items()}
+    return img, info
+
+
+def fragile_pixels(info, rel: float) -> np.ndarray:
+    """(H, W) bool: pixels with a live sample within ``rel`` of a discontinuity (see render_reference).
+
+    ``rel`` is compared with each margin in its own units (relative distances,
+    radians, |N.L|, relative T); pick it a few orders above the precision's rounding.
+    """
+    out = None
+    for m in info["margins"].values():
+        f = m < rel
+        out = f if out is None else (out | f)
+    return out

@@ -1,0 +1,393 @@
+"""Kernel-level tests of each process against small NumPy float64 computations written here.
+
+Each test drives one Warp kernel of the package directly (not the whole render)
+and checks it against the formula of SPEC.md recomputed in NumPy.
+"""
+
+import math
+
+import numpy as np
+import pytest
+
+import vrwarp as vr
+from vrwarp import device as dev
+from vrwarp.effects import EffectSet, active_lights
+from vrwarp.kernels.p1_ray_setup import ray_setup_kernel
+from vrwarp.kernels.p2_samples import compact_kernel, interpolate_kernel
+from vrwarp.kernels.p3_gradient import node_gradient_kernel
+from vrwarp.kernels.p4_shade_composite import light_terms_kernel
+from vrwarp.kernels.types import DTYPES, types_for
+from vrwarp.render import plan_slabs
+
+# float64 kernels vs float64 NumPy: only reassociation differs
+F64_TOL = 1e-12
+# float32 kernels: ~1e-7 relative per operation, a few dozen operations
+F32_TOL = 2e-5
+
+
+def _tol(precision):
+    return F64_TOL if precision == "float64" else F32_TOL
+
+
+def _anisotropic_volume(values=None, world_from_grid=None):
+    shape = (5, 7, 11)
+    if values is None:
+        rng = np.random.default_rng(7)
+        values = rng.random(shape)
+    grid = vr.UniformGrid(origin=(-1.0, 0.5, 2.0), spacing=(0.5, 0.25, 0.2))
+    return vr.Volume(values, grid, world_from_grid=np.eye(4) if world_from_grid is None else world_from_grid)
+
+
+def _rotation(axis, deg):
+    a = np.asarray(axis, float) / np.linalg.norm(axis)
+    t = math.radians(deg)
+    k = np.array([[0, -a[2], a[1]], [a[2], 0, -a[0]], [-a[1], a[0], 0]])
+    return np.eye(3) + math.sin(t) * k + (1 - math.cos(t)) * k @ k
+
+
+# ----------------------------------------------------------------------------- process 1
+
+
+def _numpy_rays(camera: vr.Camera, w, h):
+    """SPEC 6 camera rays in float64: (origin, unit direction) per pixel, row-major."""
+    m = camera.world_from_camera
+    eye = m[:3, 3]
+    right, up, back = (m[:3, c] / np.linalg.norm(m[:3, c]) for c in range(3))
+    fwd = -back
+    hap, vap = camera.horizontal_aperture, camera.vertical_aperture
+    if w / h > hap / vap:
+        hap = vap * w / h
+    else:
+        vap = hap * h / w
+    col, row = np.meshgrid(np.arange(w), np.arange(h))
+    ndc_x = 2 * (col.ravel() + 0.5) / w - 1
+    ndc_y = 1 - 2 * (row.ravel() + 0.5) / h
+    fx = ndc_x * hap / 2 + camera.horizontal_aperture_offset
+    fy = ndc_y * vap / 2 + camera.vertical_aperture_offset
+    if camera.projection == "perspective":
+        d = (fx / camera.focal_length)[:, None] * right + (fy / camera.focal_length)[:, None] * up + fwd
+        d /= np.linalg.norm(d, axis=1, keepdims=True)
+        o = np.broadcast_to(eye, d.shape)
+    else:
+        o = eye + 0.1 * (fx[:, None] * right + fy[:, None] * up)
+        d = np.broadcast_to(fwd, o.shape)
+    return o, d, eye, fwd
+
+
+def _run_ray_setup(scene, w, h, precision):
+    wp = pytest.importorskip("warp")
+    dev.ensure_warp()
+    dtype = DTYPES[precision]
+    T = types_for(dtype)
+    plan = plan_slabs(scene, vr.RenderSettings(width=w, height=h, precision=precision))
+    dv = dev.device_volume(scene.volume, precision, "cpu", need_gradients=False)
+    grid = dev.grid_arg(scene.volume, dv, precision)
+    view = dev.view_arg(scene.camera, scene.volume, w, h, plan.t_near, plan.dt, plan.plane_count,
+                        plan.ref_length_world, precision)
+    n = w * h
+    outs = [wp.empty(n, dtype=T.vec3) for _ in range(5)] + [wp.empty(n, dtype=dtype), wp.empty(n, dtype=wp.vec2i),
+                                                           wp.empty(n, dtype=T.vec3), wp.empty(n, dtype=dtype)]
+    wp.launch(ray_setup_kernel(dtype), dim=n, inputs=[view, grid], outputs=outs, device="cpu")
+    return plan, [o.numpy().astype(np.float64) if o.dtype != wp.vec2i else o.numpy() for o in outs]
+
+
+@pytest.mark.parametrize("precision", ["float64", "float32"])
+@pytest.mark.parametrize("projection", ["perspective", "orthographic"])
+def test_ray_setup_matches_spec_rays(precision, projection):
+    rot = np.eye(4)
+    rot[:3, :3] = _rotation((1, 2, 3), 25) @ np.diag([1.5, 0.7, 1.1])
+    rot[:3, 3] = (0.3, -0.2, 0.1)
+    volume = _anisotropic_volume(world_from_grid=rot)
+    aperture = 60.0 if projection == "orthographic" else 20.955
+    camera = vr.Camera.look_at((4.0, 3.0, 9.0), (0.0, 1.0, 3.0), projection=projection,
+                               horizontal_aperture=aperture, vertical_aperture=aperture * 0.73,
+                               horizontal_aperture_offset=1.5, vertical_aperture_offset=-0.75)
+    tf = vr.TransferFunction([0, 1], [[1, 1, 1]] * 2, [0, 1], [0, 0.5])
+    scene = vr.Scene(volume=volume, transfer=tf, camera=camera)
+    w, h = 9, 5
+    plan, (o_w, step_w, o_g, step_g, view_dir, ratio, prange, color, trans) = _run_ray_setup(scene, w, h, precision)
+    o, d, eye, fwd = _numpy_rays(camera, w, h)
+    tol = _tol(precision)
+    np.testing.assert_allclose(view_dir, -d, atol=tol, err_msg="view vector V = -d")
+    cos = d @ fwd
+    np.testing.assert_allclose(step_w, d / cos[:, None], atol=tol * 10, err_msg="world step per unit depth")
+    # the sample of plane k is the point of the pixel ray at depth t_k
+    t = plan.plane_depth(3)
+    p_w = o_w + t * step_w
+    np.testing.assert_allclose((p_w - eye) @ fwd, t, atol=tol * 100, err_msg="sample depth")
+    along = np.cross(p_w - o, d)  # on the ray: (p - o) parallel to d
+    np.testing.assert_allclose(along, 0, atol=tol * 100, err_msg="sample on the pixel ray")
+    grid_from_world = np.linalg.inv(rot)
+    p_g = o_g + t * step_g
+    np.testing.assert_allclose(p_g, p_w @ grid_from_world[:3, :3].T + grid_from_world[:3, 3], atol=tol * 100,
+                               err_msg="grid-local sample position")
+    s = abs(np.linalg.det(rot[:3, :3])) ** (1 / 3)
+    seg_len = plan.dt / cos
+    np.testing.assert_allclose(ratio, seg_len / (s * volume.smallest_spacing()), rtol=tol * 10,
+                               err_msg="LEN / (s L_ref)")
+    np.testing.assert_array_equal(color, 0)
+    np.testing.assert_array_equal(trans, 1)
+
+
+@pytest.mark.parametrize("projection", ["perspective", "orthographic"])
+def test_plane_range_covers_every_inside_sample(projection):
+    """No sample inside the domain may fall outside the pixel's plane range (the range is only a cull)."""
+    volume = _anisotropic_volume()
+    camera = vr.Camera.look_at((3.0, 4.0, 7.0), (0.0, 1.2, 3.0), projection=projection,
+                               horizontal_aperture=40.0 if projection == "orthographic" else 30.0,
+                               vertical_aperture=40.0 if projection == "orthographic" else 30.0)
+    tf = vr.TransferFunction([0, 1], [[1, 1, 1]] * 2, [0, 1], [0, 0.5])
+    scene = vr.Scene(volume=volume, transfer=tf, camera=camera)
+    w, h = 31, 23
+    plan, (_, _, o_g, step_g, _, _, prange, _, _) = _run_ray_setup(scene, w, h, "float64")
+    lo, hi = volume.bounds()
+    ks = np.arange(plan.plane_count)
+    t = plan.t_near + (ks + 0.5) * plan.dt
+    p = o_g[:, None, :] + t[None, :, None] * step_g[:, None, :]
+    inside = np.all((p >= lo) & (p <= hi), axis=2)
+    in_range = (ks[None, :] >= prange[:, 0:1]) & (ks[None, :] <= prange[:, 1:2])
+    assert inside.sum() > 100, "the test camera must see the volume"
+    assert not np.any(inside & ~in_range), "an inside sample lies outside its pixel's plane range"
+
+
+# ----------------------------------------------------------------------------- process 2
+
+
+def test_compaction_lists_exactly_the_live_pixels():
+    wp = pytest.importorskip("warp")
+    volume = _anisotropic_volume()
+    camera = vr.Camera.look_at((3.0, 4.0, 7.0), (0.0, 1.2, 3.0), projection="perspective",
+                               horizontal_aperture=30.0, vertical_aperture=30.0)
+    tf = vr.TransferFunction([0, 1], [[1, 1, 1]] * 2, [0, 1], [0, 0.5])
+    scene = vr.Scene(volume=volume, transfer=tf, camera=camera)
+    w, h = 17, 13
+    plan, (_, _, o_g, step_g, _, _, prange, _, _) = _run_ray_setup(scene, w, h, "float64")
+    dv = dev.device_volume(volume, "float64", "cpu", need_gradients=False)
+    grid = dev.grid_arg(volume, dv, "float64")
+    rng = np.random.default_rng(3)
+    transmittance = rng.random(w * h)
+    eps_t = 0.3
+    lo, hi = volume.bounds()
+    checked = 0
+    for k in range(plan.plane_count):
+        t = plan.plane_depth(k)
+        count = wp.zeros(1, dtype=wp.int32)
+        live = wp.full(w * h, -1, dtype=wp.int32)
+        wp.launch(compact_kernel(wp.float64), dim=w * h,
+                  inputs=[k, t, eps_t, grid, wp.array(o_g, dtype=wp.vec3d), wp.array(step_g, dtype=wp.vec3d),
+                          wp.array(prange, dtype=wp.vec2i), wp.array(transmittance, dtype=wp.float64)],
+                  outputs=[count, live], device="cpu")
+        p = o_g + t * step_g
+        expected = np.nonzero(np.all((p >= lo) & (p <= hi), axis=1) & (transmittance >= eps_t))[0]
+        n = int(count.numpy()[0])
+        got = live.numpy()
+        np.testing.assert_array_equal(np.sort(got[:n]), expected, err_msg=f"live list of plane {k}")
+        assert np.all(got[n:] == -1), "nothing written past the count"
+        checked += expected.size
+    assert checked > 50
+
+
+def _grid_points(volume, rng, n):
+    lo, hi = volume.bounds()
+    pts = lo + rng.random((n, 3)) * (hi - lo)
+    x, y, z = volume.axes()
+    # include nodes, the last node on every axis, and cell faces
+    nodes = np.stack([rng.choice(x, n // 4), rng.choice(y, n // 4), rng.choice(z, n // 4)], axis=1)
+    return np.concatenate([pts, nodes, hi[None, :], lo[None, :]])
+
+
+def _interpolate(volume, points, precision, nearest=False):
+    wp = pytest.importorskip("warp")
+    dev.ensure_warp()
+    dtype = DTYPES[precision]
+    T = types_for(dtype)
+    dv = dev.device_volume(volume, precision, "cpu", need_gradients=False)
+    out = wp.empty(len(points), dtype=dtype)
+    wp.launch(interpolate_kernel(dtype, "uniform", nearest), dim=len(points),
+              inputs=[dev.grid_arg(volume, dv, precision), dv.values, wp.array(points, dtype=T.vec3)],
+              outputs=[out], device="cpu")
+    return out.numpy().astype(np.float64)
+
+
+@pytest.mark.parametrize("precision", ["float64", "float32"])
+def test_trilinear_reproduces_trilinear_polynomial(precision):
+    c = np.array([0.3, -1.2, 0.7, 2.0, 0.5, -0.25, 1.5, -0.8])
+
+    def poly(x, y, z):
+        return c[0] + c[1] * x + c[2] * y + c[3] * z + c[4] * x * y + c[5] * y * z + c[6] * x * z + c[7] * x * y * z
+
+    shape = (5, 7, 11)
+    grid = vr.UniformGrid(origin=(-1.0, 0.5, 2.0), spacing=(0.5, 0.25, 0.2))
+    x, y, z = grid.axes(shape)
+    X, Y, Z = np.meshgrid(x, y, z, indexing="ij")
+    volume = vr.Volume(poly(X, Y, Z), grid)
+    pts = _grid_points(volume, np.random.default_rng(11), 400)
+    got = _interpolate(volume, pts, precision)
+    np.testing.assert_allclose(got, poly(*pts.T), atol=1e-11 if precision == "float64" else 5e-5,
+                               err_msg="trilinear is exact for a + bx + cy + dz + exy + fyz + gxz + hxyz")
+
+
+def test_nearest_takes_the_nearest_node_ties_to_lower():
+    volume = _anisotropic_volume()
+    x, y, z = volume.axes()
+    rng = np.random.default_rng(5)
+    pts = _grid_points(volume, rng, 200)
+    # exact midpoints between nodes along x: ties go to the lower index
+    mid = np.array([[0.5 * (x[1] + x[2]), y[3], z[4]], [x[0], 0.5 * (y[0] + y[1]), 0.5 * (z[9] + z[10])]])
+    pts = np.concatenate([pts, mid])
+    got = _interpolate(volume, pts, "float64", nearest=True)
+
+    def nearest(axis, v):
+        i = np.clip(np.searchsorted(axis, v, side="right") - 1, 0, axis.size - 2)
+        return np.where(v - axis[i] <= axis[i + 1] - v, i, i + 1)
+
+    idx = [nearest(a, pts[:, n]) for n, a in enumerate((x, y, z))]
+    np.testing.assert_array_equal(got, volume.values[idx[0], idx[1], idx[2]])
+
+
+# ----------------------------------------------------------------------------- process 3
+
+
+@pytest.mark.parametrize("precision", ["float64", "float32"])
+def test_node_gradients_central_and_one_sided(precision):
+    wp = pytest.importorskip("warp")
+    dev.ensure_warp()
+    volume = _anisotropic_volume()
+    dv = dev.device_volume(volume, precision, "cpu", need_gradients=True)
+    got = dv.gradients.numpy().astype(np.float64)
+    d = volume.values.astype(np.float32 if precision == "float32" else np.float64).astype(np.float64)
+    for axis, coords in enumerate(volume.axes()):
+        dm = np.moveaxis(d, axis, 0)
+        g = np.empty_like(dm)
+        g[1:-1] = (dm[2:] - dm[:-2]) / (coords[2:] - coords[:-2]).reshape((-1,) + (1,) * 2)
+        g[0] = (dm[1] - dm[0]) / (coords[1] - coords[0])
+        g[-1] = (dm[-1] - dm[-2]) / (coords[-1] - coords[-2])
+        np.testing.assert_allclose(got[..., axis], np.moveaxis(g, 0, axis), rtol=1e-5 if precision == "float32"
+                                   else 1e-12, atol=1e-5 if precision == "float32" else 1e-12,
+                                   err_msg=f"node gradient along axis {axis}")
+    norms = np.linalg.norm(got, axis=-1)
+    assert dv.g_eps == pytest.approx(1e-6 * norms.max(), rel=1e-6)
+
+
+def test_constant_field_has_zero_gradient_and_zero_eps():
+    volume = _anisotropic_volume(values=np.full((5, 7, 11), 0.4))
+    dv = dev.device_volume(volume, "float64", "cpu", need_gradients=True)
+    assert np.all(dv.gradients.numpy() == 0)
+    assert dv.g_eps == 0.0
+
+
+# ----------------------------------------------------------------------------- process 4: lights
+
+
+def _phong_numpy(c, p, n, v, material, lights):
+    """SPEC 5 in float64 for one sample; n may be the zero vector (no normal)."""
+    out = np.zeros(3)
+    for light in lights:
+        e = np.asarray(light.color) * light.intensity
+        if isinstance(light, vr.AmbientLight):
+            out += material.ka * c * e
+            continue
+        if isinstance(light, vr.DirectionalLight):
+            to_l, s = -np.asarray(light.direction), np.ones(3)
+        else:
+            d = np.asarray(light.position) - p
+            r = np.linalg.norm(d)
+            to_l = d / r if r > 0 else np.zeros(3)
+            s = np.ones(3) / max(r, max(light.radius, 1e-6)) ** 2
+            if isinstance(light, vr.SpotLight):
+                cos_t = float(np.dot(-to_l, light.axis))
+                theta = math.acos(min(max(cos_t, -1), 1))
+                tc = math.radians(light.cone_angle)
+                if theta > tc:
+                    cone = 0.0
+                else:
+                    e0, e1 = tc * (1 - light.softness), tc
+                    if e0 == e1:
+                        sm = 0.0 if theta <= e0 else 1.0
+                    else:
+                        t = min(max((theta - e0) / (e1 - e0), 0), 1)
+                        sm = t * t * (3 - 2 * t)
+                    cone = 1 - sm
+                ft = np.asarray(light.focus_tint)
+                s = s * cone * (ft + (1 - ft) * max(cos_t, 0) ** light.focus)
+        ndl = float(np.dot(n, to_l))
+        diff = material.kd * light.diffuse * c * max(ndl, 0)
+        spec = 0.0
+        if ndl > 0:
+            r_vec = 2 * ndl * n - to_l
+            spec = max(float(np.dot(r_vec, v)), 0.0) ** material.shininess
+        out += s * e * (diff + material.ks * light.specular * spec)
+    return out
+
+
+def _random_unit(rng, n):
+    v = rng.normal(size=(n, 3))
+    return v / np.linalg.norm(v, axis=1, keepdims=True)
+
+
+LIGHT_CASES = {
+    "ambient": [vr.AmbientLight(color=(0.5, 0.8, 1.0), intensity=0.7), vr.AmbientLight(intensity=0.2)],
+    "directional": [vr.DirectionalLight(direction=(-1, -2, -0.5), color=(1, 0.9, 0.8), intensity=1.3, diffuse=0.8,
+                                        specular=0.6),
+                    vr.DirectionalLight(direction=(0.3, -1, 0.2), intensity=0.5)],
+    "point": [vr.PointLight(position=(1.0, 2.0, 0.5), intensity=3.0, color=(1, 0.5, 0.2), specular=0.4),
+              vr.PointLight(position=(0.0, 0.0, 0.0), radius=0.3, intensity=0.9)],
+    "spot": [vr.SpotLight(position=(0.0, 3.0, 0.0), axis=(0.1, -1.0, 0.0), cone_angle=40.0, softness=0.3,
+                          focus=2.0, focus_tint=(0.2, 0.1, 0.0), intensity=6.0),
+             vr.SpotLight(position=(2.0, 0.5, 0.5), axis=(-1.0, 0.0, 0.0), cone_angle=70.0, softness=0.0,
+                          intensity=2.0)],
+}
+
+
+@pytest.mark.parametrize("precision", ["float64", "float32"])
+@pytest.mark.parametrize("kind", list(LIGHT_CASES))
+def test_each_light_kind_matches_phong(kind, precision):
+    wp = pytest.importorskip("warp")
+    dev.ensure_warp()
+    lights = LIGHT_CASES[kind]
+    material = vr.Material(ka=0.3, kd=0.6, ks=0.4, shininess=12.0)
+    volume = _anisotropic_volume()
+    tf = vr.TransferFunction([0, 1], [[1, 1, 1]] * 2, [0, 1], [0, 0.5])
+    scene = vr.Scene(volume=volume, transfer=tf, material=material, lights=lights,
+                     camera=vr.Camera.look_at((0, 0, 5), (0, 0, 0)))
+    effects = vr.effect_set(scene, vr.RenderSettings(precision=precision))
+    assert getattr(effects, kind), f"{kind} must be in the effect set"
+    rng = np.random.default_rng(2)
+    n = 300
+    c = rng.random((n, 3))
+    p = rng.normal(size=(n, 3)) * 1.5
+    normal = _random_unit(rng, n)
+    normal[:10] = 0.0  # no normal: ambient only
+    v = _random_unit(rng, n)
+    p[10] = lights[0].position if kind in ("point", "spot") else p[10]  # light exactly at the sample
+    dtype = DTYPES[precision]
+    T = types_for(dtype)
+    la = dev.lights_arg(active_lights(scene), precision, "cpu")
+    sa = dev.shade_arg(material, volume, 0.0, 1e-4, precision)
+    out = wp.empty(n, dtype=T.vec3)
+    wp.launch(light_terms_kernel(effects), dim=n,
+              inputs=[la, sa] + [wp.array(a, dtype=T.vec3) for a in (c, p, normal, v)], outputs=[out], device="cpu")
+    got = out.numpy().astype(np.float64)
+    expected = np.array([_phong_numpy(c[i], p[i], normal[i], v[i], material, lights) for i in range(n)])
+    assert np.all(np.isfinite(got))
+    np.testing.assert_allclose(got, expected, rtol=1e-10 if precision == "float64" else 2e-4,
+                               atol=1e-10 if precision == "float64" else 2e-5, err_msg=f"{kind} lights")
+
+
+def test_unshaded_variant_returns_the_transfer_colour():
+    wp = pytest.importorskip("warp")
+    dev.ensure_warp()
+    effects = EffectSet(precision="float64", shading=False)
+    T = types_for(wp.float64)
+    volume = _anisotropic_volume()
+    scene = vr.Scene(volume=volume, transfer=vr.TransferFunction([0], [[1, 1, 1]], [0], [1]),
+                     material=vr.Material(shading=False), camera=vr.Camera.look_at((0, 0, 5), (0, 0, 0)),
+                     lights=LIGHT_CASES["directional"])
+    la = dev.lights_arg(active_lights(scene), "float64", "cpu")
+    sa = dev.shade_arg(scene.material, volume, 0.0, 1e-4, "float64")
+    c = np.random.default_rng(0).random((8, 3))
+    out = wp.empty(8, dtype=T.vec3)
+    z = np.zeros((8, 3))
+    wp.launch(light_terms_kernel(effects), dim=8, inputs=[la, sa] + [wp.array(a, dtype=T.vec3) for a in (c, z, z, z)],
+              outputs=[out], device="cpu")
+    np.testing.assert_array_equal(out.numpy(), c)
