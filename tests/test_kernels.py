@@ -175,7 +175,8 @@ def test_compaction_lists_exactly_the_live_pixels():
         live = wp.full(w * h, -1, dtype=wp.int32)
         wp.launch(compact_kernel(wp.float64), dim=w * h,
                   inputs=[k, t, eps_t, grid, wp.array(o_g, dtype=wp.vec3d), wp.array(step_g, dtype=wp.vec3d),
-                          wp.array(prange, dtype=wp.vec2i), wp.array(transmittance, dtype=wp.float64)],
+                          wp.array(prange, dtype=wp.vec2i), wp.array(transmittance, dtype=wp.float64),
+                          wp.zeros((1, 1, 1), dtype=wp.int32)],
                   outputs=[count, live], device="cpu")
         p = o_g + t * step_g
         expected = np.nonzero(np.all((p >= lo) & (p <= hi), axis=1) & (transmittance >= eps_t))[0]

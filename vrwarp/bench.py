@@ -46,7 +46,7 @@ def silicon_scene(view_dir=(1.0, 0.7, 0.4), data_path: Path | None = None) -> vs
         color_positions=[0.0, 0.03, 0.06, 0.087],
         colors=[[0.05, 0.1, 0.6], [0.1, 0.7, 0.9], [0.95, 0.8, 0.2], [0.9, 0.2, 0.1]],
         opacity_positions=[0.0, 0.04, 0.06, 0.087],
-        opacities=[0.0, 0.01, 0.15, 0.8],
+        opacities=[0.0, 0.0, 0.1, 0.8],
         unit_distance=1.0,
     )
     eye = 200.0 * np.asarray(view_dir, dtype=float) / np.linalg.norm(view_dir)

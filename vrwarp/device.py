@@ -16,6 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 import warp as wp
 
+from .kernels.p2_samples import MACRO_CELLS, macro_range_kernel
 from .kernels.p3_gradient import node_gradient_kernel
 from .kernels.types import DTYPES, types_for
 from .scene import Camera, Material, TransferFunction, Volume
@@ -44,10 +45,39 @@ def np_dtype(precision: str):
 # ----------------------------------------------------------------------------- volume
 
 
+BUCKETS_PER_NODE_MAX = 16  # bounds the rectilinear lookup table at 64 bytes per node and axis
+
+
+def bucket_table(coords: np.ndarray) -> tuple[np.ndarray, float]:
+    """Uniform buckets over [x0, x_last] -> the cell holding each bucket's lower edge.
+
+    The bucket count is the axis length over its smallest spacing (so no bucket holds more
+    than one inner node), capped at BUCKETS_PER_NODE_MAX per node; past the cap a bucket
+    can hold several nodes and the walk after the lookup gets longer (worst case: the
+    largest number of nodes in one bucket).
+    """
+    n = coords.size
+    length = float(coords[-1] - coords[0])
+    count = int(min(max(math.ceil(length / float(np.min(np.diff(coords)))), 1), BUCKETS_PER_NODE_MAX * n))
+    edges = coords[0] + np.arange(count) * (length / count)
+    cells = np.clip(np.searchsorted(coords, edges, side="right") - 1, 0, n - 2).astype(np.int32)
+    return cells, count / length
+
+
+def bucket_walk_worst_case(coords: np.ndarray) -> int:
+    """The longest walk (cells stepped over after the table lookup) for this axis."""
+    cells, inv_width = bucket_table(coords)
+    b = np.clip(np.floor((coords - coords[0]) * inv_width).astype(np.int64), 0, cells.size - 1)
+    return int(np.max(np.bincount(b, minlength=cells.size))) if coords.size else 0
+
+
 @dataclass
 class DeviceVolume:
     values: wp.array
     axes: tuple  # wp.array per axis: node coordinates
+    buckets: tuple  # per axis (wp.array int32 cell per bucket, 1 / bucket width)
+    macro_min: wp.array  # per macro cell (MACRO_CELLS^3 cells): node value range, for empty-space skipping
+    macro_max: wp.array
     gradients: wp.array | None = None
     g_eps: float = 0.0
 
@@ -66,7 +96,15 @@ def device_volume(volume: Volume, precision: str, device: str, need_gradients: b
             dt = np_dtype(precision)
             values = wp.array(np.ascontiguousarray(volume.values, dtype=dt), dtype=DTYPES[precision], device=device)
             axes = tuple(wp.array(a.astype(dt), dtype=DTYPES[precision], device=device) for a in volume.axes())
-            dv = per_volume[key] = DeviceVolume(values=values, axes=axes)
+            macro_shape = tuple(-(-(n - 1) // MACRO_CELLS) for n in volume.shape)
+            macro_min = wp.empty(macro_shape, dtype=DTYPES[precision], device=device)
+            macro_max = wp.empty(macro_shape, dtype=DTYPES[precision], device=device)
+            wp.launch(macro_range_kernel(DTYPES[precision]), dim=macro_shape, inputs=[values],
+                      outputs=[macro_min, macro_max], device=device)
+            tables = [bucket_table(a) for a in volume.axes()]
+            buckets = tuple((wp.array(c, dtype=wp.int32, device=device), w) for c, w in tables)
+            dv = per_volume[key] = DeviceVolume(values=values, axes=axes, buckets=buckets, macro_min=macro_min,
+                                                macro_max=macro_max)
         if need_gradients and dv.gradients is None:
             dtype = DTYPES[precision]
             vec3 = types_for(dtype).vec3
@@ -103,6 +141,9 @@ def grid_arg(volume: Volume, dv: DeviceVolume, precision: str):
     g.inv_spacing = T.vec3(*(1.0 / s for s in spacing))
     g.node_count = wp.vec3i(*volume.shape)
     g.x, g.y, g.z = dv.axes
+    g.x_bucket, g.y_bucket, g.z_bucket = (b[0] for b in dv.buckets)
+    g.bucket_inv_width = T.vec3(*(b[1] for b in dv.buckets))
+    g.bucket_count = wp.vec3i(*(b[0].shape[0] for b in dv.buckets))
     return g
 
 

@@ -16,7 +16,8 @@ import numpy as np
 from .scene import AmbientLight, DirectionalLight, PointLight, RenderSettings, Scene, SpotLight
 
 GRID_UNIFORM = "uniform"
-GRID_RECTILINEAR = "rectilinear"
+GRID_RECTILINEAR_SEARCH = "rectilinear-search"  # the paper's per-axis search (bisection)
+GRID_RECTILINEAR_TABLE = "rectilinear-table"  # O(1) bucket table + short exact walk
 
 
 @dataclass(frozen=True)
@@ -49,7 +50,8 @@ class EffectSet:
         """A short stable name for the compiled variant."""
         bits = "".join(c for c, on in zip("sadpPDS", (self.shading, self.ambient, self.diffuse, self.specular,
                                                       self.point, self.directional, self.spot)) if on)
-        return f"{self.precision[-2:]}-{self.grid[0]}-{self.interpolation[0]}-{self.compositing[:2]}-{bits or 'ea'}"
+        grid = {GRID_UNIFORM: "u", GRID_RECTILINEAR_SEARCH: "rs", GRID_RECTILINEAR_TABLE: "rt"}[self.grid]
+        return f"{self.precision[-2:]}-{grid}-{self.interpolation[0]}-{self.compositing[:2]}-{bits or 'ea'}"
 
 
 def _nonzero(v) -> bool:
@@ -87,7 +89,10 @@ def effect_set(scene: Scene, settings: RenderSettings) -> EffectSet:
     surface = lights["directional"] + lights["point"] + lights["spot"]
     diffuse = mat.shading and mat.kd > 0 and any(l.diffuse > 0 for l in surface)
     specular = mat.shading and mat.ks > 0 and any(l.specular > 0 for l in surface)
-    grid = scene.volume.grid.kind.value
+    if scene.volume.grid.kind.value == "uniform":
+        grid = GRID_UNIFORM
+    else:
+        grid = GRID_RECTILINEAR_TABLE if settings.cell_lookup == "table" else GRID_RECTILINEAR_SEARCH
     return EffectSet(
         precision=settings.precision,
         grid=grid,

@@ -3,7 +3,8 @@
 Launch order per frame (Takei's processes):
   1. ``setup_rays``                     all pixels, once
   2. per plane k, front to back:
-     ``compact_live_samples``           all pixels whose plane range holds k -> live list (atomic slots)
+     ``compact_live_samples``           all pixels whose plane range holds k -> live list (atomic slots);
+                                        samples in macro cells the TF makes fully transparent are skipped
      ``shade_composite_samples``        the live list only: reconstruct, TF, gradient, light, composite
   3. ``resolve_pixels``                 C, T -> linear RGBA
 """
@@ -17,7 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .effects import GRID_UNIFORM, EffectSet, active_lights, effect_set
+from .effects import EffectSet, active_lights, effect_set
 from .errors import InputError
 from .scene import RenderSettings, Scene
 
@@ -89,7 +90,7 @@ def render(scene: Scene, settings: RenderSettings | None = None, stats: dict | N
     """Render to float32 ``(H, W, 4)``: linear RGB and alpha, row 0 at the top (SPEC 6).
 
     ``stats``, when given, is filled with ``planes``, ``samples_nominal`` (W*H*planes),
-    ``samples_taken`` (live samples processed), ``seconds`` and ``variant``.
+    ``samples_taken`` (listed samples processed: live, and not in empty space), ``seconds`` and ``variant``.
     """
     settings = settings if settings is not None else RenderSettings()
     if not isinstance(scene, Scene):
@@ -98,8 +99,6 @@ def render(scene: Scene, settings: RenderSettings | None = None, stats: dict | N
         raise InputError(f"render: expected vrwarp.RenderSettings, got {type(settings).__name__}")
     start = time.perf_counter()
     effects = effect_set(scene, settings)
-    if effects.grid != GRID_UNIFORM:
-        raise InputError("render: rectilinear grids are not supported by the renderer yet")
     width, height = settings.width, settings.height
     plan = plan_slabs(scene, settings)
     exposure = scene.camera.exposure_scale
@@ -115,7 +114,7 @@ def render(scene: Scene, settings: RenderSettings | None = None, stats: dict | N
     import warp as wp
 
     from .kernels.p1_ray_setup import ray_setup_kernel
-    from .kernels.p2_samples import compact_kernel
+    from .kernels.p2_samples import compact_kernel, macro_visibility_kernel
     from .kernels.p4_shade_composite import resolve_kernel, shade_composite_kernel
     from .kernels.types import DTYPES, types_for
 
@@ -148,6 +147,14 @@ def render(scene: Scene, settings: RenderSettings | None = None, stats: dict | N
         live_count = wp.zeros(1, dtype=wp.int32)
         clamp_flag = wp.zeros(1, dtype=wp.int32)
         rgba = wp.empty((height, width, 4), dtype=wp.float32)
+        # empty-space skipping: with physical compositing a sample of opacity 0 changes nothing
+        skip_empty = settings.compositing == "physical"
+        if skip_empty:
+            macro_visible = wp.empty(dv.macro_min.shape, dtype=wp.int32)
+            wp.launch(macro_visibility_kernel(dtype), dim=dv.macro_min.shape, inputs=[tf, dv.macro_min, dv.macro_max],
+                      outputs=[macro_visible])
+        else:
+            macro_visible = wp.zeros((1, 1, 1), dtype=wp.int32)
 
         # process 1: every pixel's ray, once
         wp.launch(ray_setup_kernel(dtype), dim=npix, inputs=[view, grid],
@@ -155,9 +162,9 @@ def render(scene: Scene, settings: RenderSettings | None = None, stats: dict | N
                            plane_range, color, transmittance])
 
         # processes 2-4, plane by plane; recorded launches cut the per-plane Python overhead
-        compact = wp.launch(compact_kernel(dtype), dim=npix,
+        compact = wp.launch(compact_kernel(dtype, effects.grid, skip_empty), dim=npix,
                             inputs=[0, dtype(0.0), dtype(settings.early_termination), grid, origin_grid, step_grid,
-                                    plane_range, transmittance],
+                                    plane_range, transmittance, macro_visible],
                             outputs=[live_count, live], record_cmd=True)
         shade_kernel = shade_composite_kernel(effects)
         shade_launch = wp.launch(shade_kernel, dim=1,

@@ -554,6 +554,7 @@ class Scene:
 COMPOSITING_MODES = ("physical", "paper")
 PRECISIONS = ("float32", "float64")
 INTERPOLATIONS = ("trilinear", "nearest")
+CELL_LOOKUPS = ("table", "search")
 
 
 @dataclass(frozen=True)
@@ -562,6 +563,8 @@ class RenderSettings:
 
     ``sampling_distance`` is in the volume's local units (None: L_ref);
     ``samples_per_ray`` (exactly that many planes over the volume's depth) wins over it.
+    ``cell_lookup`` picks how rectilinear grids find a sample's cell: "table" (O(1)
+    bucket table + short walk) or "search" (the paper's per-axis search); both are exact.
     """
 
     width: int = 250
@@ -574,6 +577,7 @@ class RenderSettings:
     interpolation: str = "trilinear"
     background: tuple[float, float, float] = (0.0, 0.0, 0.0)
     device: str = "cpu"
+    cell_lookup: str = "table"
 
     def __post_init__(self):
         for name in ("width", "height"):
@@ -594,6 +598,7 @@ class RenderSettings:
         _choice(self.compositing, "RenderSettings.compositing", COMPOSITING_MODES)
         _choice(self.precision, "RenderSettings.precision", PRECISIONS)
         _choice(self.interpolation, "RenderSettings.interpolation", INTERPOLATIONS)
+        _choice(self.cell_lookup, "RenderSettings.cell_lookup", CELL_LOOKUPS)
         object.__setattr__(self, "background", _vec(self.background, 3, "RenderSettings.background", nonnegative=True))
         if not isinstance(self.device, str) or not (self.device == "cpu" or self.device.startswith("cuda")):
             raise InputError(f"RenderSettings.device: expected 'cpu' or 'cuda[:N]', got {self.device!r}")

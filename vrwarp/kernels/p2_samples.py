@@ -12,8 +12,11 @@ from types import SimpleNamespace
 
 import warp as wp
 
-from ..effects import GRID_UNIFORM
+from ..effects import GRID_RECTILINEAR_SEARCH, GRID_RECTILINEAR_TABLE, GRID_UNIFORM
+from .transfer import transfer_funcs
 from .types import types_for
+
+MACRO_CELLS = 4  # cells per macro cell along each axis, for empty-space skipping
 
 
 @functools.cache
@@ -41,7 +44,54 @@ def sample_funcs(dtype, grid_kind: str = GRID_UNIFORM):
                  wp.clamp(f[2] - dtype(k), zero, one))
         return wp.vec3i(i, j, k), u
 
-    locate = locate_uniform
+    @wp.func
+    def search_axis(x: wp.array(dtype=dtype), v: dtype):
+        """The paper's search: the cell i in [0, n-2] with x[i] <= v < x[i+1] (bisection)."""
+        lo = int(0)
+        hi = x.shape[0] - 1
+        while hi - lo > 1:
+            mid = (lo + hi) / 2
+            if x[mid] <= v:
+                lo = mid
+            else:
+                hi = mid
+        return lo
+
+    @wp.func
+    def table_axis(x: wp.array(dtype=dtype), bucket: wp.array(dtype=wp.int32), inv_width: dtype, count: int,
+                   v: dtype):
+        """O(1) lookup: the bucket's cell, then a short exact walk (the table is only a starting hint)."""
+        b = wp.clamp(int(wp.floor((v - x[0]) * inv_width)), 0, count - 1)
+        i = bucket[b]
+        last = x.shape[0] - 2
+        while i > 0 and x[i] > v:
+            i = i - 1
+        while i < last and x[i + 1] <= v:
+            i = i + 1
+        return i
+
+    @wp.func
+    def fraction(x: wp.array(dtype=dtype), i: int, v: dtype):
+        return wp.clamp((v - x[i]) / (x[i + 1] - x[i]), zero, one)
+
+    @wp.func
+    def locate_search(p: vec3, grid: T.GridArg):
+        i = search_axis(grid.x, p[0])
+        j = search_axis(grid.y, p[1])
+        k = search_axis(grid.z, p[2])
+        return wp.vec3i(i, j, k), vec3(fraction(grid.x, i, p[0]), fraction(grid.y, j, p[1]),
+                                       fraction(grid.z, k, p[2]))
+
+    @wp.func
+    def locate_table(p: vec3, grid: T.GridArg):
+        i = table_axis(grid.x, grid.x_bucket, grid.bucket_inv_width[0], grid.bucket_count[0], p[0])
+        j = table_axis(grid.y, grid.y_bucket, grid.bucket_inv_width[1], grid.bucket_count[1], p[1])
+        k = table_axis(grid.z, grid.z_bucket, grid.bucket_inv_width[2], grid.bucket_count[2], p[2])
+        return wp.vec3i(i, j, k), vec3(fraction(grid.x, i, p[0]), fraction(grid.y, j, p[1]),
+                                       fraction(grid.z, k, p[2]))
+
+    locate = {GRID_UNIFORM: locate_uniform, GRID_RECTILINEAR_SEARCH: locate_search,
+              GRID_RECTILINEAR_TABLE: locate_table}[grid_kind]
 
     @wp.func
     def trilinear(values: wp.array3d(dtype=dtype), cell: wp.vec3i, u: vec3):
@@ -84,11 +134,74 @@ def sample_funcs(dtype, grid_kind: str = GRID_UNIFORM):
 
 
 @functools.cache
-def compact_kernel(dtype):
-    """Gather the live pixels of plane k into ``live_out[0:count]`` (atomic slot per pixel)."""
+def macro_range_kernel(dtype):
+    """Min and max node value of each macro cell (MACRO_CELLS^3 cells, their nodes inclusive)."""
+
+    @wp.kernel(enable_backward=False, module="unique")
+    def macro_value_range(
+        values: wp.array3d(dtype=dtype),
+        # outputs
+        min_out: wp.array3d(dtype=dtype),
+        max_out: wp.array3d(dtype=dtype),
+    ):
+        mi, mj, mk = wp.tid()
+        i0 = mi * MACRO_CELLS
+        j0 = mj * MACRO_CELLS
+        k0 = mk * MACRO_CELLS
+        i1 = wp.min(i0 + MACRO_CELLS, values.shape[0] - 1)
+        j1 = wp.min(j0 + MACRO_CELLS, values.shape[1] - 1)
+        k1 = wp.min(k0 + MACRO_CELLS, values.shape[2] - 1)
+        lo = values[i0, j0, k0]
+        hi = lo
+        for i in range(i0, i1 + 1):
+            for j in range(j0, j1 + 1):
+                for k in range(k0, k1 + 1):
+                    v = values[i, j, k]
+                    lo = wp.min(lo, v)
+                    hi = wp.max(hi, v)
+        min_out[mi, mj, mk] = lo
+        max_out[mi, mj, mk] = hi
+
+    return macro_value_range
+
+
+@functools.cache
+def macro_visibility_kernel(dtype):
+    """Per macro cell: 1 if the transfer function gives any opacity > 0 on its value range."""
+    T = types_for(dtype)
+    TF = transfer_funcs(dtype)
+
+    @wp.kernel(enable_backward=False, module="unique")
+    def macro_visibility(
+        tf: T.TransferArg,
+        min_in: wp.array3d(dtype=dtype),
+        max_in: wp.array3d(dtype=dtype),
+        # outputs
+        visible_out: wp.array3d(dtype=wp.int32),
+    ):
+        i, j, k = wp.tid()
+        lo = min_in[i, j, k]
+        hi = max_in[i, j, k]
+        # widen by a few ulps: a trilinear value may round just outside its nodes' range
+        pad = (wp.abs(lo) + wp.abs(hi)) * dtype(1e-5)
+        visible = 0
+        if TF.max_opacity(tf, lo - pad, hi + pad) > dtype(0.0):
+            visible = 1
+        visible_out[i, j, k] = visible
+
+    return macro_visibility
+
+
+@functools.cache
+def compact_kernel(dtype, grid_kind: str = GRID_UNIFORM, skip_empty: bool = False):
+    """Gather the live pixels of plane k into ``live_out[0:count]`` (atomic slot per pixel).
+
+    With ``skip_empty`` (physical compositing only) a sample in a macro cell where the
+    transfer function is 0 everywhere is not listed: it would change neither C nor T.
+    """
     T = types_for(dtype)
     vec3 = T.vec3
-    f = sample_funcs(dtype)
+    f = sample_funcs(dtype, grid_kind)
 
     @wp.kernel(enable_backward=False, module="unique")
     def compact_live_samples(
@@ -100,6 +213,7 @@ def compact_kernel(dtype):
         step_grid_in: wp.array(dtype=vec3),
         plane_range_in: wp.array(dtype=wp.vec2i),
         transmittance_in: wp.array(dtype=dtype),
+        macro_visible: wp.array3d(dtype=wp.int32),
         # outputs
         live_count_out: wp.array(dtype=wp.int32),
         live_out: wp.array(dtype=wp.int32),
@@ -113,6 +227,10 @@ def compact_kernel(dtype):
         p = origin_grid_in[pixel] + t_plane * step_grid_in[pixel]
         if not f.inside_domain(p, grid):
             return
+        if wp.static(skip_empty):
+            cell, u = f.locate(p, grid)
+            if macro_visible[cell[0] / MACRO_CELLS, cell[1] / MACRO_CELLS, cell[2] / MACRO_CELLS] == 0:
+                return
         slot = wp.atomic_add(live_count_out, 0, 1)
         live_out[slot] = pixel
 

@@ -16,56 +16,8 @@ import warp as wp
 from ..effects import EffectSet
 from .p2_samples import sample_funcs
 from .p3_gradient import normal_funcs
+from .transfer import transfer_funcs
 from .types import DTYPES, types_for
-
-
-@functools.cache
-def transfer_funcs(dtype):
-    T = types_for(dtype)
-    vec3 = T.vec3
-    one = dtype(1.0)
-
-    @wp.func
-    def knot_interval(x: wp.array(dtype=dtype), v: dtype):
-        """Index i with x[i] <= v < x[i+1], by bisection; -1 below the first knot, n-1 at/after the last."""
-        n = x.shape[0]
-        if v < x[0]:
-            return -1
-        if v >= x[n - 1]:
-            return n - 1
-        lo = int(0)
-        hi = n - 1
-        while hi - lo > 1:
-            mid = (lo + hi) / 2
-            if x[mid] <= v:
-                lo = mid
-            else:
-                hi = mid
-        return lo
-
-    @wp.func
-    def transfer_opacity(tf: T.TransferArg, v: dtype):
-        i = knot_interval(tf.opacity_x, v)
-        n = tf.opacity_x.shape[0]
-        if i < 0:
-            return tf.opacity_a[0]
-        if i >= n - 1 or tf.constant != 0:
-            return tf.opacity_a[i]
-        w = (v - tf.opacity_x[i]) / (tf.opacity_x[i + 1] - tf.opacity_x[i])
-        return tf.opacity_a[i] * (one - w) + tf.opacity_a[i + 1] * w
-
-    @wp.func
-    def transfer_color(tf: T.TransferArg, v: dtype):
-        i = knot_interval(tf.color_x, v)
-        n = tf.color_x.shape[0]
-        if i < 0:
-            return tf.color_rgb[0]
-        if i >= n - 1 or tf.constant != 0:
-            return tf.color_rgb[i]
-        w = (v - tf.color_x[i]) / (tf.color_x[i + 1] - tf.color_x[i])
-        return tf.color_rgb[i] * (one - w) + tf.color_rgb[i + 1] * w
-
-    return SimpleNamespace(transfer_opacity=transfer_opacity, transfer_color=transfer_color)
 
 
 @functools.cache

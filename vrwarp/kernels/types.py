@@ -31,6 +31,12 @@ def types_for(dtype) -> SimpleNamespace:
         x: wp.array(dtype=dtype)  # node coordinates per axis (all grid kinds)
         y: wp.array(dtype=dtype)
         z: wp.array(dtype=dtype)
+        # rectilinear O(1) lookup: per axis, uniform buckets over [lo, hi] -> a cell near the bucket
+        bucket_inv_width: vec3
+        bucket_count: wp.vec3i
+        x_bucket: wp.array(dtype=wp.int32)
+        y_bucket: wp.array(dtype=wp.int32)
+        z_bucket: wp.array(dtype=wp.int32)
 
     @wp.struct
     class ViewArg:
