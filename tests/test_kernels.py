@@ -87,7 +87,8 @@ def _run_ray_setup(scene, w, h, precision):
     n = w * h
     outs = [wp.empty(n, dtype=T.vec3) for _ in range(5)] + [wp.empty(n, dtype=dtype), wp.empty(n, dtype=wp.vec2i),
                                                            wp.empty(n, dtype=T.vec3), wp.empty(n, dtype=dtype)]
-    wp.launch(ray_setup_kernel(dtype), dim=n, inputs=[view, grid], outputs=outs, device="cpu")
+    whole_image = wp.vec4i(0, 1, 0, w)  # one tile: rows 0, 1, ..., all columns
+    wp.launch(ray_setup_kernel(dtype), dim=n, inputs=[view, grid, whole_image], outputs=outs, device="cpu")
     return plan, [o.numpy().astype(np.float64) if o.dtype != wp.vec2i else o.numpy() for o in outs]
 
 

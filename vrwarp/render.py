@@ -12,6 +12,8 @@ Launch order per frame (Takei's processes):
 from __future__ import annotations
 
 import math
+import os
+import threading
 import time
 import warnings
 from dataclasses import dataclass
@@ -113,93 +115,238 @@ def render(scene: Scene, settings: RenderSettings | None = None, stats: dict | N
     dev.ensure_warp()
     import warp as wp
 
-    from .kernels.p1_ray_setup import ray_setup_kernel
-    from .kernels.p2_samples import compact_kernel, macro_visibility_kernel
-    from .kernels.p4_shade_composite import resolve_kernel, shade_composite_kernel
+    from .kernels.p2_samples import macro_visibility_kernel
     from .kernels.types import DTYPES, types_for
 
     device = _device(settings.device)
     precision = settings.precision
     dtype = DTYPES[precision]
     T = types_for(dtype)
-    npix = width * height
 
     dv = dev.device_volume(scene.volume, precision, device, need_gradients=effects.normals)
-    grid = dev.grid_arg(scene.volume, dv, precision)
-    view = dev.view_arg(scene.camera, scene.volume, width, height, plan.t_near, plan.dt, plan.plane_count,
-                        plan.ref_length_world, precision)
-    tf = dev.transfer_arg(scene.transfer, precision, device)
-    lights = dev.lights_arg(active_lights(scene), precision, device)
-    shade = dev.shade_arg(scene.material, scene.volume, dv.g_eps, settings.early_termination, precision)
-    gradients = dv.gradients if effects.normals else dev.dummy_gradients(precision, device)
-
+    frame = _Frame(
+        effects=effects, plan=plan, dtype=dtype, device=device,
+        grid=dev.grid_arg(scene.volume, dv, precision),
+        view=dev.view_arg(scene.camera, scene.volume, width, height, plan.t_near, plan.dt, plan.plane_count,
+                          plan.ref_length_world, precision),
+        tf=dev.transfer_arg(scene.transfer, precision, device),
+        lights=dev.lights_arg(active_lights(scene), precision, device),
+        shade=dev.shade_arg(scene.material, scene.volume, dv.g_eps, settings.early_termination, precision),
+        values=dv.values,
+        gradients=dv.gradients if effects.normals else dev.dummy_gradients(precision, device),
+        eps_t=settings.early_termination, exposure=exposure, background=T.vec3(*settings.background),
+        skip_empty=settings.compositing == "physical",
+    )
+    tiles = split_tiles(width, height, settings, bytes_per_pixel(precision))
+    workers = min(resolve_threads(settings), len(tiles)) if device.is_cpu else 1
     with wp.ScopedDevice(device):
-        origin_world = wp.empty(npix, dtype=T.vec3)
-        step_world = wp.empty(npix, dtype=T.vec3)
-        origin_grid = wp.empty(npix, dtype=T.vec3)
-        step_grid = wp.empty(npix, dtype=T.vec3)
-        view_dir = wp.empty(npix, dtype=T.vec3)
-        segment_ratio = wp.empty(npix, dtype=dtype)
-        plane_range = wp.empty(npix, dtype=wp.vec2i)
-        color = wp.empty(npix, dtype=T.vec3)
-        transmittance = wp.empty(npix, dtype=dtype)
-        live = wp.empty(npix, dtype=wp.int32)
-        live_count = wp.zeros(1, dtype=wp.int32)
-        clamp_flag = wp.zeros(1, dtype=wp.int32)
-        rgba = wp.empty((height, width, 4), dtype=wp.float32)
+        frame.rgba = wp.empty((height, width, 4), dtype=wp.float32)
         # empty-space skipping: with physical compositing a sample of opacity 0 changes nothing
-        skip_empty = settings.compositing == "physical"
-        if skip_empty:
-            macro_visible = wp.empty(dv.macro_min.shape, dtype=wp.int32)
-            wp.launch(macro_visibility_kernel(dtype), dim=dv.macro_min.shape, inputs=[tf, dv.macro_min, dv.macro_max],
-                      outputs=[macro_visible])
+        if frame.skip_empty:
+            frame.macro_visible = wp.empty(dv.macro_min.shape, dtype=wp.int32)
+            wp.launch(macro_visibility_kernel(dtype), dim=dv.macro_min.shape, inputs=[frame.tf, dv.macro_min,
+                                                                                     dv.macro_max],
+                      outputs=[frame.macro_visible])
         else:
-            macro_visible = wp.zeros((1, 1, 1), dtype=wp.int32)
+            frame.macro_visible = wp.zeros((1, 1, 1), dtype=wp.int32)
+        _compile(frame)  # every kernel loaded before any worker thread launches one
+        max_pixels = max(t.pixel_count for t in tiles)
+        if workers <= 1:
+            buffers = _TileBuffers(frame, max_pixels)
+            results = [_render_tile(frame, tile, buffers) for tile in tiles]
+        else:
+            # each worker owns its buffers and counters: CPU atomics are plain read-modify-writes
+            from concurrent.futures import ThreadPoolExecutor
 
-        # process 1: every pixel's ray, once
-        wp.launch(ray_setup_kernel(dtype), dim=npix, inputs=[view, grid],
-                  outputs=[origin_world, step_world, origin_grid, step_grid, view_dir, segment_ratio,
-                           plane_range, color, transmittance])
+            queue = list(reversed(tiles))
+            lock = threading.Lock()
 
-        # processes 2-4, plane by plane; recorded launches cut the per-plane Python overhead
-        compact = wp.launch(compact_kernel(dtype, effects.grid, skip_empty), dim=npix,
-                            inputs=[0, dtype(0.0), dtype(settings.early_termination), grid, origin_grid, step_grid,
-                                    plane_range, transmittance, macro_visible],
-                            outputs=[live_count, live], record_cmd=True)
-        shade_kernel = shade_composite_kernel(effects)
-        shade_launch = wp.launch(shade_kernel, dim=1,
-                                 inputs=[dtype(0.0), live, grid, dv.values, gradients, tf, lights, shade,
-                                         origin_world, step_world, origin_grid, step_grid, view_dir, segment_ratio],
-                                 outputs=[color, transmittance, clamp_flag], record_cmd=True)
-        count_host = live_count.numpy() if device.is_cpu else None  # zero-copy view on the CPU
-        samples_taken = 0
-        for k in range(plan.plane_count):
-            t_plane = plan.plane_depth(k)
-            if count_host is not None:
-                count_host[0] = 0
-            else:
-                live_count.zero_()
-            compact.set_param_at_index(0, k)
-            compact.set_param_at_index(1, t_plane)
-            compact.launch()
-            n = int(count_host[0]) if count_host is not None else int(live_count.numpy()[0])
-            if n == 0:
-                continue
-            samples_taken += n
-            shade_launch.set_param_at_index(0, t_plane)
-            shade_launch.set_dim(n)
-            shade_launch.launch()
+            def work():
+                buffers = _TileBuffers(frame, max_pixels)
+                done = []
+                with wp.ScopedDevice(device):
+                    while True:
+                        with lock:
+                            if not queue:
+                                return done
+                            tile = queue.pop()
+                        done.append(_render_tile(frame, tile, buffers))
 
-        # process 5 (in memory): final pixels
-        bg = T.vec3(*settings.background)
-        wp.launch(resolve_kernel(dtype), dim=npix, inputs=[width, dtype(exposure), bg, color, transmittance],
-                  outputs=[rgba])
-        image = rgba.numpy()
-        if settings.compositing == "paper" and int(clamp_flag.numpy()[0]):
+            with ThreadPoolExecutor(max_workers=workers, thread_name_prefix="vrwarp-tile") as pool:
+                results = [r for f in [pool.submit(work) for _ in range(workers)] for r in f.result()]
+        samples_taken = sum(r[0] for r in results)
+        image = frame.rgba.numpy()
+        if settings.compositing == "paper" and any(r[1] for r in results):
             warnings.warn("paper compositing: T * A * LEN / L_ref exceeded T for some samples; "
                           "transmittance was clamped so it never grows (SPEC 6)", PaperClampWarning, stacklevel=3)
+    npix = width * height
     _fill_stats(stats, plan.plane_count, npix * plan.plane_count, samples_taken, start, effects)
     return image
+
+
+# ----------------------------------------------------------------------------- tiles
+
+
+@dataclass(frozen=True)
+class Tile:
+    """Pixels (row_start + row_step * i, col_start + c) for i < row_count, c < col_count."""
+
+    row_start: int
+    row_step: int
+    row_count: int
+    col_start: int
+    col_count: int
+
+    @property
+    def pixel_count(self) -> int:
+        return self.row_count * self.col_count
+
+
+def bytes_per_pixel(precision: str) -> int:
+    """Per-pixel state of a tile: 6 vec3, 2 scalars, a plane range and a list slot."""
+    s = 4 if precision == "float32" else 8
+    return 20 * s + 8 + 4
+
+
+def resolve_threads(settings: RenderSettings) -> int:
+    threads = getattr(settings, "threads", None)
+    return max(1, os.cpu_count() or 1) if threads is None else threads
+
+
+def split_tiles(width: int, height: int, settings: RenderSettings, pixel_bytes: int) -> list[Tile]:
+    """The screen split of the paper: by explicit tile size, else interleaved row groups.
+
+    Interleaved rows (group g takes rows g, g + G, ...) balance work between threads
+    without extra tiles; G grows until each tile's state fits ``max_memory``.
+    """
+    tile_size = getattr(settings, "tile_size", None)
+    if tile_size is not None:
+        tw, th = tile_size
+        return [Tile(y, 1, min(th, height - y), x, min(tw, width - x))
+                for y in range(0, height, th) for x in range(0, width, tw)]
+    groups = min(height, resolve_threads(settings))
+    budget = getattr(settings, "max_memory", None)
+    if budget is not None:
+        max_pixels = budget // pixel_bytes
+        if max_pixels < 1:
+            raise InputError(f"RenderSettings.max_memory: {budget} bytes cannot hold one pixel's state "
+                             f"({pixel_bytes} bytes)")
+        while groups < height and width * -(-height // groups) > max_pixels:
+            groups = min(height, max(groups + 1, groups * 2))
+        if width * -(-height // groups) > max_pixels:  # one row is too much: split the columns too
+            cols = max_pixels
+            return [Tile(y, 1, 1, x, min(cols, width - x)) for y in range(height) for x in range(0, width, cols)]
+    return [Tile(g, groups, len(range(g, height, groups)), 0, width) for g in range(groups)]
+
+
+@dataclass
+class _Frame:
+    """Everything a tile needs, shared read-only by the worker threads."""
+
+    effects: EffectSet
+    plan: SlabPlan
+    dtype: object
+    device: object
+    grid: object
+    view: object
+    tf: object
+    lights: object
+    shade: object
+    values: object
+    gradients: object
+    eps_t: float
+    exposure: float
+    background: object
+    skip_empty: bool
+    rgba: object = None
+    macro_visible: object = None
+
+
+def _kernels(frame: _Frame):
+    from .kernels.p1_ray_setup import ray_setup_kernel
+    from .kernels.p2_samples import compact_kernel
+    from .kernels.p4_shade_composite import resolve_kernel, shade_composite_kernel
+
+    return (ray_setup_kernel(frame.dtype), compact_kernel(frame.dtype, frame.effects.grid, frame.skip_empty),
+            shade_composite_kernel(frame.effects), resolve_kernel(frame.dtype))
+
+
+def _compile(frame: _Frame) -> None:
+    import warp as wp
+
+    for kernel in _kernels(frame):
+        wp.load_module(kernel.module, device=frame.device)
+
+
+class _TileBuffers:
+    """One worker's per-pixel state, sized for its largest tile and reused across tiles."""
+
+    def __init__(self, frame: _Frame, pixels: int):
+        import warp as wp
+
+        from .kernels.types import types_for
+
+        T = types_for(frame.dtype)
+        dev = frame.device
+        self.vec = [wp.empty(pixels, dtype=T.vec3, device=dev) for _ in range(5)]  # o_w, step_w, o_g, step_g, view
+        self.segment_ratio = wp.empty(pixels, dtype=frame.dtype, device=dev)
+        self.plane_range = wp.empty(pixels, dtype=wp.vec2i, device=dev)
+        self.color = wp.empty(pixels, dtype=T.vec3, device=dev)
+        self.transmittance = wp.empty(pixels, dtype=frame.dtype, device=dev)
+        self.live = wp.empty(pixels, dtype=wp.int32, device=dev)
+        self.live_count = wp.zeros(1, dtype=wp.int32, device=dev)
+        self.clamp_flag = wp.zeros(1, dtype=wp.int32, device=dev)
+        self.count_host = self.live_count.numpy() if dev.is_cpu else None  # zero-copy view on the CPU
+
+
+def _render_tile(frame: _Frame, tile: Tile, b: _TileBuffers) -> tuple[int, bool]:
+    """Processes 1-4 for one tile; writes its pixels of ``frame.rgba``. Returns (samples taken, clamped)."""
+    import warp as wp
+
+    setup, compact_k, shade_k, resolve = _kernels(frame)
+    dtype = frame.dtype
+    n_pix = tile.pixel_count
+    tile_vec = wp.vec4i(tile.row_start, tile.row_step, tile.col_start, tile.col_count)
+    origin_world, step_world, origin_grid, step_grid, view_dir = b.vec
+    b.clamp_flag.zero_()
+
+    # process 1: every pixel's ray, once
+    wp.launch(setup, dim=n_pix, inputs=[frame.view, frame.grid, tile_vec],
+              outputs=[origin_world, step_world, origin_grid, step_grid, view_dir, b.segment_ratio, b.plane_range,
+                       b.color, b.transmittance])
+
+    # processes 2-4, plane by plane; recorded launches cut the per-plane Python overhead
+    compact = wp.launch(compact_k, dim=n_pix,
+                        inputs=[0, dtype(0.0), dtype(frame.eps_t), frame.grid, origin_grid, step_grid, b.plane_range,
+                                b.transmittance, frame.macro_visible],
+                        outputs=[b.live_count, b.live], record_cmd=True)
+    shade = wp.launch(shade_k, dim=1,
+                      inputs=[dtype(0.0), b.live, frame.grid, frame.values, frame.gradients, frame.tf, frame.lights,
+                              frame.shade, origin_world, step_world, origin_grid, step_grid, view_dir,
+                              b.segment_ratio],
+                      outputs=[b.color, b.transmittance, b.clamp_flag], record_cmd=True)
+    taken = 0
+    for k in range(frame.plan.plane_count):
+        t_plane = frame.plan.plane_depth(k)
+        if b.count_host is not None:
+            b.count_host[0] = 0
+        else:
+            b.live_count.zero_()
+        compact.set_param_at_index(0, k)
+        compact.set_param_at_index(1, t_plane)
+        compact.launch()
+        n = int(b.count_host[0]) if b.count_host is not None else int(b.live_count.numpy()[0])
+        if n == 0:
+            continue
+        taken += n
+        shade.set_param_at_index(0, t_plane)
+        shade.set_dim(n)
+        shade.launch()
+
+    # process 5 (in memory): this tile's final pixels
+    wp.launch(resolve, dim=n_pix, inputs=[tile_vec, dtype(frame.exposure), frame.background, b.color,
+                                          b.transmittance], outputs=[frame.rgba])
+    return taken, bool(b.clamp_flag.numpy()[0])
 
 
 def _fill_stats(stats, planes, nominal, taken, start, effects: EffectSet) -> None:

@@ -565,6 +565,10 @@ class RenderSettings:
     ``samples_per_ray`` (exactly that many planes over the volume's depth) wins over it.
     ``cell_lookup`` picks how rectilinear grids find a sample's cell: "table" (O(1)
     bucket table + short walk) or "search" (the paper's per-axis search); both are exact.
+    The screen is split into tiles (the paper's screen split): ``tile_size`` (w, h) pixels,
+    or interleaved row groups sized so each tile's per-pixel state fits ``max_memory``
+    (bytes, or a string such as "256MB"); ``threads`` workers (None: all cores) render
+    tiles concurrently. The image is bit-identical for every split and thread count.
     """
 
     width: int = 250
@@ -578,6 +582,9 @@ class RenderSettings:
     background: tuple[float, float, float] = (0.0, 0.0, 0.0)
     device: str = "cpu"
     cell_lookup: str = "table"
+    threads: int | None = None
+    tile_size: tuple[int, int] | None = None
+    max_memory: int | str | None = None
 
     def __post_init__(self):
         for name in ("width", "height"):
@@ -600,5 +607,45 @@ class RenderSettings:
         _choice(self.interpolation, "RenderSettings.interpolation", INTERPOLATIONS)
         _choice(self.cell_lookup, "RenderSettings.cell_lookup", CELL_LOOKUPS)
         object.__setattr__(self, "background", _vec(self.background, 3, "RenderSettings.background", nonnegative=True))
+        if self.threads is not None:
+            v = self.threads
+            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
+                raise InputError(f"RenderSettings.threads: expected a positive integer or None, got {v!r}")
+            object.__setattr__(self, "threads", int(v))
+        if self.tile_size is not None:
+            ts = (self.tile_size, self.tile_size) if isinstance(self.tile_size, (int, np.integer)) else self.tile_size
+            try:
+                tw, th = (int(v) for v in ts)
+            except (TypeError, ValueError) as exc:
+                raise InputError(f"RenderSettings.tile_size: expected (width, height) in pixels, got "
+                                 f"{self.tile_size!r}") from exc
+            if tw < 1 or th < 1:
+                raise InputError(f"RenderSettings.tile_size: must be >= 1 pixel, got {self.tile_size!r}")
+            object.__setattr__(self, "tile_size", (tw, th))
+        if self.max_memory is not None:
+            object.__setattr__(self, "max_memory", parse_bytes(self.max_memory, "RenderSettings.max_memory"))
         if not isinstance(self.device, str) or not (self.device == "cpu" or self.device.startswith("cuda")):
             raise InputError(f"RenderSettings.device: expected 'cpu' or 'cuda[:N]', got {self.device!r}")
+
+
+_UNITS = {"": 1, "B": 1, "KB": 10**3, "MB": 10**6, "GB": 10**9, "TB": 10**12,
+          "KIB": 2**10, "MIB": 2**20, "GIB": 2**30, "TIB": 2**40}
+
+
+def parse_bytes(value, name: str) -> int:
+    """Bytes from an int or a string such as "256MB", "1.5 GiB"."""
+    if isinstance(value, (int, np.integer)) and not isinstance(value, bool):
+        n = int(value)
+    elif isinstance(value, str):
+        text = value.strip().upper().replace(" ", "")
+        num = text.rstrip("KMGTIB")
+        unit = text[len(num):]
+        try:
+            n = int(float(num) * _UNITS[unit])
+        except (ValueError, KeyError) as exc:
+            raise InputError(f"{name}: expected bytes such as 268435456 or '256MB', got {value!r}") from exc
+    else:
+        raise InputError(f"{name}: expected bytes such as 268435456 or '256MB', got {value!r}")
+    if n < 1:
+        raise InputError(f"{name}: must be positive, got {value!r}")
+    return n

@@ -49,6 +49,7 @@ def ray_setup_kernel(dtype):
     def setup_rays(
         view: T.ViewArg,
         grid: T.GridArg,
+        tile: wp.vec4i,
         # outputs
         origin_world_out: wp.array(dtype=vec3),
         step_world_out: wp.array(dtype=vec3),
@@ -61,8 +62,9 @@ def ray_setup_kernel(dtype):
         transmittance_out: wp.array(dtype=dtype),
     ):
         pixel = wp.tid()
-        col = pixel % view.width
-        row = pixel / view.width
+        # tile = (first row, row step, first column, column count): see render.Tile
+        col = tile[2] + pixel % tile[3]
+        row = tile[0] + tile[1] * (pixel / tile[3])
         ndc_x = dtype(2.0) * (dtype(col) + half) / dtype(view.width) - one
         ndc_y = one - dtype(2.0) * (dtype(row) + half) / dtype(view.height)
         film_x = ndc_x * view.half_aperture[0] + view.aperture_offset[0]

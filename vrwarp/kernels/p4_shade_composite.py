@@ -223,7 +223,7 @@ def resolve_kernel(dtype):
 
     @wp.kernel(enable_backward=False, module="unique")
     def resolve_pixels(
-        width: wp.int32,
+        tile: wp.vec4i,
         exposure: dtype,
         background: vec3,
         color_in: wp.array(dtype=vec3),
@@ -232,8 +232,8 @@ def resolve_kernel(dtype):
         rgba_out: wp.array3d(dtype=wp.float32),
     ):
         pixel = wp.tid()
-        row = pixel / width
-        col = pixel % width
+        col = tile[2] + pixel % tile[3]
+        row = tile[0] + tile[1] * (pixel / tile[3])
         t = transmittance_in[pixel]
         rgb = exposure * (color_in[pixel] + t * background)
         rgba_out[row, col, 0] = wp.float32(rgb[0])
