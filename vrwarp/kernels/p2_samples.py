@@ -261,3 +261,23 @@ def interpolate_kernel(dtype, grid_kind: str, nearest: bool):
             values_out[s] = f.trilinear(values, cell, u)
 
     return interpolate_points
+
+
+@functools.cache
+def locate_kernel(dtype, grid_kind: str):
+    """Test/utility kernel: the cell (SPEC 2) holding each grid-local point."""
+    T = types_for(dtype)
+    f = sample_funcs(dtype, grid_kind)
+
+    @wp.kernel(enable_backward=False, module="unique")
+    def locate_points(
+        grid: T.GridArg,
+        points_in: wp.array(dtype=T.vec3),
+        # outputs
+        cells_out: wp.array(dtype=wp.vec3i),
+    ):
+        s = wp.tid()
+        cell, u = f.locate(points_in[s], grid)
+        cells_out[s] = cell
+
+    return locate_points
