@@ -54,10 +54,10 @@ import numpy as np
 
 __all__ = [
     "grid_axes", "world_scale", "unit_distance", "camera_frame", "conform_apertures", "camera_rays",
-    "domain_corners", "slab_planes", "find_cell", "trilinear", "nearest", "node_gradients",
-    "max_gradient_norm", "world_gradient", "normals", "tf_eval", "smoothstep", "light_terms",
-    "shade", "opacity_correction", "composite_step", "composite", "render_reference",
-    "fragile_pixels",
+    "domain_corners", "slab_planes", "find_cell", "trilinear", "nearest_index", "nearest", "node_gradients",
+    "max_gradient_norm", "world_gradient", "normals", "tf_eval", "smoothstep", "light_kind", "light_strength",
+    "light_terms", "spot_cone_margin", "shade", "opacity_correction", "composite_step", "composite",
+    "render_reference", "fragile_pixels",
 ]
 
 

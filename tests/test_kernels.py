@@ -13,7 +13,7 @@ import vrwarp as vr
 from vrwarp import device as dev
 from vrwarp.effects import EffectSet, active_lights
 from vrwarp.kernels.p1_ray_setup import ray_setup_kernel
-from vrwarp.kernels.p2_samples import compact_kernel, interpolate_kernel
+from vrwarp.kernels.p2_samples import MACRO_CELLS, advance_kernel, entrant_kernels, interpolate_kernel
 from vrwarp.kernels.p3_gradient import node_gradient_kernel
 from vrwarp.kernels.p4_shade_composite import light_terms_kernel
 from vrwarp.kernels.types import DTYPES, types_for
@@ -154,38 +154,62 @@ def test_plane_range_covers_every_inside_sample(projection):
 # ----------------------------------------------------------------------------- process 2
 
 
-def test_compaction_lists_exactly_the_live_pixels():
+@pytest.mark.parametrize("skip_empty", [False, True])
+def test_compaction_lists_exactly_the_live_pixels(skip_empty):
+    """Plane by plane, the live list holds exactly the pixels whose sample is inside the domain,
+    whose T >= eps_T and (with empty-space skipping) whose macro cell the TF can see."""
     wp = pytest.importorskip("warp")
-    volume = _anisotropic_volume()
+    volume = _anisotropic_volume(values=np.random.default_rng(9).random((13, 11, 15)))
     camera = vr.Camera.look_at((3.0, 4.0, 7.0), (0.0, 1.2, 3.0), projection="perspective",
                                horizontal_aperture=30.0, vertical_aperture=30.0)
     tf = vr.TransferFunction([0, 1], [[1, 1, 1]] * 2, [0, 1], [0, 0.5])
     scene = vr.Scene(volume=volume, transfer=tf, camera=camera)
     w, h = 17, 13
+    n_pix = w * h
     plan, (_, _, o_g, step_g, _, _, prange, _, _) = _run_ray_setup(scene, w, h, "float64")
     dv = dev.device_volume(volume, "float64", "cpu", need_gradients=False)
     grid = dev.grid_arg(volume, dv, "float64")
     rng = np.random.default_rng(3)
-    transmittance = rng.random(w * h)
+    transmittance = rng.random(n_pix)
     eps_t = 0.3
+    macro_shape = dv.macro_min.shape
+    visible = (rng.random(macro_shape) < 0.5).astype(np.int32) if skip_empty else np.zeros((1, 1, 1), np.int32)
+
+    count_entrants, scatter_entrants = entrant_kernels(wp.float64)
+    plane_range = wp.array(prange, dtype=wp.vec2i)
+    per_plane = wp.zeros(plan.plane_count, dtype=wp.int32)
+    wp.launch(count_entrants, dim=n_pix, inputs=[plane_range], outputs=[per_plane], device="cpu")
+    starts = np.concatenate([[0], np.cumsum(per_plane.numpy())])
+    entrants = wp.empty(n_pix, dtype=wp.int32)
+    wp.launch(scatter_entrants, dim=n_pix, inputs=[plane_range, wp.array(starts[:-1].astype(np.int32))],
+              outputs=[entrants], device="cpu")
+    active = [wp.empty(n_pix, dtype=wp.int32), wp.empty(n_pix, dtype=wp.int32)]
+    macro_state = wp.full(n_pix, -2, dtype=wp.int32)
     lo, hi = volume.bounds()
-    checked = 0
+    x, y, z = volume.axes()
+    n_active, checked = 0, 0
     for k in range(plan.plane_count):
         t = plan.plane_depth(k)
-        count = wp.zeros(1, dtype=wp.int32)
-        live = wp.full(w * h, -1, dtype=wp.int32)
-        wp.launch(compact_kernel(wp.float64), dim=w * h,
-                  inputs=[k, t, eps_t, grid, wp.array(o_g, dtype=wp.vec3d), wp.array(step_g, dtype=wp.vec3d),
-                          wp.array(prange, dtype=wp.vec2i), wp.array(transmittance, dtype=wp.float64),
-                          wp.zeros((1, 1, 1), dtype=wp.int32)],
-                  outputs=[count, live], device="cpu")
+        counts = wp.zeros(2, dtype=wp.int32)
+        live = wp.full(n_pix, -1, dtype=wp.int32)
+        dim = n_active + int(starts[k + 1] - starts[k])
+        wp.launch(advance_kernel(wp.float64, "uniform", skip_empty), dim=dim,
+                  inputs=[k, t, eps_t, plan.dt, grid, wp.array(o_g, dtype=wp.vec3d), wp.array(step_g, dtype=wp.vec3d),
+                          plane_range, wp.array(transmittance, dtype=wp.float64), wp.array(visible, dtype=wp.int32),
+                          active[k % 2], n_active, entrants, int(starts[k])],
+                  outputs=[active[1 - k % 2], counts, live, macro_state], device="cpu")
+        n_live, n_active = (int(c) for c in counts.numpy())
         p = o_g + t * step_g
-        expected = np.nonzero(np.all((p >= lo) & (p <= hi), axis=1) & (transmittance >= eps_t))[0]
-        n = int(count.numpy()[0])
+        expected = np.all((p >= lo) & (p <= hi), axis=1) & (transmittance >= eps_t)
+        if skip_empty:
+            cell = [np.clip(np.searchsorted(a, p[:, n], side="right") - 1, 0, a.size - 2) // MACRO_CELLS
+                    for n, a in enumerate((x, y, z))]
+            inside = np.nonzero(expected)[0]
+            expected[inside] = visible[cell[0][inside], cell[1][inside], cell[2][inside]] == 1
         got = live.numpy()
-        np.testing.assert_array_equal(np.sort(got[:n]), expected, err_msg=f"live list of plane {k}")
-        assert np.all(got[n:] == -1), "nothing written past the count"
-        checked += expected.size
+        np.testing.assert_array_equal(np.sort(got[:n_live]), np.nonzero(expected)[0], err_msg=f"live list of plane {k}")
+        assert np.all(got[n_live:] == -1), "nothing written past the count"
+        checked += n_live
     assert checked > 50
 
 

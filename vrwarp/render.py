@@ -264,10 +264,11 @@ class _Frame:
 
 def _kernels(frame: _Frame):
     from .kernels.p1_ray_setup import ray_setup_kernel
-    from .kernels.p2_samples import compact_kernel
+    from .kernels.p2_samples import advance_kernel, entrant_kernels
     from .kernels.p4_shade_composite import resolve_kernel, shade_composite_kernel
 
-    return (ray_setup_kernel(frame.dtype), compact_kernel(frame.dtype, frame.effects.grid, frame.skip_empty),
+    return (ray_setup_kernel(frame.dtype), *entrant_kernels(frame.dtype),
+            advance_kernel(frame.dtype, frame.effects.grid, frame.skip_empty),
             shade_composite_kernel(frame.effects), resolve_kernel(frame.dtype))
 
 
@@ -294,48 +295,75 @@ class _TileBuffers:
         self.color = wp.empty(pixels, dtype=T.vec3, device=dev)
         self.transmittance = wp.empty(pixels, dtype=frame.dtype, device=dev)
         self.live = wp.empty(pixels, dtype=wp.int32, device=dev)
-        self.live_count = wp.zeros(1, dtype=wp.int32, device=dev)
+        self.active = (wp.empty(pixels, dtype=wp.int32, device=dev), wp.empty(pixels, dtype=wp.int32, device=dev))
+        self.entrants = wp.empty(pixels, dtype=wp.int32, device=dev)
+        self.macro_state = wp.empty(pixels, dtype=wp.int32, device=dev)
+        self.counts = wp.zeros(2, dtype=wp.int32, device=dev)  # live samples, active pixels
         self.clamp_flag = wp.zeros(1, dtype=wp.int32, device=dev)
-        self.count_host = self.live_count.numpy() if dev.is_cpu else None  # zero-copy view on the CPU
+        self.counts_host = self.counts.numpy() if dev.is_cpu else None  # zero-copy view on the CPU
+        planes = frame.plan.plane_count
+        self.per_plane = wp.empty(planes, dtype=wp.int32, device=dev)
+        self.cursor = wp.empty(planes, dtype=wp.int32, device=dev)
 
 
 def _render_tile(frame: _Frame, tile: Tile, b: _TileBuffers) -> tuple[int, bool]:
     """Processes 1-4 for one tile; writes its pixels of ``frame.rgba``. Returns (samples taken, clamped)."""
     import warp as wp
 
-    setup, compact_k, shade_k, resolve = _kernels(frame)
+    setup, count_entrants, scatter_entrants, advance_k, shade_k, resolve = _kernels(frame)
     dtype = frame.dtype
     n_pix = tile.pixel_count
     tile_vec = wp.vec4i(tile.row_start, tile.row_step, tile.col_start, tile.col_count)
     origin_world, step_world, origin_grid, step_grid, view_dir = b.vec
     b.clamp_flag.zero_()
+    b.macro_state.fill_(-2)  # no macro cell seen yet
 
-    # process 1: every pixel's ray, once
+    # process 1: every pixel's ray, once; then the pixels bucketed by the first plane of their range
     wp.launch(setup, dim=n_pix, inputs=[frame.view, frame.grid, tile_vec],
               outputs=[origin_world, step_world, origin_grid, step_grid, view_dir, b.segment_ratio, b.plane_range,
                        b.color, b.transmittance])
+    b.per_plane.zero_()
+    wp.launch(count_entrants, dim=n_pix, inputs=[b.plane_range], outputs=[b.per_plane])
+    per_plane = b.per_plane.numpy()
+    starts = np.zeros(per_plane.size + 1, dtype=np.int64)
+    np.cumsum(per_plane, out=starts[1:])
+    b.cursor.assign(starts[:-1].astype(np.int32))
+    wp.launch(scatter_entrants, dim=n_pix, inputs=[b.plane_range, b.cursor], outputs=[b.entrants])
 
     # processes 2-4, plane by plane; recorded launches cut the per-plane Python overhead
-    compact = wp.launch(compact_k, dim=n_pix,
-                        inputs=[0, dtype(0.0), dtype(frame.eps_t), frame.grid, origin_grid, step_grid, b.plane_range,
-                                b.transmittance, frame.macro_visible],
-                        outputs=[b.live_count, b.live], record_cmd=True)
+    advance = [wp.launch(advance_k, dim=1,
+                         inputs=[0, dtype(0.0), dtype(frame.eps_t), dtype(frame.plan.dt), frame.grid, origin_grid,
+                                 step_grid, b.plane_range, b.transmittance, frame.macro_visible, b.active[i], 0,
+                                 b.entrants, 0],
+                         outputs=[b.active[1 - i], b.counts, b.live, b.macro_state], record_cmd=True)
+               for i in (0, 1)]
     shade = wp.launch(shade_k, dim=1,
                       inputs=[dtype(0.0), b.live, frame.grid, frame.values, frame.gradients, frame.tf, frame.lights,
                               frame.shade, origin_world, step_world, origin_grid, step_grid, view_dir,
                               b.segment_ratio],
                       outputs=[b.color, b.transmittance, b.clamp_flag], record_cmd=True)
     taken = 0
+    active = 0
+    parity = 0
     for k in range(frame.plan.plane_count):
-        t_plane = frame.plan.plane_depth(k)
-        if b.count_host is not None:
-            b.count_host[0] = 0
+        entering = int(starts[k + 1] - starts[k])
+        if active + entering == 0:
+            continue
+        if b.counts_host is not None:
+            b.counts_host[:] = 0
         else:
-            b.live_count.zero_()
-        compact.set_param_at_index(0, k)
-        compact.set_param_at_index(1, t_plane)
-        compact.launch()
-        n = int(b.count_host[0]) if b.count_host is not None else int(b.live_count.numpy()[0])
+            b.counts.zero_()
+        launch = advance[parity]
+        launch.set_param_at_index(0, k)
+        t_plane = frame.plan.plane_depth(k)
+        launch.set_param_at_index(1, t_plane)
+        launch.set_param_at_index(11, active)
+        launch.set_param_at_index(13, int(starts[k]))
+        launch.set_dim(active + entering)
+        launch.launch()
+        counts = b.counts_host if b.counts_host is not None else b.counts.numpy()
+        n, active = int(counts[0]), int(counts[1])
+        parity = 1 - parity
         if n == 0:
             continue
         taken += n
