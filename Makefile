@@ -17,7 +17,7 @@ $(STAMP): pyproject.toml
 setup: $(STAMP)
 
 demo: $(STAMP)
-	$(PY) examples/render_silicon.py --out out/silicon.png
+	$(PY) -m vrwarp render scenes/silicon.usda -o out/
 
 test: $(STAMP)
 	$(PY) -m pytest -q

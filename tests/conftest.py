@@ -35,4 +35,3 @@ def real_data(name: str) -> Path:
     return path
 
 
-os.environ.setdefault("PXR_WORK_THREAD_LIMIT", "2")

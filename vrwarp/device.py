@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 import os
+import sys
 import threading
 import weakref
 from dataclasses import dataclass
@@ -32,10 +33,36 @@ def ensure_warp() -> None:
         return
     with _init_lock:
         if not _initialized:
-            if not os.environ.get("VRWARP_VERBOSE"):
+            if os.environ.get("VRWARP_VERBOSE"):
+                wp.init()
+            else:
                 wp.config.log_level = wp.LOG_WARNING
-            wp.init()
+                _init_filtering_stderr()
             _initialized = True
+
+
+def _init_filtering_stderr() -> None:
+    """wp.init(), dropping the native "no CUDA driver" notice a CPU-only machine prints on every run."""
+    import tempfile
+
+    sys.stderr.flush()
+    try:
+        saved = os.dup(2)
+    except OSError:  # no usable fd 2 (embedded interpreters): nothing to filter
+        wp.init()
+        return
+    with tempfile.TemporaryFile() as captured:
+        os.dup2(captured.fileno(), 2)
+        try:
+            wp.init()
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+        captured.seek(0)
+        text = captured.read().decode(errors="replace")
+    kept = [line for line in text.splitlines(keepends=True) if "Could not find or load the NVIDIA CUDA driver" not in line]
+    if kept:
+        sys.stderr.write("".join(kept))
 
 
 def np_dtype(precision: str):
