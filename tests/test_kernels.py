@@ -12,7 +12,7 @@ import pytest
 import vrwarp as vr
 from vrwarp import device as dev
 from vrwarp.effects import EffectSet, active_lights
-from vrwarp.kernels.p1_ray_setup import ray_setup_kernel
+from vrwarp.kernels.p1_ray_setup import ray_setup_kernels
 from vrwarp.kernels.p2_samples import MACRO_CELLS, advance_kernel, entrant_kernels, interpolate_kernel
 from vrwarp.kernels.p3_gradient import node_gradient_kernel
 from vrwarp.kernels.p4_shade_composite import light_terms_kernel
@@ -88,7 +88,12 @@ def _run_ray_setup(scene, w, h, precision):
     outs = [wp.empty(n, dtype=T.vec3) for _ in range(5)] + [wp.empty(n, dtype=dtype), wp.empty(n, dtype=wp.vec2i),
                                                            wp.empty(n, dtype=T.vec3), wp.empty(n, dtype=dtype)]
     whole_image = wp.vec4i(0, 1, 0, w)  # one tile: rows 0, 1, ..., all columns
-    wp.launch(ray_setup_kernel(dtype), dim=n, inputs=[view, grid, whole_image], outputs=outs, device="cpu")
+    identity = wp.array(np.arange(n, dtype=np.int32))  # slot i holds pixel i
+    ranges_kernel, setup_kernel = ray_setup_kernels(dtype)
+    ranges = wp.empty(n, dtype=wp.vec2i)
+    wp.launch(ranges_kernel, dim=n, inputs=[view, grid, whole_image], outputs=[ranges], device="cpu")
+    wp.launch(setup_kernel, dim=n, inputs=[view, grid, whole_image, identity], outputs=outs, device="cpu")
+    np.testing.assert_array_equal(ranges.numpy(), outs[6].numpy(), err_msg="both passes agree on plane ranges")
     return plan, [o.numpy().astype(np.float64) if o.dtype != wp.vec2i else o.numpy() for o in outs]
 
 
@@ -175,28 +180,36 @@ def test_compaction_lists_exactly_the_live_pixels(skip_empty):
     macro_shape = dv.macro_min.shape
     visible = (rng.random(macro_shape) < 0.5).astype(np.int32) if skip_empty else np.zeros((1, 1, 1), np.int32)
 
+    # pixels into slots sorted by first plane, as the driver does with its entrant kernels
     count_entrants, scatter_entrants = entrant_kernels(wp.float64)
-    plane_range = wp.array(prange, dtype=wp.vec2i)
     per_plane = wp.zeros(plan.plane_count, dtype=wp.int32)
-    wp.launch(count_entrants, dim=n_pix, inputs=[plane_range], outputs=[per_plane], device="cpu")
+    wp.launch(count_entrants, dim=n_pix, inputs=[wp.array(prange, dtype=wp.vec2i)], outputs=[per_plane], device="cpu")
     starts = np.concatenate([[0], np.cumsum(per_plane.numpy())])
-    entrants = wp.empty(n_pix, dtype=wp.int32)
-    wp.launch(scatter_entrants, dim=n_pix, inputs=[plane_range, wp.array(starts[:-1].astype(np.int32))],
-              outputs=[entrants], device="cpu")
-    active = [wp.empty(n_pix, dtype=wp.int32), wp.empty(n_pix, dtype=wp.int32)]
-    macro_state = wp.full(n_pix, -2, dtype=wp.int32)
+    slot_pixel_wp = wp.empty(n_pix, dtype=wp.int32)
+    wp.launch(scatter_entrants, dim=n_pix, inputs=[wp.array(prange, dtype=wp.vec2i),
+                                                    wp.array(starts[:-1].astype(np.int32))],
+              outputs=[slot_pixel_wp], device="cpu")
+    n_slots = int(starts[-1])
+    slot_pixel = slot_pixel_wp.numpy()[:n_slots]
+    nonempty = np.nonzero(prange[:, 0] <= prange[:, 1])[0]
+    np.testing.assert_array_equal(slot_pixel, nonempty[np.argsort(prange[nonempty, 0], kind="stable")],
+                                  err_msg="slots hold the pixels sorted by first plane")
+    o_g, step_g, transmittance = o_g[slot_pixel], step_g[slot_pixel], transmittance[slot_pixel]
+    plane_range = wp.array(prange[slot_pixel], dtype=wp.vec2i)
+    active = [wp.empty(n_slots, dtype=wp.int32), wp.empty(n_slots, dtype=wp.int32)]
+    macro_state = wp.full(n_slots, -2, dtype=wp.int32)
     lo, hi = volume.bounds()
     x, y, z = volume.axes()
     n_active, checked = 0, 0
     for k in range(plan.plane_count):
         t = plan.plane_depth(k)
         counts = wp.zeros(2, dtype=wp.int32)
-        live = wp.full(n_pix, -1, dtype=wp.int32)
+        live = wp.full(n_slots, -1, dtype=wp.int32)
         dim = n_active + int(starts[k + 1] - starts[k])
         wp.launch(advance_kernel(wp.float64, "uniform", skip_empty), dim=dim,
                   inputs=[k, t, eps_t, plan.dt, grid, wp.array(o_g, dtype=wp.vec3d), wp.array(step_g, dtype=wp.vec3d),
                           plane_range, wp.array(transmittance, dtype=wp.float64), wp.array(visible, dtype=wp.int32),
-                          active[k % 2], n_active, entrants, int(starts[k])],
+                          active[k % 2], n_active, int(starts[k])],
                   outputs=[active[1 - k % 2], counts, live, macro_state], device="cpu")
         n_live, n_active = (int(c) for c in counts.numpy())
         p = o_g + t * step_g
@@ -208,6 +221,7 @@ def test_compaction_lists_exactly_the_live_pixels(skip_empty):
             expected[inside] = visible[cell[0][inside], cell[1][inside], cell[2][inside]] == 1
         got = live.numpy()
         np.testing.assert_array_equal(np.sort(got[:n_live]), np.nonzero(expected)[0], err_msg=f"live list of plane {k}")
+        assert np.all(np.diff(got[:n_live]) > 0), "on the CPU the live list comes out in slot order"
         assert np.all(got[n_live:] == -1), "nothing written past the count"
         checked += n_live
     assert checked > 50

@@ -263,13 +263,13 @@ class _Frame:
 
 
 def _kernels(frame: _Frame):
-    from .kernels.p1_ray_setup import ray_setup_kernel
+    from .kernels.p1_ray_setup import ray_setup_kernels
     from .kernels.p2_samples import advance_kernel, entrant_kernels
-    from .kernels.p4_shade_composite import resolve_kernel, shade_composite_kernel
+    from .kernels.p4_shade_composite import resolve_kernels, shade_composite_kernel
 
-    return (ray_setup_kernel(frame.dtype), *entrant_kernels(frame.dtype),
+    return (*ray_setup_kernels(frame.dtype), *entrant_kernels(frame.dtype),
             advance_kernel(frame.dtype, frame.effects.grid, frame.skip_empty),
-            shade_composite_kernel(frame.effects), resolve_kernel(frame.dtype))
+            shade_composite_kernel(frame.effects), *resolve_kernels(frame.dtype))
 
 
 def _compile(frame: _Frame) -> None:
@@ -296,7 +296,8 @@ class _TileBuffers:
         self.transmittance = wp.empty(pixels, dtype=frame.dtype, device=dev)
         self.live = wp.empty(pixels, dtype=wp.int32, device=dev)
         self.active = (wp.empty(pixels, dtype=wp.int32, device=dev), wp.empty(pixels, dtype=wp.int32, device=dev))
-        self.entrants = wp.empty(pixels, dtype=wp.int32, device=dev)
+        self.pixel_range = wp.empty(pixels, dtype=wp.vec2i, device=dev)  # in pixel order
+        self.slot_pixel = wp.empty(pixels, dtype=wp.int32, device=dev)  # pixels sorted by first plane
         self.macro_state = wp.empty(pixels, dtype=wp.int32, device=dev)
         self.counts = wp.zeros(2, dtype=wp.int32, device=dev)  # live samples, active pixels
         self.clamp_flag = wp.zeros(1, dtype=wp.int32, device=dev)
@@ -310,31 +311,36 @@ def _render_tile(frame: _Frame, tile: Tile, b: _TileBuffers) -> tuple[int, bool]
     """Processes 1-4 for one tile; writes its pixels of ``frame.rgba``. Returns (samples taken, clamped)."""
     import warp as wp
 
-    setup, count_entrants, scatter_entrants, advance_k, shade_k, resolve = _kernels(frame)
+    ranges_k, setup_k, count_entrants, scatter_entrants, advance_k, shade_k, fill_k, resolve_k = _kernels(frame)
     dtype = frame.dtype
     n_pix = tile.pixel_count
     tile_vec = wp.vec4i(tile.row_start, tile.row_step, tile.col_start, tile.col_count)
     origin_world, step_world, origin_grid, step_grid, view_dir = b.vec
     b.clamp_flag.zero_()
     b.macro_state.fill_(-2)  # no macro cell seen yet
+    wp.launch(fill_k, dim=n_pix, inputs=[tile_vec, dtype(frame.exposure), frame.background], outputs=[frame.rgba])
 
-    # process 1: every pixel's ray, once; then the pixels bucketed by the first plane of their range
-    wp.launch(setup, dim=n_pix, inputs=[frame.view, frame.grid, tile_vec],
-              outputs=[origin_world, step_world, origin_grid, step_grid, view_dir, b.segment_ratio, b.plane_range,
-                       b.color, b.transmittance])
+    # process 1: plane ranges in pixel order; pixels into slots sorted by first plane; each slot's ray
+    wp.launch(ranges_k, dim=n_pix, inputs=[frame.view, frame.grid, tile_vec], outputs=[b.pixel_range])
     b.per_plane.zero_()
-    wp.launch(count_entrants, dim=n_pix, inputs=[b.plane_range], outputs=[b.per_plane])
+    wp.launch(count_entrants, dim=n_pix, inputs=[b.pixel_range], outputs=[b.per_plane])
     per_plane = b.per_plane.numpy()
     starts = np.zeros(per_plane.size + 1, dtype=np.int64)
     np.cumsum(per_plane, out=starts[1:])
+    n_slots = int(starts[-1])
+    if n_slots == 0:
+        return 0, False
     b.cursor.assign(starts[:-1].astype(np.int32))
-    wp.launch(scatter_entrants, dim=n_pix, inputs=[b.plane_range, b.cursor], outputs=[b.entrants])
+    wp.launch(scatter_entrants, dim=n_pix, inputs=[b.pixel_range, b.cursor], outputs=[b.slot_pixel])
+    wp.launch(setup_k, dim=n_slots, inputs=[frame.view, frame.grid, tile_vec, b.slot_pixel],
+              outputs=[origin_world, step_world, origin_grid, step_grid, view_dir, b.segment_ratio, b.plane_range,
+                       b.color, b.transmittance])
 
     # processes 2-4, plane by plane; recorded launches cut the per-plane Python overhead
     advance = [wp.launch(advance_k, dim=1,
                          inputs=[0, dtype(0.0), dtype(frame.eps_t), dtype(frame.plan.dt), frame.grid, origin_grid,
                                  step_grid, b.plane_range, b.transmittance, frame.macro_visible, b.active[i], 0,
-                                 b.entrants, 0],
+                                 0],
                          outputs=[b.active[1 - i], b.counts, b.live, b.macro_state], record_cmd=True)
                for i in (0, 1)]
     shade = wp.launch(shade_k, dim=1,
@@ -358,7 +364,7 @@ def _render_tile(frame: _Frame, tile: Tile, b: _TileBuffers) -> tuple[int, bool]
         t_plane = frame.plan.plane_depth(k)
         launch.set_param_at_index(1, t_plane)
         launch.set_param_at_index(11, active)
-        launch.set_param_at_index(13, int(starts[k]))
+        launch.set_param_at_index(12, int(starts[k]))
         launch.set_dim(active + entering)
         launch.launch()
         counts = b.counts_host if b.counts_host is not None else b.counts.numpy()
@@ -372,8 +378,8 @@ def _render_tile(frame: _Frame, tile: Tile, b: _TileBuffers) -> tuple[int, bool]
         shade.launch()
 
     # process 5 (in memory): this tile's final pixels
-    wp.launch(resolve, dim=n_pix, inputs=[tile_vec, dtype(frame.exposure), frame.background, b.color,
-                                          b.transmittance], outputs=[frame.rgba])
+    wp.launch(resolve_k, dim=n_slots, inputs=[tile_vec, dtype(frame.exposure), frame.background, b.slot_pixel,
+                                              b.color, b.transmittance], outputs=[frame.rgba])
     return taken, bool(b.clamp_flag.numpy()[0])
 
 

@@ -1,6 +1,7 @@
 """Process 1: per-pixel ray setup, vectorized over all pixels.
 
-For every pixel: the ray (SPEC 6), its sample position per unit depth in world
+For every pixel: its range of planes (first pass, pixel order; the driver then sorts
+the pixels into slots by their first plane), then per slot: the ray (SPEC 6), its sample position per unit depth in world
 and grid-local space (so the sample on plane k is ``origin + t_k * step``), the
 view vector, the opacity-correction exponent ``LEN / (s * L_ref)``, a
 conservative range of planes that can hold its samples, colour 0 and
@@ -16,7 +17,7 @@ from .types import types_for
 
 
 @functools.cache
-def ray_setup_kernel(dtype):
+def ray_setup_kernels(dtype):
     T = types_for(dtype)
     vec3 = T.vec3
     zero = dtype(0.0)
@@ -45,11 +46,54 @@ def ray_setup_kernel(dtype):
         k_last = wp.min(int(wp.floor(f_out)) + 1, view.plane_count - 1)
         return wp.vec2i(k_first, k_last)
 
+    @wp.func
+    def pixel_ray(view: T.ViewArg, tile: wp.vec4i, pixel: int):
+        """(origin, direction) of a tile pixel's ray (SPEC 6); tile = (row0, row step, col0, col count)."""
+        col = tile[2] + pixel % tile[3]
+        row = tile[0] + tile[1] * (pixel / tile[3])
+        ndc_x = dtype(2.0) * (dtype(col) + half) / dtype(view.width) - one
+        ndc_y = one - dtype(2.0) * (dtype(row) + half) / dtype(view.height)
+        film_x = ndc_x * view.half_aperture[0] + view.aperture_offset[0]
+        film_y = ndc_y * view.half_aperture[1] + view.aperture_offset[1]
+        origin = view.eye
+        direction = view.forward
+        if view.orthographic != 0:
+            origin = view.eye + dtype(0.1) * (film_x * view.right + film_y * view.up)
+        else:
+            direction = wp.normalize(film_x / view.focal_length * view.right
+                                     + film_y / view.focal_length * view.up + view.forward)
+        return origin, direction
+
+    @wp.func
+    def steps(view: T.ViewArg, origin: vec3, direction: vec3):
+        """Sample at depth t = origin_world + t * step_world (and the same in grid-local space)."""
+        cos_fwd = wp.dot(direction, view.forward)  # > 0 for both projections
+        step_world = direction / cos_fwd
+        origin_world = origin - wp.dot(origin - view.eye, view.forward) * step_world
+        origin_grid = view.grid_from_world * origin_world + view.grid_from_world_t
+        step_grid = view.grid_from_world * step_world
+        return origin_world, step_world, origin_grid, step_grid, cos_fwd
+
+    @wp.kernel(enable_backward=False, module="unique")
+    def ray_plane_ranges(
+        view: T.ViewArg,
+        grid: T.GridArg,
+        tile: wp.vec4i,
+        # outputs
+        plane_range_out: wp.array(dtype=wp.vec2i),
+    ):
+        """The plane range of every tile pixel, in pixel order (used to sort pixels into slots)."""
+        pixel = wp.tid()
+        origin, direction = pixel_ray(view, tile, pixel)
+        origin_world, step_world, origin_grid, step_grid, cos_fwd = steps(view, origin, direction)
+        plane_range_out[pixel] = plane_range(origin_grid, step_grid, grid, view)
+
     @wp.kernel(enable_backward=False, module="unique")
     def setup_rays(
         view: T.ViewArg,
         grid: T.GridArg,
         tile: wp.vec4i,
+        slot_pixel: wp.array(dtype=wp.int32),  # the tile pixel held by each slot
         # outputs
         origin_world_out: wp.array(dtype=vec3),
         step_world_out: wp.array(dtype=vec3),
@@ -61,38 +105,20 @@ def ray_setup_kernel(dtype):
         color_out: wp.array(dtype=vec3),
         transmittance_out: wp.array(dtype=dtype),
     ):
-        pixel = wp.tid()
-        # tile = (first row, row step, first column, column count): see render.Tile
-        col = tile[2] + pixel % tile[3]
-        row = tile[0] + tile[1] * (pixel / tile[3])
-        ndc_x = dtype(2.0) * (dtype(col) + half) / dtype(view.width) - one
-        ndc_y = one - dtype(2.0) * (dtype(row) + half) / dtype(view.height)
-        film_x = ndc_x * view.half_aperture[0] + view.aperture_offset[0]
-        film_y = ndc_y * view.half_aperture[1] + view.aperture_offset[1]
-
-        origin = view.eye
-        direction = view.forward
-        if view.orthographic != 0:
-            origin = view.eye + dtype(0.1) * (film_x * view.right + film_y * view.up)
-        else:
-            direction = wp.normalize(film_x / view.focal_length * view.right
-                                     + film_y / view.focal_length * view.up + view.forward)
-        cos_fwd = wp.dot(direction, view.forward)  # > 0 for both projections
-        # sample at depth t: origin + ((t - depth(origin)) / cos_fwd) * direction
-        step_world = direction / cos_fwd
-        origin_world = origin - wp.dot(origin - view.eye, view.forward) * step_world
-        origin_grid = view.grid_from_world * origin_world + view.grid_from_world_t
-        step_grid = view.grid_from_world * step_world
-
-        origin_world_out[pixel] = origin_world
-        step_world_out[pixel] = step_world
-        origin_grid_out[pixel] = origin_grid
-        step_grid_out[pixel] = step_grid
-        view_dir_out[pixel] = -direction
+        """Per-slot ray state. Slots hold pixels sorted by their first plane, so the active
+        list of every plane stays in slot order and its memory accesses stream."""
+        slot = wp.tid()
+        origin, direction = pixel_ray(view, tile, slot_pixel[slot])
+        origin_world, step_world, origin_grid, step_grid, cos_fwd = steps(view, origin, direction)
+        origin_world_out[slot] = origin_world
+        step_world_out[slot] = step_world
+        origin_grid_out[slot] = origin_grid
+        step_grid_out[slot] = step_grid
+        view_dir_out[slot] = -direction
         # LEN = dt / cos_fwd (orthographic: cos_fwd = 1)
-        segment_ratio_out[pixel] = view.dt / cos_fwd * view.inv_ref_length
-        plane_range_out[pixel] = plane_range(origin_grid, step_grid, grid, view)
-        color_out[pixel] = vec3(zero, zero, zero)
-        transmittance_out[pixel] = one
+        segment_ratio_out[slot] = view.dt / cos_fwd * view.inv_ref_length
+        plane_range_out[slot] = plane_range(origin_grid, step_grid, grid, view)
+        color_out[slot] = vec3(zero, zero, zero)
+        transmittance_out[slot] = one
 
-    return setup_rays
+    return ray_plane_ranges, setup_rays

@@ -273,8 +273,8 @@ def entrant_kernels(dtype):
 def advance_kernel(dtype, grid_kind: str = GRID_UNIFORM, skip_empty: bool = False):
     """Process 2 for plane k: keep the active pixels, list the live samples (atomic slots).
 
-    Candidates are last plane's active pixels plus the pixels whose plane range starts
-    at k. A pixel stays active while k is in its plane range and T >= eps_T; its sample
+    Candidates are last plane's active slots plus the slots whose plane range starts at k
+    (slots are sorted by first plane, so the active list stays in slot order). A pixel stays active while k is in its plane range and T >= eps_T; its sample
     is live when it lies in the closed domain. With ``skip_empty`` (physical compositing)
     a sample in a macro cell where the transfer function is 0 everywhere is not listed
     (it would change neither C nor T), and the pixel skips the planes that stay in that
@@ -319,8 +319,7 @@ def advance_kernel(dtype, grid_kind: str = GRID_UNIFORM, skip_empty: bool = Fals
         macro_visible: wp.array3d(dtype=wp.int32),
         active_in: wp.array(dtype=wp.int32),
         active_in_count: wp.int32,
-        entrants_in: wp.array(dtype=wp.int32),
-        entrants_start: wp.int32,
+        entrants_start: wp.int32,  # slots [entrants_start, ...) enter at this plane
         # outputs
         active_out: wp.array(dtype=wp.int32),
         counts_out: wp.array(dtype=wp.int32),  # [0]: live samples, [1]: active pixels
@@ -328,11 +327,9 @@ def advance_kernel(dtype, grid_kind: str = GRID_UNIFORM, skip_empty: bool = Fals
         macro_state: wp.array(dtype=wp.int32),  # 2 * (last plane in the current macro cell) + visible
     ):
         c = wp.tid()
-        pixel = int(0)
+        pixel = entrants_start + c - active_in_count  # a slot (pixels are stored sorted by first plane)
         if c < active_in_count:
             pixel = active_in[c]
-        else:
-            pixel = entrants_in[entrants_start + c - active_in_count]
         if plane > plane_range_in[pixel][1] or transmittance_in[pixel] < eps_t:
             return  # done for good: past its range, or opaque enough (early ray termination)
         active_out[wp.atomic_add(counts_out, 1, 1)] = pixel

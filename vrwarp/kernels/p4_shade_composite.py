@@ -216,32 +216,47 @@ def shade_composite_kernel(effects: EffectSet):
 
 
 @functools.cache
-def resolve_kernel(dtype):
+def resolve_kernels(dtype):
     """Final pixels: linear RGB ``exposure * (C + T * background)``, alpha ``1 - T``, float32, row 0 on top."""
     T = types_for(dtype)
     vec3 = T.vec3
+
+    @wp.func
+    def store(rgba_out: wp.array3d(dtype=wp.float32), tile: wp.vec4i, pixel: int, rgb: vec3, alpha: dtype):
+        col = tile[2] + pixel % tile[3]
+        row = tile[0] + tile[1] * (pixel / tile[3])
+        rgba_out[row, col, 0] = wp.float32(rgb[0])
+        rgba_out[row, col, 1] = wp.float32(rgb[1])
+        rgba_out[row, col, 2] = wp.float32(rgb[2])
+        rgba_out[row, col, 3] = wp.float32(alpha)
+
+    @wp.kernel(enable_backward=False, module="unique")
+    def fill_background(
+        tile: wp.vec4i,
+        exposure: dtype,
+        background: vec3,
+        # outputs
+        rgba_out: wp.array3d(dtype=wp.float32),
+    ):
+        """Every tile pixel as a ray that meets nothing: C = 0, T = 1."""
+        store(rgba_out, tile, wp.tid(), exposure * background, dtype(0.0))
 
     @wp.kernel(enable_backward=False, module="unique")
     def resolve_pixels(
         tile: wp.vec4i,
         exposure: dtype,
         background: vec3,
+        slot_pixel: wp.array(dtype=wp.int32),
         color_in: wp.array(dtype=vec3),
         transmittance_in: wp.array(dtype=dtype),
         # outputs
         rgba_out: wp.array3d(dtype=wp.float32),
     ):
-        pixel = wp.tid()
-        col = tile[2] + pixel % tile[3]
-        row = tile[0] + tile[1] * (pixel / tile[3])
-        t = transmittance_in[pixel]
-        rgb = exposure * (color_in[pixel] + t * background)
-        rgba_out[row, col, 0] = wp.float32(rgb[0])
-        rgba_out[row, col, 1] = wp.float32(rgb[1])
-        rgba_out[row, col, 2] = wp.float32(rgb[2])
-        rgba_out[row, col, 3] = wp.float32(dtype(1.0) - t)
+        slot = wp.tid()
+        t = transmittance_in[slot]
+        store(rgba_out, tile, slot_pixel[slot], exposure * (color_in[slot] + t * background), dtype(1.0) - t)
 
-    return resolve_pixels
+    return fill_background, resolve_pixels
 
 
 @functools.cache
