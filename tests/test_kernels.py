@@ -431,3 +431,43 @@ def test_unshaded_variant_returns_the_transfer_colour():
     wp.launch(light_terms_kernel(effects), dim=8, inputs=[la, sa] + [wp.array(a, dtype=T.vec3) for a in (c, z, z, z)],
               outputs=[out], device="cpu")
     np.testing.assert_array_equal(out.numpy(), c)
+
+
+def _sample_gradients(volume, points, mode, grid_kind="uniform"):
+    wp = pytest.importorskip("warp")
+    from vrwarp.kernels.p3_gradient import gradient_points_kernel
+
+    dv = dev.device_volume(volume, "float64", "cpu", need_gradients=True)
+    out = wp.empty(len(points), dtype=wp.vec3d)
+    wp.launch(gradient_points_kernel(wp.float64, grid_kind, mode), dim=len(points),
+              inputs=[dev.grid_arg(volume, dv, "float64"), dv.values, dv.gradients, wp.array(points, dtype=wp.vec3d)],
+              outputs=[out], device="cpu")
+    return out.numpy()
+
+
+@pytest.mark.parametrize("mode", ["paper", "analytic", "central"])
+def test_gradient_modes_are_exact_for_a_linear_field(mode):
+    shape = (5, 7, 11)
+    grid = vr.UniformGrid(origin=(-1.0, 0.5, 2.0), spacing=(0.5, 0.25, 0.2))
+    X, Y, Z = np.meshgrid(*grid.axes(shape), indexing="ij")
+    coef = np.array([0.7, -1.3, 2.1])
+    volume = vr.Volume(0.4 + coef[0] * X + coef[1] * Y + coef[2] * Z, grid)
+    pts = _grid_points(volume, np.random.default_rng(4), 300)
+    np.testing.assert_allclose(_sample_gradients(volume, pts, mode), np.broadcast_to(coef, pts.shape), atol=1e-9,
+                               err_msg=f"{mode} gradient of a linear field")
+
+
+def test_analytic_gradient_is_the_derivative_of_the_trilinear_interpolant():
+    shape = (5, 7, 11)
+    grid = vr.UniformGrid(origin=(-1.0, 0.5, 2.0), spacing=(0.5, 0.25, 0.2))
+    volume = vr.Volume(np.random.default_rng(8).random(shape), grid)
+    rng = np.random.default_rng(5)
+    lo, hi = volume.bounds()
+    pts = lo + (hi - lo) * (0.02 + 0.96 * rng.random((200, 3)))
+    h = 1e-6
+    fd = np.stack([(_interpolate(volume, pts + h * e, "float64") - _interpolate(volume, pts - h * e, "float64"))
+                   / (2 * h) for e in np.eye(3)], axis=1)
+    got = _sample_gradients(volume, pts, "analytic")
+    # away from cell faces the interpolant is smooth; a few points straddle a face: compare the rest
+    ok = np.all(np.abs(got - fd) < 1e-5, axis=1)
+    assert ok.mean() > 0.95

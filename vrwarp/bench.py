@@ -64,21 +64,79 @@ def machine() -> str:
             f"{platform.python_version()}, warp-lang {warp.config.version}, numpy {np.__version__}")
 
 
-def time_frames(scene, settings, frames: int) -> dict:
+def time_frames(scene, settings, frames: int, **render_kw) -> dict:
     stats: dict = {}
     t0 = time.perf_counter()
-    render(scene, settings, stats=stats)
+    render(scene, settings, stats=stats, **render_kw)
     first = time.perf_counter() - t0
     times = []
     for _ in range(frames):
         t0 = time.perf_counter()
-        render(scene, settings, stats=stats)
+        render(scene, settings, stats=stats, **render_kw)
         times.append(time.perf_counter() - t0)
     med = statistics.median(times)
     return {"first_s": first, "median_ms": 1e3 * med, "min_ms": 1e3 * min(times),
             "nominal_per_s": stats["samples_nominal"] / med, "taken_per_s": stats["samples_taken"] / med,
             "samples_nominal": stats["samples_nominal"], "samples_taken": stats["samples_taken"],
             "variant": stats["variant"]}
+
+
+def effect_scenes() -> dict:
+    """The silicon scene with growing effect sets (issue: simulate only what a scene calls for)."""
+    base = silicon_scene()
+    amb = vs.AmbientLight(intensity=1.0)
+    key = vs.DirectionalLight(direction=(-1.0, -1.0, -0.6), intensity=1.2)
+    point = vs.PointLight(position=(40.0, 50.0, 60.0), intensity=4000.0)
+    spot = vs.SpotLight(position=(0.0, 60.0, 0.0), axis=(0.0, -1.0, 0.0), cone_angle=25.0, softness=0.3,
+                        intensity=5000.0)
+    return {
+        "unshaded": base.replace(material=vs.Material(shading=False), lights=()),
+        "ambient only": base.replace(lights=(amb,)),
+        "+ directional": base.replace(lights=(amb, key)),
+        "+ point": base.replace(lights=(amb, point)),
+        "+ spot": base.replace(lights=(amb, spot)),
+        "all four": base.replace(lights=(amb, key, point, spot)),
+    }
+
+
+def suite_effects(frames: int) -> list[dict]:
+    """Specialized variant vs the general kernel (every term, zero inputs), interleaved per scene."""
+    settings = vs.RenderSettings(width=250, height=250, samples_per_ray=72)
+    rows = []
+    for name, scene in effect_scenes().items():
+        spec = time_frames(scene, settings, frames)
+        gen = time_frames(scene, settings, frames, general=True)
+        diff = float(np.max(np.abs(render(scene, settings) - render(scene, settings, general=True))))
+        rows.append({"scene": name, "variant": spec["variant"], "specialized_ms": spec["median_ms"],
+                     "general_ms": gen["median_ms"], "speedup": gen["median_ms"] / spec["median_ms"],
+                     "max_abs_diff": diff})
+    return rows
+
+
+def suite_rectilinear(frames: int) -> list[dict]:
+    """The silicon data on a non-uniform grid (x_i = L (t + 0.3 t^3) / 1.3) vs the uniform grid."""
+    scene = silicon_scene()
+    n = scene.volume.shape[0]
+    t = np.arange(n) / (n - 1)
+    coords = -(n - 1) / 2 + (n - 1) * (t + 0.3 * t ** 3) / 1.3
+    stretched = scene.replace(volume=vs.Volume(scene.volume.values, vs.RectilinearGrid(coords, coords, coords)))
+    settings = vs.RenderSettings(width=250, height=250, samples_per_ray=72)
+    rows = []
+    uniform = time_frames(scene, settings, frames)
+    for lookup in ("search", "table"):
+        import dataclasses
+
+        r = time_frames(stretched, dataclasses.replace(settings, cell_lookup=lookup), frames)
+        rows.append({"grid": f"rectilinear, {lookup}", "median_ms": r["median_ms"], "uniform_ms": uniform["median_ms"],
+                     "ratio": r["median_ms"] / uniform["median_ms"]})
+    return rows
+
+
+def _print_rows(rows: list[dict]) -> None:
+    keys = list(rows[0])
+    print(" | ".join(keys))
+    for r in rows:
+        print(" | ".join(f"{v:.3g}" if isinstance(v, float) else str(v) for v in r.values()))
 
 
 def _cold_first_frame() -> float:
@@ -98,7 +156,20 @@ def main(argv=None) -> int:
     p.add_argument("--precision", choices=("float32", "float64"), default="float32")
     p.add_argument("--cold", action="store_true", help="also time a first frame with an empty kernel cache")
     p.add_argument("--csv", type=Path, help="append the results to this CSV file")
+    p.add_argument("--suite", choices=("paper", "effects", "rectilinear"), default="paper",
+                   help="paper: the paper's work unit; effects: specialized vs general kernel per effect set; "
+                        "rectilinear: non-uniform grid lookups vs the uniform grid")
     args = p.parse_args(argv)
+    if args.suite != "paper":
+        print(f"machine: {machine()}")
+        rows = (suite_effects if args.suite == "effects" else suite_rectilinear)(args.frames)
+        _print_rows(rows)
+        if args.csv:
+            with args.csv.open("w", newline="") as f:
+                w = csv.DictWriter(f, fieldnames=list(rows[0]))
+                w.writeheader()
+                w.writerows(rows)
+        return 0
 
     scene = silicon_scene()
     settings = vs.RenderSettings(width=250, height=250, samples_per_ray=72, precision=args.precision)

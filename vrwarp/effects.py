@@ -26,6 +26,7 @@ class EffectSet:
     grid: str = GRID_UNIFORM
     interpolation: str = "trilinear"
     compositing: str = "physical"
+    gradient: str = "paper"  # paper | analytic | central (SPEC 3; only when normals are needed)
     shading: bool = True  # False: emission-absorption only (I = c)
     ambient: bool = False
     diffuse: bool = False
@@ -39,19 +40,26 @@ class EffectSet:
         """Gradients and normals are needed only by diffuse or specular terms."""
         return self.shading and (self.diffuse or self.specular)
 
+    @property
+    def node_gradients(self) -> bool:
+        """The precomputed node-gradient volume is read (paper gradients, or nearest interpolation)."""
+        return self.normals and (self.gradient == "paper" or self.interpolation == "nearest")
+
     def describe(self) -> str:
         on = [f.name for f in fields(self) if isinstance(getattr(self, f.name), bool) and getattr(self, f.name)]
         if self.normals:
             on.append("normals")
+        gradient = f" gradient={self.gradient}" if self.normals else ""
         return (f"precision={self.precision} grid={self.grid} interpolation={self.interpolation} "
-                f"compositing={self.compositing} effects=[{', '.join(on) or 'emission-absorption only'}]")
+                f"compositing={self.compositing}{gradient} effects=[{', '.join(on) or 'emission-absorption only'}]")
 
     def variant_name(self) -> str:
         """A short stable name for the compiled variant."""
         bits = "".join(c for c, on in zip("sadpPDS", (self.shading, self.ambient, self.diffuse, self.specular,
                                                       self.point, self.directional, self.spot)) if on)
         grid = {GRID_UNIFORM: "u", GRID_RECTILINEAR_SEARCH: "rs", GRID_RECTILINEAR_TABLE: "rt"}[self.grid]
-        return f"{self.precision[-2:]}-{grid}-{self.interpolation[0]}-{self.compositing[:2]}-{bits or 'ea'}"
+        gradient = f"-g{self.gradient[0]}" if self.normals and self.gradient != "paper" else ""
+        return f"{self.precision[-2:]}-{grid}-{self.interpolation[0]}-{self.compositing[:2]}-{bits or 'ea'}{gradient}"
 
 
 def _nonzero(v) -> bool:
@@ -98,6 +106,7 @@ def effect_set(scene: Scene, settings: RenderSettings) -> EffectSet:
         grid=grid,
         interpolation=settings.interpolation,
         compositing=settings.compositing,
+        gradient=settings.gradient if (diffuse or specular) else "paper",
         shading=mat.shading,
         ambient=bool(lights["ambient"]),
         diffuse=diffuse,

@@ -88,11 +88,39 @@ def _device(name: str):
         raise InputError(f"RenderSettings.device: {name!r} is not available here (devices: {names})") from exc
 
 
-def render(scene: Scene, settings: RenderSettings | None = None, stats: dict | None = None) -> np.ndarray:
+def general_form(scene: Scene, settings: RenderSettings) -> tuple[Scene, EffectSet, dict]:
+    """The scene as the general kernel sees it: every term compiled in, absent ones fed zeros.
+
+    Unshaded scenes become ambient-only with ka = 1 and E = 1 (so I = c exactly); every light
+    kind gets at least one light of zero strength. Used by the benchmark and the tests to
+    show that specialization changes only the time, not the image.
+    """
+    from .scene import AmbientLight, DirectionalLight, Material, PointLight, SpotLight
+
+    effects = effect_set(scene, settings)
+    lights = active_lights(scene)
+    material = scene.material
+    if not material.shading:
+        material = Material(ka=1.0, kd=0.0, ks=0.0, shininess=material.shininess, shading=True)
+        lights = {"ambient": [AmbientLight(color=(1, 1, 1), intensity=1.0)], "directional": [], "point": [],
+                  "spot": []}
+    zero = {"ambient": AmbientLight(intensity=0.0), "directional": DirectionalLight(intensity=0.0),
+            "point": PointLight(intensity=0.0), "spot": SpotLight(intensity=0.0)}
+    lights = {kind: ls if ls else [zero[kind]] for kind, ls in lights.items()}
+    general = EffectSet(precision=effects.precision, grid=effects.grid, interpolation=effects.interpolation,
+                        compositing=effects.compositing, gradient=effects.gradient, shading=True, ambient=True,
+                        diffuse=True, specular=True, directional=True, point=True, spot=True)
+    return scene.replace(material=material), general, lights
+
+
+def render(scene: Scene, settings: RenderSettings | None = None, stats: dict | None = None, *,
+           general: bool = False) -> np.ndarray:
     """Render to float32 ``(H, W, 4)``: linear RGB and alpha, row 0 at the top (SPEC 6).
 
     ``stats``, when given, is filled with ``planes``, ``samples_nominal`` (W*H*planes),
     ``samples_taken`` (listed samples processed: live, and not in empty space), ``seconds`` and ``variant``.
+    ``general=True`` runs the general kernel (every term, zero-valued inputs; see
+    :func:`general_form`) instead of the scene's specialized variant: same image, for comparison.
     """
     settings = settings if settings is not None else RenderSettings()
     if not isinstance(scene, Scene):
@@ -100,7 +128,10 @@ def render(scene: Scene, settings: RenderSettings | None = None, stats: dict | N
     if not isinstance(settings, RenderSettings):
         raise InputError(f"render: expected vrwarp.RenderSettings, got {type(settings).__name__}")
     start = time.perf_counter()
-    effects = effect_set(scene, settings)
+    if general:
+        scene, effects, lights = general_form(scene, settings)
+    else:
+        effects, lights = effect_set(scene, settings), active_lights(scene)
     width, height = settings.width, settings.height
     plan = plan_slabs(scene, settings)
     exposure = scene.camera.exposure_scale
@@ -130,10 +161,10 @@ def render(scene: Scene, settings: RenderSettings | None = None, stats: dict | N
         view=dev.view_arg(scene.camera, scene.volume, width, height, plan.t_near, plan.dt, plan.plane_count,
                           plan.ref_length_world, precision),
         tf=dev.transfer_arg(scene.transfer, precision, device),
-        lights=dev.lights_arg(active_lights(scene), precision, device),
+        lights=dev.lights_arg(lights, precision, device),
         shade=dev.shade_arg(scene.material, scene.volume, dv.g_eps, settings.early_termination, precision),
         values=dv.values,
-        gradients=dv.gradients if effects.normals else dev.dummy_gradients(precision, device),
+        gradients=dv.gradients if effects.node_gradients else dev.dummy_gradients(precision, device),
         eps_t=settings.early_termination, exposure=exposure, background=T.vec3(*settings.background),
         skip_empty=settings.compositing == "physical",
     )

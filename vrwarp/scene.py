@@ -555,6 +555,7 @@ COMPOSITING_MODES = ("physical", "paper")
 PRECISIONS = ("float32", "float64")
 INTERPOLATIONS = ("trilinear", "nearest")
 CELL_LOOKUPS = ("table", "search")
+GRADIENTS = ("paper", "analytic", "central")
 
 
 @dataclass(frozen=True)
@@ -565,6 +566,9 @@ class RenderSettings:
     ``samples_per_ray`` (exactly that many planes over the volume's depth) wins over it.
     ``cell_lookup`` picks how rectilinear grids find a sample's cell: "table" (O(1)
     bucket table + short walk) or "search" (the paper's per-axis search); both are exact.
+    ``gradient`` is how a sample's gradient is estimated (SPEC 3): "paper" (interpolated
+    node gradients), "analytic" (of the trilinear interpolant) or "central" (central
+    differences of the reconstructed field at the sample).
     The screen is split into tiles (the paper's screen split): ``tile_size`` (w, h) pixels,
     or interleaved row groups sized so each tile's per-pixel state fits ``max_memory``
     (bytes, or a string such as "256MB"); ``threads`` workers (None: all cores) render
@@ -582,6 +586,7 @@ class RenderSettings:
     background: tuple[float, float, float] = (0.0, 0.0, 0.0)
     device: str = "cpu"
     cell_lookup: str = "table"
+    gradient: str = "paper"
     threads: int | None = None
     tile_size: tuple[int, int] | None = None
     max_memory: int | str | None = None
@@ -606,6 +611,7 @@ class RenderSettings:
         _choice(self.precision, "RenderSettings.precision", PRECISIONS)
         _choice(self.interpolation, "RenderSettings.interpolation", INTERPOLATIONS)
         _choice(self.cell_lookup, "RenderSettings.cell_lookup", CELL_LOOKUPS)
+        _choice(self.gradient, "RenderSettings.gradient", GRADIENTS)
         object.__setattr__(self, "background", _vec(self.background, 3, "RenderSettings.background", nonnegative=True))
         if self.threads is not None:
             v = self.threads

@@ -73,3 +73,106 @@ def normal_funcs(dtype):
         return n
 
     return shading_normal
+
+
+GRADIENT_MODES = ("paper", "analytic", "central")
+
+
+@functools.cache
+def sample_gradient_func(dtype, grid_kind: str, mode: str):
+    """The grid-local gradient at a sample, by mode (SPEC 3; the accuracy study compares them).
+
+    paper:    trilinear interpolation of the 8 node gradients of the cell (the paper's)
+    analytic: the exact gradient of the trilinear interpolant inside the cell
+    central:  central differences of the reconstructed field at p +- one cell width per axis,
+              one-sided where that leaves the domain
+    """
+    from .p2_samples import sample_funcs
+
+    T = types_for(dtype)
+    vec3 = T.vec3
+    one = dtype(1.0)
+    S = sample_funcs(dtype, grid_kind)
+
+    @wp.func
+    def cell_width(grid: T.GridArg, cell: wp.vec3i):
+        return vec3(grid.x[cell[0] + 1] - grid.x[cell[0]], grid.y[cell[1] + 1] - grid.y[cell[1]],
+                    grid.z[cell[2] + 1] - grid.z[cell[2]])
+
+    @wp.func
+    def paper(values: wp.array3d(dtype=dtype), gradients: wp.array3d(dtype=vec3), grid: T.GridArg,
+              cell: wp.vec3i, u: vec3, p: vec3):
+        return S.trilinear_vec3(gradients, cell, u)
+
+    @wp.func
+    def analytic(values: wp.array3d(dtype=dtype), gradients: wp.array3d(dtype=vec3), grid: T.GridArg,
+                 cell: wp.vec3i, u: vec3, p: vec3):
+        i, j, k = cell[0], cell[1], cell[2]
+        a, b, c = u[0], u[1], u[2]
+        d100 = values[i + 1, j, k] - values[i, j, k]
+        d110 = values[i + 1, j + 1, k] - values[i, j + 1, k]
+        d101 = values[i + 1, j, k + 1] - values[i, j, k + 1]
+        d111 = values[i + 1, j + 1, k + 1] - values[i, j + 1, k + 1]
+        gu = (one - b) * (one - c) * d100 + b * (one - c) * d110 + (one - b) * c * d101 + b * c * d111
+        e010 = values[i, j + 1, k] - values[i, j, k]
+        e110 = values[i + 1, j + 1, k] - values[i + 1, j, k]
+        e011 = values[i, j + 1, k + 1] - values[i, j, k + 1]
+        e111 = values[i + 1, j + 1, k + 1] - values[i + 1, j, k + 1]
+        gv = (one - a) * (one - c) * e010 + a * (one - c) * e110 + (one - a) * c * e011 + a * c * e111
+        f001 = values[i, j, k + 1] - values[i, j, k]
+        f101 = values[i + 1, j, k + 1] - values[i + 1, j, k]
+        f011 = values[i, j + 1, k + 1] - values[i, j + 1, k]
+        f111 = values[i + 1, j + 1, k + 1] - values[i + 1, j + 1, k]
+        gw = (one - a) * (one - b) * f001 + a * (one - b) * f101 + (one - a) * b * f011 + a * b * f111
+        w = cell_width(grid, cell)
+        return vec3(gu / w[0], gv / w[1], gw / w[2])
+
+    @wp.func
+    def field_at(values: wp.array3d(dtype=dtype), grid: T.GridArg, q: vec3):
+        c, f = S.locate(q, grid)
+        return S.trilinear(values, c, f)
+
+    @wp.func
+    def central_axis(values: wp.array3d(dtype=dtype), grid: T.GridArg, p: vec3, e: vec3, x: dtype, width: dtype,
+                     x_lo: dtype, x_hi: dtype):
+        """Difference quotient along unit axis e over [x - width, x + width] clipped to [x_lo, x_hi]."""
+        a = wp.max(x - width, x_lo)
+        b = wp.min(x + width, x_hi)
+        return (field_at(values, grid, p + (b - x) * e) - field_at(values, grid, p + (a - x) * e)) / (b - a)
+
+    @wp.func
+    def central(values: wp.array3d(dtype=dtype), gradients: wp.array3d(dtype=vec3), grid: T.GridArg,
+                cell: wp.vec3i, u: vec3, p: vec3):
+        w = cell_width(grid, cell)
+        zero = dtype(0.0)
+        return vec3(central_axis(values, grid, p, vec3(one, zero, zero), p[0], w[0], grid.lo[0], grid.hi[0]),
+                    central_axis(values, grid, p, vec3(zero, one, zero), p[1], w[1], grid.lo[1], grid.hi[1]),
+                    central_axis(values, grid, p, vec3(zero, zero, one), p[2], w[2], grid.lo[2], grid.hi[2]))
+
+    return {"paper": paper, "analytic": analytic, "central": central}[mode]
+
+
+@functools.cache
+def gradient_points_kernel(dtype, grid_kind: str, mode: str):
+    """Test/utility kernel: the grid-local sample gradient at points, by mode."""
+    from .p2_samples import sample_funcs
+
+    T = types_for(dtype)
+    S = sample_funcs(dtype, grid_kind)
+    sample_gradient = sample_gradient_func(dtype, grid_kind, mode)
+
+    @wp.kernel(enable_backward=False, module="unique")
+    def gradient_points(
+        grid: T.GridArg,
+        values: wp.array3d(dtype=dtype),
+        gradients: wp.array3d(dtype=T.vec3),
+        points_in: wp.array(dtype=T.vec3),
+        # outputs
+        gradients_out: wp.array(dtype=T.vec3),
+    ):
+        s = wp.tid()
+        p = points_in[s]
+        cell, u = S.locate(p, grid)
+        gradients_out[s] = sample_gradient(values, gradients, grid, cell, u, p)
+
+    return gradient_points

@@ -15,7 +15,7 @@ import warp as wp
 
 from ..effects import EffectSet
 from .p2_samples import sample_funcs
-from .p3_gradient import normal_funcs
+from .p3_gradient import normal_funcs, sample_gradient_func
 from .transfer import transfer_funcs
 from .types import DTYPES, types_for
 
@@ -147,6 +147,7 @@ def shade_composite_kernel(effects: EffectSet):
     S = sample_funcs(dtype, effects.grid)
     TF = transfer_funcs(dtype)
     shading_normal = normal_funcs(dtype)
+    sample_gradient = sample_gradient_func(dtype, effects.grid, effects.gradient)
     shade_sample = shade_funcs(effects)
     nearest = effects.interpolation == "nearest"
     paper = effects.compositing == "paper"
@@ -194,7 +195,7 @@ def shade_composite_kernel(effects: EffectSet):
                 if wp.static(nearest):
                     g = gradients[node[0], node[1], node[2]]
                 else:
-                    g = S.trilinear_vec3(gradients, cell, u)
+                    g = sample_gradient(values, gradients, grid, cell, u, p_grid)
                 n = shading_normal(g, view_dir, shade)
             p_world = origin_world_in[pixel] + t_plane * step_world_in[pixel]
             intensity = shade_sample(c, p_world, n, view_dir, lights, shade)

@@ -1,0 +1,112 @@
+"""SPEC 7: the effect set a scene calls for, and variants that compile once and never for a value change."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+import vrwarp as vr
+from vrwarp.kernels import p1_ray_setup, p2_samples, p3_gradient, p4_shade_composite
+
+FACTORIES = [p1_ray_setup.ray_setup_kernels, p2_samples.entrant_kernels, p2_samples.advance_kernel,
+             p2_samples.macro_visibility_kernel, p2_samples.macro_range_kernel, p3_gradient.node_gradient_kernel,
+             p4_shade_composite.shade_composite_kernel, p4_shade_composite.resolve_kernels]
+
+
+def _scene(**kw):
+    rng = np.random.default_rng(0)
+    vol = vr.Volume(rng.random((6, 7, 8)), vr.UniformGrid(spacing=(0.3, 0.25, 0.2)))
+    tf = vr.TransferFunction([0.0, 1.0], [[1, 0.5, 0.2], [0.2, 0.5, 1.0]], [0.0, 1.0], [0.0, 0.6])
+    cam = vr.Camera.look_at((4.0, 3.0, 5.0), (0.75, 0.75, 0.7))
+    lights = [vr.AmbientLight(), vr.DirectionalLight((-1, -1, -1)), vr.PointLight((3, 3, 3), intensity=10),
+              vr.SpotLight((0.75, 4.0, 0.7), axis=(0, -1, 0), cone_angle=30, intensity=20)]
+    base = dict(volume=vol, transfer=tf, camera=cam, lights=lights, material=vr.Material())
+    base.update(kw)
+    return vr.Scene(**base)
+
+
+def _misses():
+    return sum(f.cache_info().misses for f in FACTORIES)
+
+
+def test_value_changes_never_build_a_new_variant():
+    """Light moved, TF edited, camera animated, image resized, material retuned: same kernels."""
+    settings = vr.RenderSettings(width=12, height=10)
+    scene = _scene()
+    vr.render(scene, settings)
+    before = _misses()
+    changes = [
+        scene.replace(lights=[vr.AmbientLight(color=(0.2, 0.3, 0.4)), vr.DirectionalLight((1, -2, 0.5)),
+                              vr.PointLight((-3, 1, 2), intensity=3, radius=0.2),
+                              vr.SpotLight((1, 5, 1), axis=(0.1, -1, 0), cone_angle=60, softness=0.5, intensity=9)]),
+        scene.replace(transfer=vr.TransferFunction([0.0, 0.3, 1.0], [[1, 1, 1], [1, 0, 0], [0, 0, 1]],
+                                                   [0.0, 0.5, 0.9], [0.0, 0.2, 0.9], unit_distance=0.5)),
+        scene.replace(camera=vr.Camera.look_at((-4.0, 2.0, 6.0), (0.5, 0.5, 0.5), focal_length=35.0)),
+        scene.replace(material=vr.Material(ka=0.3, kd=0.5, ks=0.6, shininess=5.0)),
+        scene.replace(lights=list(scene.lights) + [vr.PointLight((0, 0, 4), intensity=2)]),  # a second point light
+    ]
+    for changed in changes:
+        vr.render(changed, settings)
+    vr.render(scene, dataclasses.replace(settings, width=31, height=7, samples_per_ray=50))
+    vr.render(scene, dataclasses.replace(settings, threads=2, tile_size=(5, 3)))
+    assert _misses() == before, "a value change built a new kernel variant"
+
+
+def test_effect_sets():
+    es = vr.effect_set(_scene(), vr.RenderSettings())
+    assert (es.ambient, es.diffuse, es.specular, es.directional, es.point, es.spot, es.normals) == (True,) * 7
+
+    ambient_only = vr.effect_set(_scene(lights=[vr.AmbientLight()]), vr.RenderSettings())
+    assert ambient_only.ambient and not ambient_only.normals and not ambient_only.directional
+
+    unshaded = vr.effect_set(_scene(material=vr.Material(shading=False)), vr.RenderSettings())
+    assert not unshaded.shading and not unshaded.normals and not unshaded.ambient
+
+    no_spot = vr.effect_set(_scene(lights=_scene().lights[:3]), vr.RenderSettings())
+    assert not no_spot.spot and no_spot.point
+
+    no_spec = vr.effect_set(_scene(material=vr.Material(ks=0.0)), vr.RenderSettings())
+    assert not no_spec.specular and no_spec.diffuse
+
+    zero_light = vr.effect_set(_scene(lights=[vr.AmbientLight(), vr.PointLight(intensity=0.0)]), vr.RenderSettings())
+    assert not zero_light.point and not zero_light.normals
+
+
+def test_unshaded_and_ambient_only_compute_no_gradient():
+    from vrwarp import device as dev
+
+    for scene in (_scene(material=vr.Material(shading=False)), _scene(lights=[vr.AmbientLight()])):
+        vr.render(scene, vr.RenderSettings(width=8, height=6))
+        dv = dev.device_volume(scene.volume, "float32", "cpu", need_gradients=False)
+        assert dv.gradients is None, "no gradient volume was computed"
+
+
+SCENES = {
+    "unshaded": dict(material=vr.Material(shading=False)),
+    "ambient": dict(lights=[vr.AmbientLight()]),
+    "directional": dict(lights=[vr.AmbientLight(), vr.DirectionalLight((-1, -1, -1))]),
+    "point, no specular": dict(lights=[vr.PointLight((3, 3, 3), intensity=10)], material=vr.Material(ks=0.0)),
+    "all four": dict(),
+}
+
+
+@pytest.mark.parametrize("precision", ["float32", "float64"])
+@pytest.mark.parametrize("name", list(SCENES))
+def test_specialized_variant_equals_the_general_kernel(name, precision):
+    """The general kernel evaluates every term with zero-valued inputs; the image is the same."""
+    scene = _scene(**SCENES[name])
+    st = vr.RenderSettings(width=16, height=12, precision=precision)
+    stats_s, stats_g = {}, {}
+    specialized = vr.render(scene, st, stats=stats_s)
+    general = vr.render(scene, st, stats=stats_g, general=True)
+    assert stats_g["variant"].endswith("sadpPDS")
+    # the same arithmetic plus exact zeros; float32 may fuse differently (one rounding)
+    tol = 1e-12 if precision == "float64" else 1e-6
+    assert np.max(np.abs(specialized - general)) <= tol, stats_s["variant"]
+
+
+@pytest.mark.parametrize("mode", ["paper", "analytic", "central"])
+def test_gradient_modes_render(mode):
+    img = vr.render(_scene(), vr.RenderSettings(width=16, height=12, gradient=mode))
+    assert np.all(np.isfinite(img)) and img[..., 3].max() > 0.05
+    assert vr.effect_set(_scene(), vr.RenderSettings(gradient=mode)).gradient == mode
