@@ -19,8 +19,10 @@ import warp as wp
 
 from .kernels.p2_samples import MACRO_CELLS, macro_range_kernel
 from .kernels.p3_gradient import node_gradient_kernel
+from .kernels.types import cast_kernel, nonfinite_kernel, replace_nonfinite_kernel
 from .kernels.types import DTYPES, types_for
-from .scene import Camera, Material, TransferFunction, Volume
+from .errors import InputError
+from .scene import Camera, Material, TransferFunction, Volume, is_device_array
 
 _init_lock = threading.Lock()
 _initialized = False
@@ -107,21 +109,52 @@ class DeviceVolume:
     macro_max: wp.array
     gradients: wp.array | None = None
     g_eps: float = 0.0
+    version: int = 0  # Volume.version these were computed from
 
 
 _volume_cache: "weakref.WeakKeyDictionary[Volume, dict]" = weakref.WeakKeyDictionary()
 _volume_lock = threading.Lock()
 
 
+def _values_on(volume: Volume, precision: str, device) -> wp.array:
+    """The volume's values as a contiguous ``precision`` array on ``device``; no copy when they already are."""
+    dtype = DTYPES[precision]
+    src = volume.values
+    if not is_device_array(src):
+        return wp.array(np.ascontiguousarray(src, dtype=np_dtype(precision)), dtype=dtype, device=device)
+    if str(src.device) != str(device):
+        src = wp.clone(src, device=device)
+    if src.dtype != dtype or not src.is_contiguous:
+        out = wp.empty(src.shape, dtype=dtype, device=device)
+        wp.launch(cast_kernel(src.dtype, dtype), dim=src.shape, inputs=[src], outputs=[out], device=device)
+        src = out
+    count = wp.zeros(1, dtype=wp.int32, device=device)
+    first = wp.full(1, 2**31 - 1, dtype=wp.int32, device=device)
+    wp.launch(nonfinite_kernel(dtype), dim=src.shape, inputs=[src], outputs=[count, first], device=device)
+    n = int(count.numpy()[0])
+    if n:
+        if volume.nonfinite is None:
+            idx = np.unravel_index(int(first.numpy()[0]), volume.shape)
+            raise InputError(f"Volume.values: {n} non-finite value(s) (NaN/Inf); first at index "
+                             f"[{idx[0]}, {idx[1]}, {idx[2]}]; pass nonfinite=<value> to replace them")
+        out = wp.empty(src.shape, dtype=dtype, device=device)
+        wp.launch(replace_nonfinite_kernel(dtype), dim=src.shape, inputs=[src, dtype(volume.nonfinite)],
+                  outputs=[out], device=device)
+        src = out
+    return src
+
+
 def device_volume(volume: Volume, precision: str, device: str, need_gradients: bool) -> DeviceVolume:
-    """Values (and node gradients when asked) of ``volume`` on ``device``, cached per object."""
+    """Values (and node gradients when asked) of ``volume`` on ``device``, cached per object and version."""
     key = (precision, str(device))
     with _volume_lock:
         per_volume = _volume_cache.setdefault(volume, {})
         dv = per_volume.get(key)
+        if dv is not None and dv.version != volume.version:
+            dv = None
         if dv is None:
             dt = np_dtype(precision)
-            values = wp.array(np.ascontiguousarray(volume.values, dtype=dt), dtype=DTYPES[precision], device=device)
+            values = _values_on(volume, precision, device)
             axes = tuple(wp.array(a.astype(dt), dtype=DTYPES[precision], device=device) for a in volume.axes())
             macro_shape = tuple(-(-(n - 1) // MACRO_CELLS) for n in volume.shape)
             macro_min = wp.empty(macro_shape, dtype=DTYPES[precision], device=device)
@@ -131,7 +164,7 @@ def device_volume(volume: Volume, precision: str, device: str, need_gradients: b
             tables = [bucket_table(a) for a in volume.axes()]
             buckets = tuple((wp.array(c, dtype=wp.int32, device=device), w) for c, w in tables)
             dv = per_volume[key] = DeviceVolume(values=values, axes=axes, buckets=buckets, macro_min=macro_min,
-                                                macro_max=macro_max)
+                                                macro_max=macro_max, version=volume.version)
         if need_gradients and dv.gradients is None:
             dtype = DTYPES[precision]
             vec3 = types_for(dtype).vec3

@@ -157,8 +157,25 @@ class RectilinearGrid:
 # ----------------------------------------------------------------------------- volume
 
 
+def is_device_array(values) -> bool:
+    """A Warp array (CPU or CUDA): rendered in place, never copied through NumPy."""
+    return type(values).__module__.split(".")[0] == "warp" and hasattr(values, "ptr")
+
+
+def _check_device_values(values):
+    shape = tuple(int(n) for n in values.shape)
+    if len(shape) != 3:
+        raise InputError(f"Volume.values: expected a 3-D array (nx, ny, nz), got shape {shape}")
+    if min(shape) < 2:
+        raise InputError(f"Volume.values: each axis needs at least 2 nodes, got shape {shape}")
+    name = getattr(values.dtype, "__name__", str(values.dtype))
+    if name not in ("float32", "float64"):
+        raise InputError(f"Volume.values: a Warp array must hold float32 or float64, got {name}")
+    return values
+
+
 def _check_values(values, nonfinite) -> np.ndarray:
-    if hasattr(values, "numpy") and not isinstance(values, np.ndarray):  # wp.array3d and friends
+    if hasattr(values, "numpy") and not isinstance(values, np.ndarray):  # other array types with .numpy()
         values = values.numpy()
     try:
         arr = np.asarray(values)
@@ -188,9 +205,13 @@ def _check_values(values, nonfinite) -> np.ndarray:
 class Volume:
     """A scalar field at the nodes of a grid, placed in the world by an affine transform.
 
-    ``values[i, j, k]`` is the value at ``(x[i], y[j], z[k])`` (shape ``(nx, ny, nz)``).
-    Non-finite values are refused unless ``nonfinite`` gives a replacement value.
-    Identity-hashed: the renderer caches device copies and gradients per object.
+    ``values[i, j, k]`` is the value at ``(x[i], y[j], z[k])`` (shape ``(nx, ny, nz)``):
+    a NumPy array, or a Warp ``array3d`` of float32/float64 on any device, which the
+    renderer reads in place (no copy through NumPy). Non-finite values are refused unless
+    ``nonfinite`` gives a replacement value (for Warp arrays: when first rendered).
+    Identity-hashed: the renderer caches device copies, node gradients and value ranges
+    per object and per :meth:`updated` call. After changing ``values`` in place, call
+    ``volume.updated()`` so the next render recomputes them.
     """
 
     values: np.ndarray
@@ -203,14 +224,32 @@ class Volume:
             raise InputError(f"Volume.grid: expected UniformGrid or RectilinearGrid, got {type(self.grid).__name__}")
         if self.nonfinite is not None:
             object.__setattr__(self, "nonfinite", _scalar(self.nonfinite, "Volume.nonfinite"))
-        arr = _check_values(self.values, self.nonfinite)
-        self.grid.check_shape(arr.shape)
+        if is_device_array(self.values):
+            arr = _check_device_values(self.values)
+        else:
+            arr = _check_values(self.values, self.nonfinite)
+        self.grid.check_shape(tuple(arr.shape))
         object.__setattr__(self, "values", arr)
+        object.__setattr__(self, "_version", 0)
         object.__setattr__(self, "world_from_grid", _affine(self.world_from_grid, "Volume.world_from_grid"))
 
     @property
     def shape(self) -> tuple[int, int, int]:
         return tuple(int(n) for n in self.values.shape)
+
+    @property
+    def version(self) -> int:
+        """How many times :meth:`updated` was called: part of the renderer's cache key."""
+        return self._version
+
+    def updated(self) -> "Volume":
+        """Declare that ``values`` changed in place: cached gradients and ranges are recomputed."""
+        object.__setattr__(self, "_version", self._version + 1)
+        return self
+
+    def host_values(self) -> np.ndarray:
+        """The values as a NumPy array (a copy for CUDA arrays, zero-copy on the CPU)."""
+        return self.values.numpy() if is_device_array(self.values) else self.values
 
     def axes(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Node coordinates per axis, float64, local units."""

@@ -107,3 +107,41 @@ def types_for(dtype) -> SimpleNamespace:
 
     return SimpleNamespace(dtype=dtype, vec3=vec3, mat33=mat33, GridArg=GridArg, ViewArg=ViewArg,
                            TransferArg=TransferArg, LightsArg=LightsArg, ShadeArg=ShadeArg)
+
+
+@functools.cache
+def cast_kernel(src_dtype, dst_dtype):
+    @wp.kernel(enable_backward=False, module="unique")
+    def cast_values(src: wp.array3d(dtype=src_dtype), dst: wp.array3d(dtype=dst_dtype)):
+        i, j, k = wp.tid()
+        dst[i, j, k] = dst_dtype(src[i, j, k])
+
+    return cast_values
+
+
+@functools.cache
+def nonfinite_kernel(dtype):
+    """Count non-finite values and find the first in C order over [i, j, k]."""
+
+    @wp.kernel(enable_backward=False, module="unique")
+    def count_nonfinite(values: wp.array3d(dtype=dtype), count: wp.array(dtype=wp.int32),
+                        first: wp.array(dtype=wp.int32)):
+        i, j, k = wp.tid()
+        if not wp.isfinite(values[i, j, k]):
+            wp.atomic_add(count, 0, 1)
+            wp.atomic_min(first, 0, (i * values.shape[1] + j) * values.shape[2] + k)
+
+    return count_nonfinite
+
+
+@functools.cache
+def replace_nonfinite_kernel(dtype):
+    @wp.kernel(enable_backward=False, module="unique")
+    def replace_nonfinite(values: wp.array3d(dtype=dtype), replacement: dtype, out: wp.array3d(dtype=dtype)):
+        i, j, k = wp.tid()
+        v = values[i, j, k]
+        if not wp.isfinite(v):
+            v = replacement
+        out[i, j, k] = v
+
+    return replace_nonfinite
