@@ -51,7 +51,8 @@ class EffectSet:
             on.append("normals")
         gradient = f" gradient={self.gradient}" if self.normals else ""
         return (f"precision={self.precision} grid={self.grid} interpolation={self.interpolation} "
-                f"compositing={self.compositing}{gradient} effects=[{', '.join(on) or 'emission-absorption only'}]")
+                f"compositing={self.compositing}{gradient} effects=[{', '.join(on) or 'emission-absorption only'}] "
+                f"variant={self.variant_name()}")
 
     def variant_name(self) -> str:
         """A short stable name for the compiled variant."""
