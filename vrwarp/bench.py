@@ -132,6 +132,38 @@ def suite_rectilinear(frames: int) -> list[dict]:
     return rows
 
 
+def suite_levers(frames: int) -> list[dict]:
+    """The paper's work unit with each optimisation switched off in turn, frames interleaved."""
+    import dataclasses
+
+    from .render import LEVERS
+
+    scene = silicon_scene()
+    full = vs.RenderSettings(width=250, height=250, samples_per_ray=72)
+    configs = {
+        "all levers (2 threads)": (full, {}),
+        "1 thread": (dataclasses.replace(full, threads=1), {}),
+        "no early ray termination": (dataclasses.replace(full, early_termination=0.0), {}),
+        "no empty-space skipping": (full, {"empty_space_skipping": False}),
+        "plain wp.launch per plane (no recorded launches)": (full, {"recorded_launches": False}),
+    }
+    times = {name: [] for name in configs}
+    for rnd in range(frames + 1):
+        for name, (settings, levers) in configs.items():
+            saved = dict(LEVERS)
+            LEVERS.update(levers)
+            try:
+                t0 = time.perf_counter()
+                render(scene, settings)
+                if rnd:  # round 0 warms every variant up
+                    times[name].append(time.perf_counter() - t0)
+            finally:
+                LEVERS.update(saved)
+    base = statistics.median(times["all levers (2 threads)"])
+    return [{"configuration": name, "median_ms": 1e3 * statistics.median(t), "min_ms": 1e3 * min(t),
+             "vs_all_levers": statistics.median(t) / base} for name, t in times.items()]
+
+
 def _print_rows(rows: list[dict]) -> None:
     keys = list(rows[0])
     print(" | ".join(keys))
@@ -156,13 +188,15 @@ def main(argv=None) -> int:
     p.add_argument("--precision", choices=("float32", "float64"), default="float32")
     p.add_argument("--cold", action="store_true", help="also time a first frame with an empty kernel cache")
     p.add_argument("--csv", type=Path, help="append the results to this CSV file")
-    p.add_argument("--suite", choices=("paper", "effects", "rectilinear"), default="paper",
+    p.add_argument("--suite", choices=("paper", "effects", "rectilinear", "levers"), default="paper",
                    help="paper: the paper's work unit; effects: specialized vs general kernel per effect set; "
-                        "rectilinear: non-uniform grid lookups vs the uniform grid")
+                        "rectilinear: non-uniform grid lookups vs the uniform grid; "
+                        "levers: each optimisation switched off in turn")
     args = p.parse_args(argv)
     if args.suite != "paper":
         print(f"machine: {machine()}")
-        rows = (suite_effects if args.suite == "effects" else suite_rectilinear)(args.frames)
+        rows = {"effects": suite_effects, "rectilinear": suite_rectilinear, "levers": suite_levers}[args.suite](
+            args.frames)
         _print_rows(rows)
         if args.csv:
             with args.csv.open("w", newline="") as f:

@@ -29,6 +29,11 @@ __all__ = ["render", "effect_set", "EffectSet", "plan_slabs", "SlabPlan", "Paper
 MAX_PLANES = 10_000_000  # a sampling distance this fine is a mistake, not a render
 
 
+# Benchmark hooks: switch an optimisation off to measure what it buys (vrwarp.bench --suite levers).
+# None of them changes the image beyond rounding.
+LEVERS = {"empty_space_skipping": True, "recorded_launches": True}
+
+
 class PaperClampWarning(UserWarning):
     """'paper' compositing would have made a transmittance grow; it was clamped (SPEC 6)."""
 
@@ -166,7 +171,7 @@ def render(scene: Scene, settings: RenderSettings | None = None, stats: dict | N
         values=dv.values,
         gradients=dv.gradients if effects.node_gradients else dev.dummy_gradients(precision, device),
         eps_t=settings.early_termination, exposure=exposure, background=T.vec3(*settings.background),
-        skip_empty=settings.compositing == "physical",
+        skip_empty=settings.compositing == "physical" and LEVERS["empty_space_skipping"],
     )
     tiles = split_tiles(width, height, settings, bytes_per_pixel(precision))
     workers = min(resolve_threads(settings), len(tiles)) if device.is_cpu else 1
@@ -379,6 +384,7 @@ def _render_tile(frame: _Frame, tile: Tile, b: _TileBuffers) -> tuple[int, bool]
                               frame.shade, origin_world, step_world, origin_grid, step_grid, view_dir,
                               b.segment_ratio],
                       outputs=[b.color, b.transmittance, b.clamp_flag], record_cmd=True)
+    recorded = LEVERS["recorded_launches"]
     taken = 0
     active = 0
     parity = 0
@@ -390,23 +396,37 @@ def _render_tile(frame: _Frame, tile: Tile, b: _TileBuffers) -> tuple[int, bool]
             b.counts_host[:] = 0
         else:
             b.counts.zero_()
-        launch = advance[parity]
-        launch.set_param_at_index(0, k)
         t_plane = frame.plan.plane_depth(k)
-        launch.set_param_at_index(1, t_plane)
-        launch.set_param_at_index(11, active)
-        launch.set_param_at_index(12, int(starts[k]))
-        launch.set_dim(active + entering)
-        launch.launch()
+        if recorded:
+            launch = advance[parity]
+            launch.set_param_at_index(0, k)
+            launch.set_param_at_index(1, t_plane)
+            launch.set_param_at_index(11, active)
+            launch.set_param_at_index(12, int(starts[k]))
+            launch.set_dim(active + entering)
+            launch.launch()
+        else:
+            wp.launch(advance_k, dim=active + entering,
+                      inputs=[k, dtype(t_plane), dtype(frame.eps_t), dtype(frame.plan.dt), frame.grid, origin_grid,
+                              step_grid, b.plane_range, b.transmittance, frame.macro_visible, b.active[parity], active,
+                              int(starts[k])],
+                      outputs=[b.active[1 - parity], b.counts, b.live, b.macro_state])
         counts = b.counts_host if b.counts_host is not None else b.counts.numpy()
         n, active = int(counts[0]), int(counts[1])
         parity = 1 - parity
         if n == 0:
             continue
         taken += n
-        shade.set_param_at_index(0, t_plane)
-        shade.set_dim(n)
-        shade.launch()
+        if recorded:
+            shade.set_param_at_index(0, t_plane)
+            shade.set_dim(n)
+            shade.launch()
+        else:
+            wp.launch(shade_k, dim=n,
+                      inputs=[dtype(t_plane), b.live, frame.grid, frame.values, frame.gradients, frame.tf, frame.lights,
+                              frame.shade, origin_world, step_world, origin_grid, step_grid, view_dir,
+                              b.segment_ratio],
+                      outputs=[b.color, b.transmittance, b.clamp_flag])
 
     # process 5 (in memory): this tile's final pixels
     wp.launch(resolve_k, dim=n_slots, inputs=[tile_vec, dtype(frame.exposure), frame.background, b.slot_pixel,
