@@ -110,3 +110,23 @@ def test_gradient_modes_render(mode):
     img = vr.render(_scene(), vr.RenderSettings(width=16, height=12, gradient=mode))
     assert np.all(np.isfinite(img)) and img[..., 3].max() > 0.05
     assert vr.effect_set(_scene(), vr.RenderSettings(gradient=mode)).gradient == mode
+
+
+@pytest.mark.parametrize("precision", ["float32", "float64"])
+def test_empty_space_skipping_changes_nothing(precision):
+    """Samples in macro cells the TF makes fully transparent are dropped: bit-identical image."""
+    from vrwarp.render import LEVERS
+
+    rng = np.random.default_rng(3)
+    values = rng.random((17, 13, 19)) ** 4  # mostly small: much empty space below the first opaque knot
+    scene = _scene(volume=vr.Volume(values, vr.UniformGrid(spacing=(0.12, 0.15, 0.1))),
+                   transfer=vr.TransferFunction([0.0, 1.0], [[1, 0.5, 0.2], [0.2, 0.5, 1.0]],
+                                                [0.0, 0.3, 0.31, 1.0], [0.0, 0.0, 0.4, 0.9]))
+    st = vr.RenderSettings(width=24, height=18, precision=precision)
+    skipped = vr.render(scene, st)
+    LEVERS["empty_space_skipping"] = False
+    try:
+        full = vr.render(scene, st)
+    finally:
+        LEVERS["empty_space_skipping"] = True
+    assert np.array_equal(skipped, full)

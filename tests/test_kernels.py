@@ -13,7 +13,7 @@ import vrwarp as vr
 from vrwarp import device as dev
 from vrwarp.effects import EffectSet, active_lights
 from vrwarp.kernels.p1_ray_setup import ray_setup_kernels
-from vrwarp.kernels.p2_samples import MACRO_CELLS, advance_kernel, entrant_kernels, interpolate_kernel
+from vrwarp.kernels.p2_samples import advance_kernel, entrant_kernels, interpolate_kernel
 from vrwarp.kernels.p3_gradient import node_gradient_kernel
 from vrwarp.kernels.p4_shade_composite import light_terms_kernel
 from vrwarp.kernels.types import DTYPES, types_for
@@ -159,10 +159,9 @@ def test_plane_range_covers_every_inside_sample(projection):
 # ----------------------------------------------------------------------------- process 2
 
 
-@pytest.mark.parametrize("skip_empty", [False, True])
-def test_compaction_lists_exactly_the_live_pixels(skip_empty):
-    """Plane by plane, the live list holds exactly the pixels whose sample is inside the domain,
-    whose T >= eps_T and (with empty-space skipping) whose macro cell the TF can see."""
+def test_compaction_lists_exactly_the_live_pixels():
+    """Plane by plane, the live list holds exactly the pixels whose sample is inside the domain
+    and whose T >= eps_T; the active list keeps the pixels not yet past their range or opaque."""
     wp = pytest.importorskip("warp")
     volume = _anisotropic_volume(values=np.random.default_rng(9).random((13, 11, 15)))
     camera = vr.Camera.look_at((3.0, 4.0, 7.0), (0.0, 1.2, 3.0), projection="perspective",
@@ -177,8 +176,6 @@ def test_compaction_lists_exactly_the_live_pixels(skip_empty):
     rng = np.random.default_rng(3)
     transmittance = rng.random(n_pix)
     eps_t = 0.3
-    macro_shape = dv.macro_min.shape
-    visible = (rng.random(macro_shape) < 0.5).astype(np.int32) if skip_empty else np.zeros((1, 1, 1), np.int32)
 
     # pixels into slots sorted by first plane, as the driver does with its entrant kernels
     count_entrants, scatter_entrants = entrant_kernels(wp.float64)
@@ -197,7 +194,6 @@ def test_compaction_lists_exactly_the_live_pixels(skip_empty):
     o_g, step_g, transmittance = o_g[slot_pixel], step_g[slot_pixel], transmittance[slot_pixel]
     plane_range = wp.array(prange[slot_pixel], dtype=wp.vec2i)
     active = [wp.empty(n_slots, dtype=wp.int32), wp.empty(n_slots, dtype=wp.int32)]
-    macro_state = wp.full(n_slots, -2, dtype=wp.int32)
     lo, hi = volume.bounds()
     x, y, z = volume.axes()
     n_active, checked = 0, 0
@@ -206,19 +202,16 @@ def test_compaction_lists_exactly_the_live_pixels(skip_empty):
         counts = wp.zeros(2, dtype=wp.int32)
         live = wp.full(n_slots, -1, dtype=wp.int32)
         dim = n_active + int(starts[k + 1] - starts[k])
-        wp.launch(advance_kernel(wp.float64, "uniform", skip_empty), dim=dim,
-                  inputs=[k, t, eps_t, plan.dt, grid, wp.array(o_g, dtype=wp.vec3d), wp.array(step_g, dtype=wp.vec3d),
-                          plane_range, wp.array(transmittance, dtype=wp.float64), wp.array(visible, dtype=wp.int32),
-                          active[k % 2], n_active, int(starts[k])],
-                  outputs=[active[1 - k % 2], counts, live, macro_state], device="cpu")
+        wp.launch(advance_kernel(wp.float64, "uniform"), dim=dim,
+                  inputs=[k, t, eps_t, grid, wp.array(o_g, dtype=wp.vec3d), wp.array(step_g, dtype=wp.vec3d),
+                          plane_range, wp.array(transmittance, dtype=wp.float64), active[k % 2], n_active,
+                          int(starts[k])],
+                  outputs=[active[1 - k % 2], counts, live], device="cpu")
         n_live, n_active = (int(c) for c in counts.numpy())
         p = o_g + t * step_g
         expected = np.all((p >= lo) & (p <= hi), axis=1) & (transmittance >= eps_t)
-        if skip_empty:
-            cell = [np.clip(np.searchsorted(a, p[:, n], side="right") - 1, 0, a.size - 2) // MACRO_CELLS
-                    for n, a in enumerate((x, y, z))]
-            inside = np.nonzero(expected)[0]
-            expected[inside] = visible[cell[0][inside], cell[1][inside], cell[2][inside]] == 1
+        in_range = (prange[slot_pixel, 0] <= k) & (k <= prange[slot_pixel, 1]) & (transmittance >= eps_t)
+        assert n_active == np.count_nonzero(in_range), f"active pixels after plane {k}"
         got = live.numpy()
         np.testing.assert_array_equal(np.sort(got[:n_live]), np.nonzero(expected)[0], err_msg=f"live list of plane {k}")
         assert np.all(np.diff(got[:n_live]) > 0), "on the CPU the live list comes out in slot order"

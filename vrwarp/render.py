@@ -304,8 +304,8 @@ def _kernels(frame: _Frame):
     from .kernels.p4_shade_composite import resolve_kernels, shade_composite_kernel
 
     return (*ray_setup_kernels(frame.dtype), *entrant_kernels(frame.dtype),
-            advance_kernel(frame.dtype, frame.effects.grid, frame.skip_empty),
-            shade_composite_kernel(frame.effects), *resolve_kernels(frame.dtype))
+            advance_kernel(frame.dtype, frame.effects.grid),
+            shade_composite_kernel(frame.effects, frame.skip_empty), *resolve_kernels(frame.dtype))
 
 
 def _compile(frame: _Frame) -> None:
@@ -334,7 +334,6 @@ class _TileBuffers:
         self.active = (wp.empty(pixels, dtype=wp.int32, device=dev), wp.empty(pixels, dtype=wp.int32, device=dev))
         self.pixel_range = wp.empty(pixels, dtype=wp.vec2i, device=dev)  # in pixel order
         self.slot_pixel = wp.empty(pixels, dtype=wp.int32, device=dev)  # pixels sorted by first plane
-        self.macro_state = wp.empty(pixels, dtype=wp.int32, device=dev)
         self.counts = wp.zeros(2, dtype=wp.int32, device=dev)  # live samples, active pixels
         self.clamp_flag = wp.zeros(1, dtype=wp.int32, device=dev)
         self.counts_host = self.counts.numpy() if dev.is_cpu else None  # zero-copy view on the CPU
@@ -353,7 +352,6 @@ def _render_tile(frame: _Frame, tile: Tile, b: _TileBuffers) -> tuple[int, bool]
     tile_vec = wp.vec4i(tile.row_start, tile.row_step, tile.col_start, tile.col_count)
     origin_world, step_world, origin_grid, step_grid, view_dir = b.vec
     b.clamp_flag.zero_()
-    b.macro_state.fill_(-2)  # no macro cell seen yet
     wp.launch(fill_k, dim=n_pix, inputs=[tile_vec, dtype(frame.exposure), frame.background], outputs=[frame.rgba])
 
     # process 1: plane ranges in pixel order; pixels into slots sorted by first plane; each slot's ray
@@ -374,13 +372,13 @@ def _render_tile(frame: _Frame, tile: Tile, b: _TileBuffers) -> tuple[int, bool]
 
     # processes 2-4, plane by plane; recorded launches cut the per-plane Python overhead
     advance = [wp.launch(advance_k, dim=1,
-                         inputs=[0, dtype(0.0), dtype(frame.eps_t), dtype(frame.plan.dt), frame.grid, origin_grid,
-                                 step_grid, b.plane_range, b.transmittance, frame.macro_visible, b.active[i], 0,
-                                 0],
-                         outputs=[b.active[1 - i], b.counts, b.live, b.macro_state], record_cmd=True)
+                         inputs=[0, dtype(0.0), dtype(frame.eps_t), frame.grid, origin_grid, step_grid, b.plane_range,
+                                 b.transmittance, b.active[i], 0, 0],
+                         outputs=[b.active[1 - i], b.counts, b.live], record_cmd=True)
                for i in (0, 1)]
     shade = wp.launch(shade_k, dim=1,
-                      inputs=[dtype(0.0), b.live, frame.grid, frame.values, frame.gradients, frame.tf, frame.lights,
+                      inputs=[dtype(0.0), b.live, frame.grid, frame.values, frame.gradients, frame.macro_visible,
+                              frame.tf, frame.lights,
                               frame.shade, origin_world, step_world, origin_grid, step_grid, view_dir,
                               b.segment_ratio],
                       outputs=[b.color, b.transmittance, b.clamp_flag], record_cmd=True)
@@ -401,16 +399,15 @@ def _render_tile(frame: _Frame, tile: Tile, b: _TileBuffers) -> tuple[int, bool]
             launch = advance[parity]
             launch.set_param_at_index(0, k)
             launch.set_param_at_index(1, t_plane)
-            launch.set_param_at_index(11, active)
-            launch.set_param_at_index(12, int(starts[k]))
+            launch.set_param_at_index(9, active)
+            launch.set_param_at_index(10, int(starts[k]))
             launch.set_dim(active + entering)
             launch.launch()
         else:
             wp.launch(advance_k, dim=active + entering,
-                      inputs=[k, dtype(t_plane), dtype(frame.eps_t), dtype(frame.plan.dt), frame.grid, origin_grid,
-                              step_grid, b.plane_range, b.transmittance, frame.macro_visible, b.active[parity], active,
-                              int(starts[k])],
-                      outputs=[b.active[1 - parity], b.counts, b.live, b.macro_state])
+                      inputs=[k, dtype(t_plane), dtype(frame.eps_t), frame.grid, origin_grid, step_grid,
+                              b.plane_range, b.transmittance, b.active[parity], active, int(starts[k])],
+                      outputs=[b.active[1 - parity], b.counts, b.live])
         counts = b.counts_host if b.counts_host is not None else b.counts.numpy()
         n, active = int(counts[0]), int(counts[1])
         parity = 1 - parity
@@ -423,7 +420,8 @@ def _render_tile(frame: _Frame, tile: Tile, b: _TileBuffers) -> tuple[int, bool]
             shade.launch()
         else:
             wp.launch(shade_k, dim=n,
-                      inputs=[dtype(t_plane), b.live, frame.grid, frame.values, frame.gradients, frame.tf, frame.lights,
+                      inputs=[dtype(t_plane), b.live, frame.grid, frame.values, frame.gradients, frame.macro_visible,
+                              frame.tf, frame.lights,
                               frame.shade, origin_world, step_world, origin_grid, step_grid, view_dir,
                               b.segment_ratio],
                       outputs=[b.color, b.transmittance, b.clamp_flag])

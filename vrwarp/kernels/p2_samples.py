@@ -270,53 +270,28 @@ def entrant_kernels(dtype):
 
 
 @functools.cache
-def advance_kernel(dtype, grid_kind: str = GRID_UNIFORM, skip_empty: bool = False):
+def advance_kernel(dtype, grid_kind: str = GRID_UNIFORM):
     """Process 2 for plane k: keep the active pixels, list the live samples (atomic slots).
 
     Candidates are last plane's active slots plus the slots whose plane range starts at k
-    (slots are sorted by first plane, so the active list stays in slot order). A pixel stays active while k is in its plane range and T >= eps_T; its sample
-    is live when it lies in the closed domain. With ``skip_empty`` (physical compositing)
-    a sample in a macro cell where the transfer function is 0 everywhere is not listed
-    (it would change neither C nor T), and the pixel skips the planes that stay in that
-    macro cell.
+    (slots are sorted by first plane, so the active list stays in slot order). A pixel
+    stays active while k is in its plane range and T >= eps_T; its sample is live when it
+    lies in the closed domain.
     """
     T = types_for(dtype)
     vec3 = T.vec3
     f = sample_funcs(dtype, grid_kind)
-    half = dtype(0.5)
-
-    @wp.func
-    def macro_planes_left(p: vec3, step: vec3, cell: wp.vec3i, grid: T.GridArg, t_plane: dtype, dt: dtype):
-        """How many of the next planes certainly sample p's macro cell (exit face excluded)."""
-        m = wp.vec3i(cell[0] / MACRO_CELLS, cell[1] / MACRO_CELLS, cell[2] / MACRO_CELLS)
-        t_exit = dtype(1e30)  # depth from p to the macro cell's exit face
-        for a in range(3):
-            coords = grid.x
-            if a == 1:
-                coords = grid.y
-            if a == 2:
-                coords = grid.z
-            n = coords.shape[0]
-            if step[a] > dtype(0.0):
-                t_exit = wp.min(t_exit, (coords[wp.min((m[a] + 1) * MACRO_CELLS, n - 1)] - p[a]) / step[a])
-            elif step[a] < dtype(0.0):
-                t_exit = wp.min(t_exit, (coords[m[a] * MACRO_CELLS] - p[a]) / step[a])
-        # plane +j stays inside while j * dt < t_exit; keep a margin for the rounding of p and t_exit
-        margin = dtype(1e-3) + dtype(1e-5) * wp.abs(t_plane) / dt
-        return wp.max(int(wp.ceil(wp.min(t_exit / dt, dtype(1e9)) - margin)) - 1, 0)
 
     @wp.kernel(enable_backward=False, module="unique")
     def advance_samples(
         plane: wp.int32,
         t_plane: dtype,
         eps_t: dtype,
-        dt: dtype,
         grid: T.GridArg,
         origin_grid_in: wp.array(dtype=vec3),
         step_grid_in: wp.array(dtype=vec3),
         plane_range_in: wp.array(dtype=wp.vec2i),
         transmittance_in: wp.array(dtype=dtype),
-        macro_visible: wp.array3d(dtype=wp.int32),
         active_in: wp.array(dtype=wp.int32),
         active_in_count: wp.int32,
         entrants_start: wp.int32,  # slots [entrants_start, ...) enter at this plane
@@ -324,7 +299,6 @@ def advance_kernel(dtype, grid_kind: str = GRID_UNIFORM, skip_empty: bool = Fals
         active_out: wp.array(dtype=wp.int32),
         counts_out: wp.array(dtype=wp.int32),  # [0]: live samples, [1]: active pixels
         live_out: wp.array(dtype=wp.int32),
-        macro_state: wp.array(dtype=wp.int32),  # 2 * (last plane in the current macro cell) + visible
     ):
         c = wp.tid()
         pixel = entrants_start + c - active_in_count  # a slot (pixels are stored sorted by first plane)
@@ -333,23 +307,8 @@ def advance_kernel(dtype, grid_kind: str = GRID_UNIFORM, skip_empty: bool = Fals
         if plane > plane_range_in[pixel][1] or transmittance_in[pixel] < eps_t:
             return  # done for good: past its range, or opaque enough (early ray termination)
         active_out[wp.atomic_add(counts_out, 1, 1)] = pixel
-        if wp.static(skip_empty):
-            state = macro_state[pixel]
-            if plane <= state / 2:  # still inside the macro cell seen before: inside the domain too
-                if state % 2 == 0:
-                    return
-                live_out[wp.atomic_add(counts_out, 0, 1)] = pixel
-                return
         p = origin_grid_in[pixel] + t_plane * step_grid_in[pixel]
-        if not f.inside_domain(p, grid):
-            return
-        if wp.static(skip_empty):
-            cell, u = f.locate(p, grid)
-            visible = macro_visible[cell[0] / MACRO_CELLS, cell[1] / MACRO_CELLS, cell[2] / MACRO_CELLS]
-            last = plane + macro_planes_left(p, step_grid_in[pixel], cell, grid, t_plane, dt)
-            macro_state[pixel] = 2 * last + visible
-            if visible == 0:
-                return
-        live_out[wp.atomic_add(counts_out, 0, 1)] = pixel
+        if f.inside_domain(p, grid):
+            live_out[wp.atomic_add(counts_out, 0, 1)] = pixel
 
     return advance_samples

@@ -14,7 +14,7 @@ from types import SimpleNamespace
 import warp as wp
 
 from ..effects import EffectSet
-from .p2_samples import sample_funcs
+from .p2_samples import MACRO_CELLS, sample_funcs
 from .p3_gradient import normal_funcs, sample_gradient_func
 from .transfer import transfer_funcs
 from .types import DTYPES, types_for
@@ -137,8 +137,12 @@ def shade_funcs(effects: EffectSet):
 
 
 @functools.cache
-def shade_composite_kernel(effects: EffectSet):
-    """The fused list kernel of one plane: processes 2 (reconstruction), 3 and 4."""
+def shade_composite_kernel(effects: EffectSet, skip_empty_space: bool = True):
+    """The fused list kernel of one plane: processes 2 (reconstruction), 3 and 4.
+
+    With physical compositing, a sample in a macro cell where the transfer function is 0
+    everywhere stops right after its cell lookup: it would change neither C nor T.
+    """
     dtype = DTYPES[effects.precision]
     T = types_for(dtype)
     vec3 = T.vec3
@@ -152,6 +156,7 @@ def shade_composite_kernel(effects: EffectSet):
     nearest = effects.interpolation == "nearest"
     paper = effects.compositing == "paper"
     normals = effects.normals
+    skip_empty = not paper and skip_empty_space
 
     @wp.kernel(enable_backward=False, module="unique")
     def shade_composite_samples(
@@ -160,6 +165,7 @@ def shade_composite_kernel(effects: EffectSet):
         grid: T.GridArg,
         values: wp.array3d(dtype=dtype),
         gradients: wp.array3d(dtype=vec3),
+        macro_visible: wp.array3d(dtype=wp.int32),
         tf: T.TransferArg,
         lights: T.LightsArg,
         shade: T.ShadeArg,
@@ -177,6 +183,9 @@ def shade_composite_kernel(effects: EffectSet):
         pixel = live_in[wp.tid()]
         p_grid = origin_grid_in[pixel] + t_plane * step_grid_in[pixel]
         cell, u = S.locate(p_grid, grid)
+        if wp.static(skip_empty):
+            if macro_visible[cell[0] / MACRO_CELLS, cell[1] / MACRO_CELLS, cell[2] / MACRO_CELLS] == 0:
+                return
         node = wp.vec3i(0, 0, 0)
         if wp.static(nearest):
             node = S.nearest_node(cell, u)
