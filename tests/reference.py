@@ -563,8 +563,12 @@ def render_reference(scene, settings, *, return_info: bool = False):
             if tf.interpolation == "constant":
                 km = np.min(np.abs(v[:, None] - knots[None, :]), axis=1) / vrange
                 margins["tf_knot"][idx] = np.minimum(margins["tf_knot"][idx], km)
-            col = tf_eval(tf.color_positions, tf.colors, v, tf.interpolation)
-            a = tf_eval(tf.opacity_positions, tf.opacities, v, tf.interpolation)
+            at = v  # where the knots are looked up
+            if getattr(tf, "scale", "linear") == "log10":  # knots in decades; values <= 0 below every knot
+                with np.errstate(divide="ignore", invalid="ignore"):
+                    at = np.where(v > 0, np.log10(np.where(v > 0, v, 1.0)), -np.inf)
+            col = tf_eval(tf.color_positions, tf.colors, at, tf.interpolation)
+            a = tf_eval(tf.opacity_positions, tf.opacities, at, tf.interpolation)
             if shading:
                 view = -dirs[idx]
                 if need_normals:

@@ -368,3 +368,15 @@ def test_rectilinear_grid_rotated_scaled(precision):
     m[:3, 3] = (0.05, -0.02, 0.03)
     vol = vr.Volume(field(), vr.RectilinearGrid(*axes), world_from_grid=m)
     compare(scene(vol=vol), settings(precision))
+
+
+@pytest.mark.parametrize("precision", PRECISIONS)
+def test_log10_transfer_scale(precision):
+    """A field over six decades with knots in decades (scale="log10"); zeros take the first knot."""
+    rng = np.random.default_rng(12)
+    values = 10.0 ** rng.uniform(-6.0, 0.0, SHAPE)
+    values[0, :, :] = 0.0
+    vol = vr.Volume(values, vr.UniformGrid(origin=ORIGIN, spacing=SPACING))
+    tf = vr.TransferFunction([-6.0, -3.0, 0.0], [[0.1, 0.2, 1.0], [0.2, 1.0, 0.3], [1.0, 0.3, 0.1]],
+                             [-6.0, -2.0, 0.0], [0.0, 0.3, 0.9], scale="log10")
+    compare(scene(vol=vol, tf=tf), settings(precision))

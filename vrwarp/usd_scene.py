@@ -79,6 +79,8 @@ class UsdSceneWarning(UserWarning):
 
 # ----------------------------------------------------------------------------- defaults (= schema fallbacks)
 
+FILE_FORMATS = ("cube", "chgcar", "vtk", "json")  # read whole by vrwarp.readers (grid included)
+
 FIELD_DEFAULTS = {
     "vrwarp:fileFormat": "auto",
     "vrwarp:dimensions": (0, 0, 0),
@@ -93,6 +95,7 @@ FIELD_DEFAULTS = {
 VOLUME_DEFAULTS = {
     "vrwarp:scalarField": "density",
     "vrwarp:transfer:interpolation": "linear",
+    "vrwarp:transfer:scale": "linear",
     "vrwarp:shading:enable": True,
     "vrwarp:shading:ka": 0.1,
     "vrwarp:shading:kd": 0.7,
@@ -123,6 +126,7 @@ _TF_ATTRS = {
     "TransferFunction.opacity_positions": "vrwarp:transfer:opacityPositions",
     "TransferFunction.opacities": "vrwarp:transfer:opacities",
     "TransferFunction.interpolation": "vrwarp:transfer:interpolation",
+    "TransferFunction.scale": "vrwarp:transfer:scale",
     "TransferFunction.unit_distance": "vrwarp:transfer:opacityUnitDistance",
 }
 _MATERIAL_ATTRS = {f"Material.{k}": f"vrwarp:shading:{k}" for k in ("ka", "kd", "ks", "shininess")}
@@ -643,13 +647,19 @@ class UsdScene:
         resolved = asset.resolvedPath
         if not resolved:
             raise self.error(f, "filePath", f"data file {asset.path!r} not found")
-        fmt = self._token(f, "vrwarp:fileFormat", t, FIELD_DEFAULTS, ("auto", "npy", "npz", "raw"))
+        fmt = self._token(f, "vrwarp:fileFormat", t, FIELD_DEFAULTS, ("auto", "npy", "npz", "raw") + FILE_FORMATS)
         if fmt == "auto":
             ext = Path(asset.path).suffix.lower().lstrip(".")
-            if ext not in ("npy", "npz", "raw"):
-                raise self.error(f, "filePath", f"cannot tell the format of {asset.path!r} from its extension "
-                                                f"(expected .npy, .npz or .raw, or author vrwarp:fileFormat)")
-            fmt = ext
+            if ext in ("npy", "npz", "raw"):
+                fmt = ext
+            else:
+                from .readers import format_for
+
+                fmt = format_for(resolved)
+                if fmt is None:
+                    raise self.error(f, "filePath", f"cannot tell the format of {asset.path!r} from its name "
+                                                    f"(expected .npy, .npz, .raw, .cube, CHGCAR, .vtk or a .json "
+                                                    f"sidecar, or author vrwarp:fileFormat)")
         dims = self._get(f, "vrwarp:dimensions", FIELD_DEFAULTS, t)
         try:
             dims = tuple(int(d) for d in dims)
@@ -675,12 +685,44 @@ class UsdScene:
             stamp=(st.st_mtime_ns, st.st_size),
         )
 
+    def _file_volume(self, src: FieldSource) -> Volume:
+        """A whole Volume (values, grid, placement) from a scientific file format, read once."""
+        cached = self._data_cache.get(src)
+        if cached is not None:
+            self._data_cache.move_to_end(src)
+            return cached
+        from . import readers
+
+        kw = {}
+        if src.key:
+            kw = {"array": src.key} if src.fmt == "vtk" else {"field": src.key} if src.fmt in ("cube", "chgcar") else {}
+        try:
+            vol = readers.READERS[src.fmt](src.file, **kw)
+        except InputError as exc:
+            raise self.error(self.field_prim, "filePath", f"data file {src.authored!r}: {exc}") from None
+        self.stats["data_reads"] += 1
+        self._data_cache[src] = vol
+        while len(self._data_cache) > self._CACHE_SIZE:
+            self._data_cache.popitem(last=False)
+        return vol
+
     def _volume(self, t) -> tuple[Volume, FieldSource]:
         src = self._field_source(t)
-        values = self._data(src)
-        grid, grid_key = self._grid(t, values.shape)
         vol_prim = self.volume_prim
         world = _gf_to_np(UsdGeom.Xformable(vol_prim).ComputeLocalToWorldTransform(t))
+        if src.fmt in FILE_FORMATS:
+            # the file carries its own grid (and placement, for rotated cells): it wins over vrwarp:grid:*
+            file_volume = self._file_volume(src)
+            for n in ("vrwarp:grid:type", "vrwarp:grid:origin", "vrwarp:grid:spacing", "vrwarp:grid:xCoords",
+                      "vrwarp:grid:yCoords", "vrwarp:grid:zCoords"):
+                if self._authored(self.field_prim, n):
+                    self.warn(f"{self.field_prim.GetPath()}.{n} is ignored: the {src.fmt} file defines the grid")
+            values, grid = file_volume.values, file_volume.grid
+            world = world @ file_volume.world_from_grid
+            grid_key = ("file", src.fmt)
+        else:
+            values = self._data(src)
+            grid, grid_key = self._grid(t, values.shape)
         key = (src, grid_key, world.tobytes())
         cached = self._volume_cache.get(key)
         if cached is not None:
@@ -882,6 +924,7 @@ class UsdScene:
             return TransferFunction(
                 color_positions=cp, colors=cols, opacity_positions=op, opacities=ops,
                 interpolation=str(self._get(v, "vrwarp:transfer:interpolation", VOLUME_DEFAULTS, t)),
+                scale=str(self._get(v, "vrwarp:transfer:scale", VOLUME_DEFAULTS, t)),
                 unit_distance=unit,
             )
         except InputError as exc:

@@ -13,6 +13,7 @@ def transfer_funcs(dtype):
     T = types_for(dtype)
     vec3 = T.vec3
     one = dtype(1.0)
+    below_all = dtype(-1e30 if dtype is wp.float32 else -1e300)  # log10 of a value <= 0
 
     @wp.func
     def knot_interval(x: wp.array(dtype=dtype), v: dtype):
@@ -33,7 +34,17 @@ def transfer_funcs(dtype):
         return lo
 
     @wp.func
-    def transfer_opacity(tf: T.TransferArg, v: dtype):
+    def lookup_position(tf: T.TransferArg, v: dtype):
+        """The value, or log10 of it with a log scale (values <= 0: below every knot)."""
+        if tf.log10 != 0:
+            if v > dtype(0.0):
+                return wp.log10(v)
+            return below_all
+        return v
+
+    @wp.func
+    def transfer_opacity(tf: T.TransferArg, value: dtype):
+        v = lookup_position(tf, value)
         i = knot_interval(tf.opacity_x, v)
         n = tf.opacity_x.shape[0]
         if i < 0:
@@ -44,7 +55,8 @@ def transfer_funcs(dtype):
         return tf.opacity_a[i] * (one - w) + tf.opacity_a[i + 1] * w
 
     @wp.func
-    def transfer_color(tf: T.TransferArg, v: dtype):
+    def transfer_color(tf: T.TransferArg, value: dtype):
+        v = lookup_position(tf, value)
         i = knot_interval(tf.color_x, v)
         n = tf.color_x.shape[0]
         if i < 0:
@@ -58,8 +70,10 @@ def transfer_funcs(dtype):
     def max_opacity(tf: T.TransferArg, lo: dtype, hi: dtype):
         """The largest opacity the TF takes on the value interval [lo, hi]."""
         m = wp.max(transfer_opacity(tf, lo), transfer_opacity(tf, hi))
+        x_lo = lookup_position(tf, lo)  # log10 is monotonic: the interval maps to an interval
+        x_hi = lookup_position(tf, hi)
         for i in range(tf.opacity_x.shape[0]):
-            if tf.opacity_x[i] > lo and tf.opacity_x[i] < hi:
+            if tf.opacity_x[i] > x_lo and tf.opacity_x[i] < x_hi:
                 m = wp.max(m, tf.opacity_a[i])
         return m
 

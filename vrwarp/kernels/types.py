@@ -66,6 +66,7 @@ def types_for(dtype) -> SimpleNamespace:
         opacity_x: wp.array(dtype=dtype)
         opacity_a: wp.array(dtype=dtype)
         constant: wp.int32  # 1: lower knot's value between knots
+        log10: wp.int32  # 1: knots are looked up at log10(value)
 
     @wp.struct
     class LightsArg:
