@@ -304,6 +304,9 @@ class TransferFunction:
     ``opacities`` hold for a ray segment of length ``unit_distance`` (local units;
     None: the volume's smallest node spacing). Between knots: "linear" or
     "constant" (the lower knot's value); outside: clamped to the end knots.
+    ``scale="log10"`` looks the knots up at ``log10(value)`` instead of the value (knot
+    positions are then in decades; values <= 0 take the first knot's colour and opacity):
+    for fields spanning many decades. Reconstruction still interpolates the data itself.
     """
 
     color_positions: np.ndarray
@@ -312,6 +315,7 @@ class TransferFunction:
     opacities: np.ndarray
     interpolation: str = "linear"
     unit_distance: float | None = None
+    scale: str = "linear"
 
     def __post_init__(self):
         cp = _knots(self.color_positions, "TransferFunction.color_positions")
@@ -344,17 +348,27 @@ class TransferFunction:
         object.__setattr__(self, "opacity_positions", op)
         object.__setattr__(self, "opacities", o)
         _choice(self.interpolation, "TransferFunction.interpolation", ("linear", "constant"))
+        _choice(self.scale, "TransferFunction.scale", ("linear", "log10"))
         if self.unit_distance is not None:
             object.__setattr__(self, "unit_distance",
                                _scalar(self.unit_distance, "TransferFunction.unit_distance", positive=True))
 
+    def lookup_position(self, values) -> np.ndarray:
+        """Where the knots are looked up: the value, or log10 of it (values <= 0: -inf)."""
+        v = np.asarray(values, dtype=np.float64)
+        if self.scale == "linear":
+            return v
+        with np.errstate(divide="ignore", invalid="ignore"):
+            return np.where(v > 0, np.log10(np.where(v > 0, v, 1.0)), -np.inf)
+
     def color_at(self, values) -> np.ndarray:
         """Linear RGB at data values (NumPy, float64), shape values.shape + (3,)."""
-        return np.stack([_piecewise(values, self.color_positions, self.colors[:, ch], self.interpolation)
+        x = self.lookup_position(values)
+        return np.stack([_piecewise(x, self.color_positions, self.colors[:, ch], self.interpolation)
                          for ch in range(3)], axis=-1)
 
     def opacity_at(self, values) -> np.ndarray:
-        return _piecewise(values, self.opacity_positions, self.opacities, self.interpolation)
+        return _piecewise(self.lookup_position(values), self.opacity_positions, self.opacities, self.interpolation)
 
 
 def _piecewise(v, xp, fp, interpolation):
@@ -378,7 +392,10 @@ class Material:
     def __post_init__(self):
         for name in ("ka", "kd", "ks", "shininess"):
             object.__setattr__(self, name, _scalar(getattr(self, name), f"Material.{name}", minimum=0.0))
-        object.__setattr__(self, "shading", bool(self.shading))
+        v = self.shading
+        if not (isinstance(v, (bool, np.bool_)) or (isinstance(v, (int, np.integer)) and v in (0, 1))):
+            raise InputError(f"Material.shading: expected True or False, got {v!r}")
+        object.__setattr__(self, "shading", bool(v))
 
 
 # ----------------------------------------------------------------------------- lights
@@ -575,7 +592,14 @@ class Scene:
             raise InputError(f"Scene.camera: expected vrwarp.Camera, got {type(self.camera).__name__}")
         if not isinstance(self.material, Material):
             raise InputError(f"Scene.material: expected vrwarp.Material, got {type(self.material).__name__}")
-        lights = tuple(self.lights)
+        if isinstance(self.lights, (AmbientLight, DirectionalLight, PointLight)):
+            raise InputError(f"Scene.lights: expected a list of lights, got a single {type(self.lights).__name__} "
+                             f"(write lights=[light])")
+        try:
+            lights = tuple(self.lights)
+        except TypeError as exc:
+            raise InputError(f"Scene.lights: expected a list of vrwarp lights, got "
+                             f"{type(self.lights).__name__}") from exc
         for i, light in enumerate(lights):
             if not isinstance(light, (AmbientLight, DirectionalLight, PointLight)):
                 raise InputError(f"Scene.lights[{i}]: expected a vrwarp light, got {type(light).__name__}")
@@ -589,6 +613,9 @@ class Scene:
     def replace(self, **changes) -> "Scene":
         return dataclasses.replace(self, **changes)
 
+
+MAX_SAMPLES_PER_RAY = 10_000_000  # = render.MAX_PLANES: more planes than this is a mistake, not a render
+MAX_PIXELS = 2**31 - 1  # kernels index pixels with int32
 
 COMPOSITING_MODES = ("physical", "paper")
 PRECISIONS = ("float32", "float64")
@@ -636,10 +663,16 @@ class RenderSettings:
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
                 raise InputError(f"RenderSettings.{name}: expected a positive integer, got {v!r}")
             object.__setattr__(self, name, int(v))
+        if self.width * self.height > MAX_PIXELS:
+            raise InputError(f"RenderSettings.width x height: {self.width} x {self.height} pixels exceeds the "
+                             f"limit of {MAX_PIXELS} (pixel indices are 32-bit)")
         if self.samples_per_ray is not None:
             v = self.samples_per_ray
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
                 raise InputError(f"RenderSettings.samples_per_ray: expected a positive integer or None, got {v!r}")
+            if v > MAX_SAMPLES_PER_RAY:
+                raise InputError(f"RenderSettings.samples_per_ray: {v} planes per ray exceeds the limit of "
+                                 f"{MAX_SAMPLES_PER_RAY}")
             object.__setattr__(self, "samples_per_ray", int(v))
         if self.sampling_distance is not None:
             object.__setattr__(self, "sampling_distance",
@@ -660,9 +693,12 @@ class RenderSettings:
         if self.tile_size is not None:
             ts = (self.tile_size, self.tile_size) if isinstance(self.tile_size, (int, np.integer)) else self.tile_size
             try:
-                tw, th = (int(v) for v in ts)
-            except (TypeError, ValueError) as exc:
-                raise InputError(f"RenderSettings.tile_size: expected (width, height) in pixels, got "
+                tw, th = ts
+                if any(isinstance(v, (bool, np.bool_)) or int(v) != v for v in (tw, th)):
+                    raise ValueError("not whole numbers")
+                tw, th = int(tw), int(th)
+            except (TypeError, ValueError, OverflowError) as exc:
+                raise InputError(f"RenderSettings.tile_size: expected (width, height) in whole pixels, got "
                                  f"{self.tile_size!r}") from exc
             if tw < 1 or th < 1:
                 raise InputError(f"RenderSettings.tile_size: must be >= 1 pixel, got {self.tile_size!r}")
@@ -687,7 +723,7 @@ def parse_bytes(value, name: str) -> int:
         unit = text[len(num):]
         try:
             n = int(float(num) * _UNITS[unit])
-        except (ValueError, KeyError) as exc:
+        except (ValueError, KeyError, OverflowError) as exc:
             raise InputError(f"{name}: expected bytes such as 268435456 or '256MB', got {value!r}") from exc
     else:
         raise InputError(f"{name}: expected bytes such as 268435456 or '256MB', got {value!r}")
