@@ -9,10 +9,12 @@ SPEC 2) then runs over the list only.
 
 import functools
 from types import SimpleNamespace
+from typing import Any
 
 import warp as wp
 
 from ..effects import GRID_RECTILINEAR_SEARCH, GRID_RECTILINEAR_TABLE, GRID_UNIFORM
+from .search import bisect_func
 from .transfer import transfer_funcs
 from .types import types_for
 
@@ -44,18 +46,7 @@ def sample_funcs(dtype, grid_kind: str = GRID_UNIFORM):
                  wp.clamp(f[2] - dtype(k), zero, one))
         return wp.vec3i(i, j, k), u
 
-    @wp.func
-    def search_axis(x: wp.array(dtype=dtype), v: dtype):
-        """The paper's search: the cell i in [0, n-2] with x[i] <= v < x[i+1] (bisection)."""
-        lo = int(0)
-        hi = x.shape[0] - 1
-        while hi - lo > 1:
-            mid = (lo + hi) / 2
-            if x[mid] <= v:
-                lo = mid
-            else:
-                hi = mid
-        return lo
+    search_axis = bisect_func(dtype)  # the paper's search
 
     @wp.func
     def table_axis(x: wp.array(dtype=dtype), bucket: wp.array(dtype=wp.int32), inv_width: dtype, count: int,
@@ -94,18 +85,8 @@ def sample_funcs(dtype, grid_kind: str = GRID_UNIFORM):
               GRID_RECTILINEAR_TABLE: locate_table}[grid_kind]
 
     @wp.func
-    def trilinear(values: wp.array3d(dtype=dtype), cell: wp.vec3i, u: vec3):
-        i, j, k = cell[0], cell[1], cell[2]
-        c00 = values[i, j, k] * (one - u[0]) + values[i + 1, j, k] * u[0]
-        c10 = values[i, j + 1, k] * (one - u[0]) + values[i + 1, j + 1, k] * u[0]
-        c01 = values[i, j, k + 1] * (one - u[0]) + values[i + 1, j, k + 1] * u[0]
-        c11 = values[i, j + 1, k + 1] * (one - u[0]) + values[i + 1, j + 1, k + 1] * u[0]
-        c0 = c00 * (one - u[1]) + c10 * u[1]
-        c1 = c01 * (one - u[1]) + c11 * u[1]
-        return c0 * (one - u[2]) + c1 * u[2]
-
-    @wp.func
-    def trilinear_vec3(values: wp.array3d(dtype=vec3), cell: wp.vec3i, u: vec3):
+    def trilinear(values: wp.array3d(dtype=Any), cell: wp.vec3i, u: vec3):
+        """Trilinear interpolation of node data (scalars, or vec3 node gradients) in a cell."""
         i, j, k = cell[0], cell[1], cell[2]
         c00 = values[i, j, k] * (one - u[0]) + values[i + 1, j, k] * u[0]
         c10 = values[i, j + 1, k] * (one - u[0]) + values[i + 1, j + 1, k] * u[0]
@@ -130,7 +111,7 @@ def sample_funcs(dtype, grid_kind: str = GRID_UNIFORM):
         return wp.vec3i(i, j, k)
 
     return SimpleNamespace(inside_domain=inside_domain, locate=locate, trilinear=trilinear,
-                           trilinear_vec3=trilinear_vec3, nearest_node=nearest_node)
+                           nearest_node=nearest_node)
 
 
 @functools.cache

@@ -102,7 +102,7 @@ def sample_gradient_func(dtype, grid_kind: str, mode: str):
     @wp.func
     def paper(values: wp.array3d(dtype=dtype), gradients: wp.array3d(dtype=vec3), grid: T.GridArg,
               cell: wp.vec3i, u: vec3, p: vec3):
-        return S.trilinear_vec3(gradients, cell, u)
+        return S.trilinear(gradients, cell, u)
 
     @wp.func
     def analytic(values: wp.array3d(dtype=dtype), gradients: wp.array3d(dtype=vec3), grid: T.GridArg,

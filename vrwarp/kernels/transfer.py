@@ -2,9 +2,11 @@
 
 import functools
 from types import SimpleNamespace
+from typing import Any
 
 import warp as wp
 
+from .search import bisect_func
 from .types import types_for
 
 
@@ -15,23 +17,17 @@ def transfer_funcs(dtype):
     one = dtype(1.0)
     below_all = dtype(-1e30 if dtype is wp.float32 else -1e300)  # log10 of a value <= 0
 
+    bisect_cell = bisect_func(dtype)
+
     @wp.func
     def knot_interval(x: wp.array(dtype=dtype), v: dtype):
-        """Index i with x[i] <= v < x[i+1], by bisection; -1 below the first knot, n-1 at/after the last."""
+        """Index i with x[i] <= v < x[i+1]; -1 below the first knot, n-1 at/after the last."""
         n = x.shape[0]
         if v < x[0]:
             return -1
         if v >= x[n - 1]:
             return n - 1
-        lo = int(0)
-        hi = n - 1
-        while hi - lo > 1:
-            mid = (lo + hi) / 2
-            if x[mid] <= v:
-                lo = mid
-            else:
-                hi = mid
-        return lo
+        return bisect_cell(x, v)
 
     @wp.func
     def lookup_position(tf: T.TransferArg, v: dtype):
@@ -43,28 +39,23 @@ def transfer_funcs(dtype):
         return v
 
     @wp.func
-    def transfer_opacity(tf: T.TransferArg, value: dtype):
-        v = lookup_position(tf, value)
-        i = knot_interval(tf.opacity_x, v)
-        n = tf.opacity_x.shape[0]
+    def piecewise(x: wp.array(dtype=dtype), y: wp.array(dtype=Any), constant: int, v: dtype):
+        """Knots (x, y) at v: linear or constant between knots, clamped outside (SPEC 4)."""
+        i = knot_interval(x, v)
         if i < 0:
-            return tf.opacity_a[0]
-        if i >= n - 1 or tf.constant != 0:
-            return tf.opacity_a[i]
-        w = (v - tf.opacity_x[i]) / (tf.opacity_x[i + 1] - tf.opacity_x[i])
-        return tf.opacity_a[i] * (one - w) + tf.opacity_a[i + 1] * w
+            return y[0]
+        if i >= x.shape[0] - 1 or constant != 0:
+            return y[i]
+        w = (v - x[i]) / (x[i + 1] - x[i])
+        return y[i] * (one - w) + y[i + 1] * w
+
+    @wp.func
+    def transfer_opacity(tf: T.TransferArg, value: dtype):
+        return piecewise(tf.opacity_x, tf.opacity_a, tf.constant, lookup_position(tf, value))
 
     @wp.func
     def transfer_color(tf: T.TransferArg, value: dtype):
-        v = lookup_position(tf, value)
-        i = knot_interval(tf.color_x, v)
-        n = tf.color_x.shape[0]
-        if i < 0:
-            return tf.color_rgb[0]
-        if i >= n - 1 or tf.constant != 0:
-            return tf.color_rgb[i]
-        w = (v - tf.color_x[i]) / (tf.color_x[i + 1] - tf.color_x[i])
-        return tf.color_rgb[i] * (one - w) + tf.color_rgb[i + 1] * w
+        return piecewise(tf.color_x, tf.color_rgb, tf.constant, lookup_position(tf, value))
 
     @wp.func
     def max_opacity(tf: T.TransferArg, lo: dtype, hi: dtype):
