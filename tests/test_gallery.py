@@ -1,0 +1,73 @@
+"""scenes/gallery: every scene loads from ../shared/real-data and renders (24 x 24); docs/gallery.md shows each."""
+
+import dataclasses
+import json
+import re
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import vrwarp as vr
+
+from conftest import SHARED
+
+ROOT = Path(__file__).resolve().parents[1]
+GALLERY = ROOT / "scenes" / "gallery"
+SCENES = sorted(GALLERY.glob("*.usda"))
+REAL = SHARED / "real-data"
+
+needs_data = pytest.mark.skipif(not REAL.is_dir(), reason=f"{REAL} not present")
+
+
+def data_file(path: Path) -> str:
+    m = re.search(r"asset filePath = @([^@]+)@", path.read_text())
+    assert m, f"{path.name}: no filePath"
+    return m.group(1)
+
+
+def test_gallery_has_the_scenes_the_docs_show():
+    names = {p.stem for p in SCENES}
+    assert {"ct_head", "neghip", "chi_combustion", "cth_armor"} <= names
+    doc = (ROOT / "docs" / "gallery.md").read_text()
+    for p in SCENES:
+        text = p.read_text()
+        assert text.startswith("#usda 1.0\n# vrwarp gallery: "), f"{p.name}: opens with a comment saying what it shows"
+        assert "../shared/real-data/" in text.split("\n(\n", 1)[0]  # ... and where its data comes from
+        rel = data_file(p)
+        assert rel.startswith("../../../shared/real-data/"), rel  # read in place, never copied into the repo
+        assert f"scenes/gallery/{p.name}" in doc and f"img/gallery_{p.stem}.png" in doc
+        assert (ROOT / "docs" / "img" / f"gallery_{p.stem}.png").is_file()
+    assert not list((ROOT / "scenes" / "gallery").glob("*.npy"))
+
+
+@needs_data
+@pytest.mark.parametrize("path", SCENES, ids=[p.stem for p in SCENES])
+def test_gallery_scene_renders(path):
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # clean authoring: nothing ignored or defaulted
+        scene, settings = vr.load_usd(path, 1)
+    assert (settings.width, settings.height) == (320, 320)
+    assert Path(data_file(path)).name in str((path.parent / data_file(path)).resolve())
+    image = vr.render(scene, dataclasses.replace(settings, width=24, height=24))
+    assert image.shape == (24, 24, 4) and np.isfinite(image).all()
+    alpha = image[..., 3]
+    assert alpha.max() > 0.3 and alpha[0].max() < 0.5 * alpha.max()  # something visible, not a solid wall
+    assert image[..., :3].max() > 0.05
+
+
+@needs_data
+def test_gallery_scenes_use_the_data_as_described():
+    head, _ = vr.load_usd(GALLERY / "ct_head.usda", 1)
+    meta = json.loads((REAL / "headsq_ct_64x64x93_int16.json").read_text())
+    assert head.volume.grid.spacing == tuple(meta["spacing"]) and head.volume.shape == tuple(meta["shape"])
+    chi, _ = vr.load_usd(GALLERY / "chi_combustion.usda", 1)
+    assert chi.transfer.scale == "log10"
+    lo, hi = np.log10(chi.volume.values.min()), np.log10(chi.volume.values.max())
+    assert hi - lo > 6 and chi.transfer.opacity_positions[0] <= lo and chi.transfer.opacity_positions[-1] >= hi
+    cth, _ = vr.load_usd(GALLERY / "cth_armor.usda", 1)
+    meta = json.loads((REAL / "cth_vf_armor_128x64x64_rectilinear.json").read_text())
+    assert isinstance(cth.volume.grid, vr.RectilinearGrid)
+    for axis in "xyz":  # cell data: the nodes are the cell centres
+        np.testing.assert_array_equal(getattr(cth.volume.grid, axis), np.array(meta[f"{axis}_cell_centres"]))
