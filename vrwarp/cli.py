@@ -129,26 +129,67 @@ def _output_plan(args, usd, frames, fmt_arg):
     return paths, formats.pop() if len(formats) == 1 else None
 
 
-def _override(settings, args):
+OVERRIDE_KEYS = ("width", "height", "samples_per_ray", "sampling_distance", "precision", "device",
+                 "threads", "tile_size", "max_memory")
+
+
+def overrides_from_args(args) -> dict:
+    """The render-setting options of ``vrwarp render`` as a plain dict (None: keep the scene's)."""
+    return {k: getattr(args, k, None) for k in OVERRIDE_KEYS}
+
+
+def apply_overrides(settings, overrides: dict):
+    """The scene's RenderSettings with the command line's changes (also used by farm workers)."""
+    o = {k: overrides.get(k) for k in OVERRIDE_KEYS}
     changes = {}
-    w, h = args.width, args.height
+    w, h = o["width"], o["height"]
     if w is not None and h is None:
         h = max(1, round(w * settings.height / settings.width))
     elif h is not None and w is None:
         w = max(1, round(h * settings.width / settings.height))
     if w is not None:
         changes.update(width=w, height=h)
-    if args.samples_per_ray is not None:
-        changes["samples_per_ray"] = args.samples_per_ray or None
-    if args.sampling_distance is not None:
-        changes["sampling_distance"] = args.sampling_distance
-        if args.samples_per_ray is None:
+    if o["samples_per_ray"] is not None:
+        changes["samples_per_ray"] = o["samples_per_ray"] or None
+    if o["sampling_distance"] is not None:
+        changes["sampling_distance"] = o["sampling_distance"]
+        if o["samples_per_ray"] is None:
             changes["samples_per_ray"] = None  # asked for a distance: the scene's sample count must not win
-    if args.precision is not None:
-        changes["precision"] = args.precision
-    if args.device is not None:
-        changes["device"] = args.device
-    return dataclasses.replace(settings, **changes) if changes else settings
+    for key in ("precision", "device", "threads", "tile_size", "max_memory"):
+        if o[key] is not None:
+            changes[key] = o[key]
+    try:
+        settings = dataclasses.replace(settings, **changes) if changes else settings
+    except InputError as exc:
+        raise InputError(_option_names(str(exc))) from None
+    _check_budget(settings)
+    return settings
+
+
+def _override(settings, args):
+    return apply_overrides(settings, overrides_from_args(args))
+
+
+_OPTION_OF = {"RenderSettings.threads": "--threads", "RenderSettings.tile_size": "--tile-size",
+              "RenderSettings.max_memory": "--max-memory", "RenderSettings.device": "--device"}
+
+
+def _option_names(message: str) -> str:
+    for field, flag in _OPTION_OF.items():
+        message = message.replace(field, flag)
+    return message
+
+
+def _check_budget(settings) -> None:
+    """--max-memory must hold at least one pixel's tile state (the renderer's split_tiles rule)."""
+    if settings.max_memory is None:
+        return
+    from .render import bytes_per_pixel
+
+    need = bytes_per_pixel(settings.precision)
+    if settings.max_memory < need:
+        raise InputError(f"--max-memory: {settings.max_memory} bytes cannot hold one pixel's state ({need} bytes "
+                         f"at {settings.precision}); give at least {need} bytes, e.g. --max-memory 64MB")
 
 
 def _settings_metadata(settings) -> dict:
@@ -158,6 +199,20 @@ def _settings_metadata(settings) -> dict:
         d["sampling_distance"] = "auto"
     d["background"] = list(d["background"])
     return d
+
+
+def frame_metadata(scene_path, usd, frame: int, seconds: float, stats: dict, settings) -> dict:
+    """The metadata stored in every frame file (serial and farm renders alike)."""
+    return {
+        "frame": int(frame),
+        "scene": str(Path(scene_path).resolve()),
+        "camera": usd.camera_path,
+        "render_time": float(seconds),
+        "fps": float(usd.fps),
+        "samples_taken": int(stats.get("samples_taken", 0)),
+        "variant": str(stats.get("variant", "")),
+        "settings": _settings_metadata(settings),
+    }
 
 
 # ----------------------------------------------------------------------------- commands
@@ -183,6 +238,9 @@ def cmd_render(args, console: _Console) -> int:
         if not io.movie_available():
             raise InputError("--movie needs PyAV, which is not installed: pip install 'vrwarp[movie]' "
                              "(or pip install av); the frames themselves render without it")
+
+    if args.workers is not None or args.scheduler is not None:
+        return _render_farm(args, console, usd, scene_path, frames, paths, open_seconds)
 
     import numpy as np
 
@@ -249,16 +307,7 @@ def cmd_render(args, console: _Console) -> int:
             totals["render"] += seconds
             totals["taken"] += int(stats.get("samples_taken", 0))
             totals["nominal"] += int(stats.get("samples_nominal", 0))
-            meta = {
-                "frame": int(f),
-                "scene": str(scene_path.resolve()),
-                "camera": usd.camera_path,
-                "render_time": float(seconds),
-                "fps": float(usd.fps),
-                "samples_taken": int(stats.get("samples_taken", 0)),
-                "variant": str(stats.get("variant", "")),
-                "settings": _settings_metadata(settings),
-            }
+            meta = frame_metadata(scene_path, usd, f, seconds, stats, settings)
             if pending is not None:
                 pending.result()  # the previous frame's write; errors surface here
             pending = pool.submit(write_job, f, path, np.asarray(image), meta, premultiplied, None)
@@ -300,6 +349,90 @@ def cmd_render(args, console: _Console) -> int:
                   f"write {per * totals['write']:.1f} ms (overlapped with rendering)")
             print(f"  {totals['taken'] / n:,.0f} samples/frame of {totals['nominal'] / n:,.0f} nominal, "
                   f"{rate / 1e6:.2f} M samples/s")
+        if movie_done is not None:
+            print(f"  movie: {movie_done}")
+    return 0
+
+
+def _render_farm(args, console: _Console, usd, scene_path, frames, paths, open_seconds) -> int:
+    """``render --workers N`` / ``--scheduler ADDRESS``: frames as Dask tasks, written by the workers."""
+    from types import SimpleNamespace
+
+    from . import farm
+    from . import p5_frames as io
+
+    flag = "--scheduler" if args.scheduler is not None else "--workers"
+    farm.require(flag)
+    warnings.filterwarnings("ignore", category=ResourceWarning)  # Dask's sockets, not the user's business
+    if args.max_memory is not None:  # fail before a cluster starts (the workers check it exactly)
+        _check_budget(SimpleNamespace(max_memory=args.max_memory, precision=args.precision or "float32"))
+    job = farm.FrameJob(scene=os.path.abspath(scene_path), overrides=overrides_from_args(args), resume=args.resume)
+    abs_paths = {f: Path(os.path.abspath(paths[f])) for f in frames}
+    quiet = args.quiet
+    totals = {"read": 0.0, "render": 0.0, "write": 0.0, "taken": 0, "nominal": 0}
+    rendered, skipped, threads_used = [], [], set()
+    bar = None
+    wall0 = time.perf_counter()
+    movie_done = None
+    with farm.Farm(workers=args.workers, scheduler=args.scheduler) as cluster:
+        started = time.perf_counter() - wall0
+        if not quiet and sys.stderr.isatty():
+            from tqdm import tqdm
+
+            bar = tqdm(total=len(frames), unit="frame", file=sys.stderr, dynamic_ncols=True, leave=True)
+            console.bar = bar
+
+        def on_result(res):
+            for text in res.get("warnings", ()):  # worded as this process words them, so shown once
+                console.showwarning(text.replace(job.scene, usd.name), UserWarning, "", 0)
+            (skipped if res["status"] == "skipped" else rendered).append(res["frame"])
+            threads_used.add(res.get("threads"))
+            for key in ("read", "render", "write"):
+                totals[key] += res[key]
+            totals["taken"] += res["samples_taken"]
+            totals["nominal"] += res["samples_nominal"]
+            if bar is not None:
+                bar.update(1)
+                if res["status"] == "rendered":
+                    bar.set_postfix_str(f"{1000 * res['render']:.0f} ms/frame")
+
+        try:
+            workers_now = cluster.worker_count()
+            cluster.run(job, abs_paths, on_result=on_result)
+        finally:
+            if bar is not None:
+                bar.close()
+                console.bar = None
+        where_desc = cluster.description
+    if args.movie:
+        size = io.image_size(abs_paths[frames[0]])
+        movie = io.MovieWriter(args.movie, usd.fps, *size)
+        try:
+            for f in frames:  # one frame in memory at a time, in frame order
+                movie.add(io.read_linear(abs_paths[f]))
+            movie_done = movie.close()
+        except BaseException:
+            movie.abort()
+            raise
+    wall = time.perf_counter() - wall0
+    if not quiet:
+        n = len(rendered)
+        where = os.path.commonpath([str(abs_paths[f].parent) for f in frames]) or "."
+        parts = [f"{PROG}: {n} frame{'s' if n != 1 else ''} rendered"]
+        if skipped:
+            parts.append(f", {len(skipped)} skipped (already complete)")
+        parts.append(f" on {where_desc} ({workers_now} worker{'s' if workers_now != 1 else ''}) into {where}/ "
+                     f"in {wall:.2f} s ({started:.2f} s to start)")
+        print("".join(parts))
+        if n:
+            per = 1000.0 / n
+            threads = ",".join(str(t) for t in sorted(t for t in threads_used if t is not None))
+            rate = totals["taken"] / totals["render"] if totals["render"] > 0 else 0.0
+            print(f"  {per * wall:.1f} ms/frame wall; on the workers: read {per * totals['read']:.1f} ms "
+                  f"(+{1000 * open_seconds:.0f} ms to open the stage here), render {per * totals['render']:.1f} ms, "
+                  f"write {per * totals['write']:.1f} ms per frame, {threads} thread(s) per frame")
+            print(f"  {totals['taken'] / n:,.0f} samples/frame of {totals['nominal'] / n:,.0f} nominal, "
+                  f"{rate / 1e6:.2f} M samples/s per frame in flight")
         if movie_done is not None:
             print(f"  movie: {movie_done}")
     return 0
@@ -444,6 +577,21 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--resume", action="store_true", help="skip frames whose files are already complete")
     r.add_argument("--movie", metavar="OUT.mp4", help="also encode the frames into a movie (needs PyAV)")
     r.add_argument("-q", "--quiet", action="store_true", help="no progress bar and no summary")
+    sg = r.add_argument_group("screen split (the image is bit-identical for every choice)")
+    sg.add_argument("--threads", type=_positive_int, metavar="N",
+                    help="threads rendering a frame's tiles (default: all cores; with --workers/--scheduler: "
+                         "a machine's cores divided by its Dask worker threads)")
+    sg.add_argument("--tile-size", type=_tile_size, metavar="WxH",
+                    help="split the screen into tiles of W x H pixels (or N for N x N)")
+    sg.add_argument("--max-memory", type=_bytes, metavar="BYTES",
+                    help="per-tile state budget, e.g. 256MB, 1GiB or plain bytes: tiles are sized to fit it")
+    fg = r.add_argument_group("frames on a Dask cluster (needs pip install 'vrwarp[distributed]'; see docs/scale.md)")
+    fx = fg.add_mutually_exclusive_group()
+    fx.add_argument("--workers", type=_positive_int, metavar="N",
+                    help="render frames on a Dask LocalCluster of N worker processes on this machine")
+    fx.add_argument("--scheduler", metavar="tcp://HOST:PORT",
+                    help="render frames on an existing Dask cluster; scene, data and output folder must be "
+                         "at the same paths on every worker")
     r.set_defaults(func=cmd_render)
 
     i = sub.add_parser("info", help="print what a scene contains and which effects it calls for")
@@ -471,6 +619,26 @@ def _nonnegative_int(text: str) -> int:
     if v < 0:
         raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {v}")
     return v
+
+
+def _tile_size(text: str) -> tuple[int, int]:
+    m = re.fullmatch(r"\s*(\d+)\s*(?:[xX*,]\s*(\d+)\s*)?", text)
+    if not m:
+        raise argparse.ArgumentTypeError(f"expected WxH in pixels (e.g. 64x32) or N, got {text!r}")
+    w = int(m.group(1))
+    h = int(m.group(2)) if m.group(2) is not None else w
+    if w < 1 or h < 1:
+        raise argparse.ArgumentTypeError(f"tiles must be at least 1x1 pixel, got {text!r}")
+    return (w, h)
+
+
+def _bytes(text: str) -> int:
+    from .scene import parse_bytes
+
+    try:
+        return parse_bytes(text, "--max-memory")
+    except InputError as exc:
+        raise argparse.ArgumentTypeError(str(exc).removeprefix("--max-memory: ")) from None
 
 
 def _positive_float(text: str) -> float:

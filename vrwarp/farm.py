@@ -1,0 +1,358 @@
+"""Frames on a Dask cluster: ``vrwarp render SCENE --workers N`` or ``--scheduler tcp://HOST:PORT``.
+
+The only module of vrwarp that imports Dask, and only inside functions: the
+``distributed`` extra (``pip install 'vrwarp[distributed]'``) is optional.
+
+Design (docs/scale.md has the user's side):
+
+- **Distribution.** One Dask task per frame, all submitted at once with unique
+  keys; Dask's scheduler hands a task to a worker when it has a free thread
+  (queuing), so fast and slow workers balance themselves. The task is
+  :func:`render_frame`: plain arguments (the scene's absolute path, the frame,
+  the output path, the CLI's setting overrides); no image ever travels.
+- **Scene opened once per worker.** A worker process keeps the
+  :class:`~vrwarp.usd_scene.UsdScene` of a path in a module-level cache (keyed by
+  path, mtime and size, so an edited scene is re-opened), with a lock because
+  USD stage reads are not re-entrant; the UsdScene's own data cache then serves
+  the frames. Warp initialises itself on the worker's first frame.
+- **Writing.** The worker writes its frame with :func:`vrwarp.p5_frames.write_frame`
+  (temporary name in the destination folder, then ``os.replace``) into the output
+  folder, which must be shared by all machines, and returns a small dict of
+  timings. The client never holds a frame, so memory on the client does not
+  grow with the frame count or size.
+- **Retries.** A worker that dies (killed, out of memory, machine lost) has the
+  tasks it was running re-run on other workers by the Dask scheduler (up to
+  ``distributed.scheduler.allowed-failures`` deaths per frame, 3 by default,
+  then :class:`distributed.scheduler.KilledWorker` ends the run with exit 1).
+  Exceptions raised by a frame are not retried: they are deterministic (a bad
+  scene exits 2, a render failure 1) and cancel the frames not yet finished.
+  Whatever a killed worker left under a temporary name is removed by the
+  client at the end; a final name only ever holds a complete frame.
+- **Resume.** ``--resume`` is checked by the worker that gets the frame, exactly
+  as in a serial run: a frame whose file is a readable image of the frame's
+  size is skipped (and counted as finished by the progress bar).
+- **Threads per frame.** Unless ``--threads`` is given, a frame uses
+  ``cores // (Dask worker threads on that host)`` threads, at least 1: with
+  ``--workers 2`` on a 2-core machine each process renders its frame with one
+  thread, so the two processes do not oversubscribe the cores.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import threading
+import time
+import uuid
+import warnings
+
+from .errors import InputError, RenderError, VrwarpError
+
+INSTALL_HINT = "pip install 'vrwarp[distributed]'"
+# no dashboard, and its HTTP server (health checks) on a free port: a LocalCluster never
+# fights another one over port 8787 nor warns about it
+QUIET_SCHEDULER = {"dashboard": False, "dashboard_address": "127.0.0.1:0"}
+
+
+def available() -> bool:
+    """True when Dask distributed can be imported."""
+    try:
+        import distributed  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+def require(flag: str = "--workers") -> None:
+    """An InputError (exit 2) naming the flag when Dask distributed is missing."""
+    if not available():
+        raise InputError(f"{flag} needs Dask distributed, which is not installed: {INSTALL_HINT} "
+                         f"(or pip install 'dask[distributed]'); without the flag frames render in this process")
+
+
+@dataclasses.dataclass(frozen=True)
+class FrameJob:
+    """What every frame task of one run shares (small and picklable).
+
+    ``scene`` is an absolute path that must name the same file on every worker;
+    ``overrides`` are the CLI's changes to the scene's render settings (see
+    :func:`vrwarp.cli.overrides_from_args`); ``host_threads`` maps a worker host
+    to the Dask worker threads on it (for the default threads per frame).
+    """
+
+    scene: str
+    overrides: dict
+    resume: bool = False
+    host_threads: dict = dataclasses.field(default_factory=dict)
+
+
+# ----------------------------------------------------------------------------- the worker side
+
+_scenes: dict = {}
+_scenes_lock = threading.Lock()
+_opens: dict = {}  # path -> how many times this process opened it (for tests and reports)
+_SCENE_CACHE = 2
+
+
+def _open_scene(path: str):
+    """(UsdScene, lock) of ``path``, opened once per process while the file is unchanged."""
+    try:
+        st = os.stat(path)
+    except OSError as exc:
+        from .errors import SceneFileError
+
+        raise SceneFileError(f"{path}: scene file not readable on the Dask worker at {os.uname().nodename} "
+                             f"({exc.strerror}); the scene, its data and the output folder must be at the same "
+                             f"paths on every worker") from None
+    key = (path, st.st_mtime_ns, st.st_size)
+    with _scenes_lock:
+        entry = _scenes.get(key)
+        if entry is None:
+            from .usd_scene import UsdScene
+
+            for old in [k for k in _scenes if k[0] == path]:  # an edited scene replaces its old version
+                del _scenes[old]
+            while len(_scenes) >= _SCENE_CACHE:
+                _scenes.pop(next(iter(_scenes)))
+            entry = _scenes[key] = (UsdScene(path), threading.Lock())
+            _opens[path] = _opens.get(path, 0) + 1
+        return entry
+
+
+def _cores() -> int:
+    try:
+        return len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):
+        return os.cpu_count() or 1
+
+
+def _worker_identity() -> tuple[str, int]:
+    """(worker address, Dask threads of this worker); ('', 1) outside a Dask worker."""
+    try:
+        from distributed import get_worker
+
+        w = get_worker()
+    except (ImportError, ValueError):
+        return "", 1
+    nthreads = getattr(getattr(w, "state", None), "nthreads", None) or getattr(w, "nthreads", 1)
+    return w.address, int(nthreads)
+
+
+def default_threads(host_threads: dict) -> int:
+    """Threads per frame on this worker: cores // Dask worker threads on this host (at least 1)."""
+    address, own = _worker_identity()
+    slots = own
+    if address:
+        from distributed.comm import get_address_host
+
+        slots = max(own, int(host_threads.get(get_address_host(address), own)))
+    return max(1, _cores() // max(1, slots))
+
+
+def render_frame(job: FrameJob, frame: int, path: str) -> dict:
+    """The task: render one frame of ``job.scene`` and write it to ``path`` atomically.
+
+    Returns a small dict: frame, status ('rendered' or 'skipped'), timings,
+    sample counts, the worker's pid and host, threads used, how many times this
+    process has opened the scene, and the text of any warnings raised.
+    """
+    import numpy as np
+
+    from . import p5_frames as io
+    from .cli import apply_overrides, frame_metadata
+
+    t0 = time.perf_counter()
+    overrides = dict(job.overrides)
+    if overrides.get("threads") is None:
+        overrides["threads"] = default_threads(job.host_threads)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        usd, lock = _open_scene(job.scene)
+        with lock:
+            scene, settings = usd.frame(frame)
+        settings = apply_overrides(settings, overrides)
+        result = {"frame": int(frame), "path": path, "pid": os.getpid(), "host": os.uname().nodename,
+                  "threads": settings.threads, "scene_opens": _opens.get(job.scene, 0),
+                  "read": time.perf_counter() - t0, "render": 0.0, "write": 0.0,
+                  "samples_taken": 0, "samples_nominal": 0}
+        if job.resume and io.image_size(path) == (settings.width, settings.height):
+            result["status"] = "skipped"
+        else:
+            from .render import render
+
+            stats: dict = {}
+            t1 = time.perf_counter()
+            try:
+                image = render(scene, settings, stats=stats)
+            except VrwarpError:
+                raise
+            except Exception as exc:  # noqa: BLE001 - a render failure, exit 1 on the client
+                raise RenderError(f"frame {frame}: {type(exc).__name__}: {exc}") from None
+            seconds = time.perf_counter() - t1
+            t2 = time.perf_counter()
+            meta = frame_metadata(job.scene, usd, frame, seconds, stats, settings)
+            io.write_frame(path, np.asarray(image), meta, premultiplied=not any(settings.background))
+            result.update(status="rendered", render=seconds, write=time.perf_counter() - t2,
+                          samples_taken=int(stats.get("samples_taken", 0)),
+                          samples_nominal=int(stats.get("samples_nominal", 0)))
+    result["warnings"] = [str(w.message) for w in caught]
+    return result
+
+
+# ----------------------------------------------------------------------------- the client side
+
+
+class Farm:
+    """A Dask client on a new LocalCluster (``workers``) or an existing scheduler (``scheduler``).
+
+    Use as a context manager; closing shuts the LocalCluster down (an existing
+    cluster is left running, only the client disconnects).
+    """
+
+    def __init__(self, workers: int | None = None, scheduler: str | None = None, *,
+                 connect_timeout: float = 30.0, worker_timeout: float = 120.0):
+        if (workers is None) == (scheduler is None):
+            raise InputError("Farm: give exactly one of workers (a LocalCluster) or scheduler (an address)")
+        require("--scheduler" if scheduler else "--workers")
+        import logging
+
+        from distributed import Client, LocalCluster
+
+        self.cluster = None
+        self.client = None
+        try:
+            if scheduler is not None:
+                try:
+                    self.client = Client(scheduler, timeout=connect_timeout, set_as_default=False)
+                except (OSError, TimeoutError) as exc:
+                    raise InputError(f"--scheduler {scheduler}: cannot connect to a Dask scheduler there "
+                                     f"({type(exc).__name__}: {exc})") from None
+                self.description = f"the Dask cluster at {scheduler}"
+            else:
+                if workers < 1:
+                    raise InputError(f"--workers: expected a positive integer, got {workers}")
+                self.cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                                            host="127.0.0.1", dashboard_address=None,
+                                            scheduler_kwargs=QUIET_SCHEDULER, silence_logs=logging.ERROR)
+                self.client = Client(self.cluster, timeout=connect_timeout, set_as_default=False)
+                self.description = "a LocalCluster"
+            try:
+                self.client.wait_for_workers(1, timeout=worker_timeout)
+            except (TimeoutError, OSError) as exc:
+                where = scheduler or "the LocalCluster"
+                raise InputError(f"no Dask worker joined {where} within {worker_timeout:g} s "
+                                 f"(start some with: dask worker {scheduler or 'ADDRESS'})") from exc
+        except BaseException:
+            self.close()
+            raise
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+    def close(self) -> None:
+        client, cluster = self.client, self.cluster
+        self.client = self.cluster = None
+        if client is not None:
+            try:
+                client.close(timeout=30)
+            except Exception:  # noqa: BLE001 - closing must not hide the real error
+                pass
+        if cluster is not None:
+            try:
+                cluster.close(timeout=30)
+            except Exception:  # noqa: BLE001
+                pass
+
+    def host_threads(self) -> dict:
+        """Dask worker threads per host (the default threads per frame divides a host's cores by it)."""
+        from distributed.comm import get_address_host
+
+        out: dict = {}
+        for addr, w in self.client.scheduler_info(n_workers=-1).get("workers", {}).items():
+            host = w.get("host") or get_address_host(addr)
+            out[host] = out.get(host, 0) + int(w.get("nthreads", 1))
+        return out
+
+    def worker_count(self) -> int:
+        return len(self.client.scheduler_info(n_workers=-1).get("workers", {}))
+
+    def run(self, job: FrameJob, paths: dict, on_result=None, timeout: float | None = None) -> list[dict]:
+        """Render ``paths`` ({frame: output path}); returns the task results in the order they finished.
+
+        ``on_result(result)`` is called on the client as each frame finishes.
+        ``timeout`` (seconds) bounds the whole run (RenderError when exceeded).
+        The first failing frame cancels the others and its error is raised.
+        """
+        from distributed import as_completed
+        from distributed.scheduler import KilledWorker
+
+        client = self.client
+        job = dataclasses.replace(job, host_threads=self.host_threads())
+        _remove_temps(paths.values())
+        run_id = uuid.uuid4().hex[:12]
+        futures = {}
+        for f, path in paths.items():
+            fut = client.submit(render_frame, job, int(f), str(path), key=f"vrwarp-{run_id}-frame-{f}", pure=False)
+            futures[fut] = f
+        results = []
+        try:
+            for fut in as_completed(list(futures), loop=client.loop, timeout=timeout):
+                f = futures.pop(fut)
+                try:
+                    res = fut.result()
+                except KilledWorker as exc:
+                    raise RenderError(f"frame {f}: every Dask worker that ran it died ({exc})") from None
+                except VrwarpError:
+                    raise
+                except Exception as exc:  # noqa: BLE001
+                    hint = (" (is vrwarp installed in the Dask workers' Python environment?)"
+                            if isinstance(exc, ImportError) else "")
+                    raise RenderError(f"frame {f}: {type(exc).__name__}: {exc}{hint}") from None
+                finally:
+                    fut.release()
+                results.append(res)
+                if on_result is not None:
+                    on_result(res)
+        except TimeoutError:
+            raise RenderError(f"the farm did not finish within {timeout:g} s; "
+                              f"{len(futures)} frame(s) unfinished") from None
+        finally:
+            if futures:
+                try:
+                    client.cancel(list(futures))
+                except Exception:  # noqa: BLE001
+                    pass
+        _remove_temps(paths.values())  # left by killed workers
+        return results
+
+
+def _remove_temps(paths) -> None:
+    from . import p5_frames as io
+
+    for path in paths:
+        for stale in io.stale_temps(path):
+            try:
+                stale.unlink()
+            except OSError:
+                pass
+
+
+def render_frames(scene, paths: dict, overrides: dict | None = None, *, workers: int | None = None,
+                  scheduler: str | None = None, resume: bool = False, on_result=None,
+                  timeout: float | None = None) -> list[dict]:
+    """Render frames of a USD scene on a Dask cluster; the Python face of ``vrwarp render --workers``.
+
+    ``paths`` maps frame numbers to output files (absolute, on a filesystem every
+    worker sees). Returns the per-frame results (see :func:`render_frame`).
+    """
+    job = FrameJob(scene=os.path.abspath(scene), overrides=dict(overrides or {}), resume=resume)
+    paths = {int(f): os.path.abspath(p) for f, p in paths.items()}
+    with Farm(workers=workers, scheduler=scheduler) as farm:
+        return farm.run(job, paths, on_result=on_result, timeout=timeout)
+
+
+__all__ = ["FrameJob", "Farm", "available", "require", "render_frame", "render_frames", "default_threads",
+           "INSTALL_HINT"]
