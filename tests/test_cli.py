@@ -335,7 +335,7 @@ def test_info_describes_the_scene(scene, capsys):
     text = capsys.readouterr().out
     for needle in ("frames      1-3 (3 frames at 24 per second)", "/World/Rig/Cam: perspective",
                    "(nx, ny, nz) = (8, 9, 10)", "uniform: origin (-3.5, -4, -4.5)", "blob.npy",
-                   "transfer    linear", "material    shading on", "/World/Ambient: ambient",
+                   "transfer    interpolation linear", "material    shading on", "/World/Ambient: ambient",
                    "/World/Key: directional", "animated    ", "/World/Rig.xformOp:rotateY",
                    "effects     ", "32x24", "24 samples per ray"):
         assert needle in text, (needle, text)

@@ -500,7 +500,8 @@ def describe(usd, scene, settings, frame) -> str:
             f"z {lo[2]:.4g}..{hi[2]:.4g}; smallest spacing {vol.smallest_spacing():.4g}")
     add(f"            box {_fmt(lo)} .. {_fmt(hi)} (local); world scale {vol.world_scale():.4g}")
     tf = scene.transfer
-    add(f"transfer    {tf.interpolation}; opacity unit distance "
+    scale = "; knots in log10(value)" if tf.scale == "log10" else ""
+    add(f"transfer    interpolation {tf.interpolation}{scale}; opacity unit distance "
         f"{tf.unit_distance if tf.unit_distance is not None else f'{scene.unit_distance():g} (smallest spacing)'}")
     add("  colours   " + ", ".join(f"{p:.4g}:{_fmt(c, 3)}" for p, c in zip(tf.color_positions, tf.colors)))
     add("  opacities " + ", ".join(f"{p:.4g}:{o:.3g}" for p, o in zip(tf.opacity_positions, tf.opacities)))
@@ -598,6 +599,11 @@ def _parser() -> argparse.ArgumentParser:
     i.add_argument("scene", metavar="SCENE.usda")
     i.add_argument("--frame", type=int, help="frame to describe (default: the first)")
     i.set_defaults(func=cmd_info)
+
+    from .accuracy import register as register_accuracy
+
+    register_accuracy(sub)
+
     return p
 
 

@@ -174,7 +174,7 @@ def render(scene: Scene, settings: RenderSettings | None = None, stats: dict | N
         skip_empty=settings.compositing == "physical" and LEVERS["empty_space_skipping"],
     )
     tiles = split_tiles(width, height, settings, bytes_per_pixel(precision))
-    workers = min(resolve_threads(settings), len(tiles)) if device.is_cpu else 1
+    workers = min(resolve_threads(settings, bytes_per_pixel(precision)), len(tiles)) if device.is_cpu else 1
     with wp.ScopedDevice(device):
         frame.rgba = wp.empty((height, width, 4), dtype=wp.float32)
         # empty-space skipping: with physical compositing a sample of opacity 0 changes nothing
@@ -244,26 +244,33 @@ def bytes_per_pixel(precision: str) -> int:
     return 20 * s + 8 + 4
 
 
-def resolve_threads(settings: RenderSettings) -> int:
+def resolve_threads(settings: RenderSettings, pixel_bytes: int | None = None) -> int:
+    """Worker threads: as asked (None: all cores), no more than the memory budget can feed one pixel each."""
     threads = getattr(settings, "threads", None)
-    return max(1, os.cpu_count() or 1) if threads is None else threads
+    threads = max(1, os.cpu_count() or 1) if threads is None else threads
+    budget = getattr(settings, "max_memory", None)
+    if budget is not None and pixel_bytes:
+        threads = max(1, min(threads, budget // pixel_bytes))
+    return threads
 
 
 def split_tiles(width: int, height: int, settings: RenderSettings, pixel_bytes: int) -> list[Tile]:
     """The screen split of the paper: by explicit tile size, else interleaved row groups.
 
     Interleaved rows (group g takes rows g, g + G, ...) balance work between threads
-    without extra tiles; G grows until each tile's state fits ``max_memory``.
+    without extra tiles; G grows until the tiles the threads hold at once fit ``max_memory``.
     """
     tile_size = getattr(settings, "tile_size", None)
     if tile_size is not None:
         tw, th = tile_size
         return [Tile(y, 1, min(th, height - y), x, min(tw, width - x))
                 for y in range(0, height, th) for x in range(0, width, tw)]
-    groups = min(height, resolve_threads(settings))
+    threads = resolve_threads(settings, pixel_bytes)
+    groups = min(height, threads)
     budget = getattr(settings, "max_memory", None)
     if budget is not None:
-        max_pixels = budget // pixel_bytes
+        # the budget is the total: every worker thread holds one tile's state at a time
+        max_pixels = budget // (pixel_bytes * threads)
         if max_pixels < 1:
             raise InputError(f"RenderSettings.max_memory: {budget} bytes cannot hold one pixel's state "
                              f"({pixel_bytes} bytes)")
