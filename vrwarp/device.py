@@ -18,7 +18,7 @@ import numpy as np
 import warp as wp
 
 from .kernels.p2_samples import MACRO_CELLS, macro_range_kernel
-from .kernels.p3_gradient import node_gradient_kernel
+from .kernels.p3_gradient import max_norm_kernel, node_gradient_kernel
 from .kernels.types import cast_kernel, nonfinite_kernel, replace_nonfinite_kernel
 from .kernels.types import DTYPES, types_for
 from .errors import InputError
@@ -171,8 +171,9 @@ def device_volume(volume: Volume, precision: str, device: str, need_gradients: b
             grads = wp.empty(volume.shape, dtype=vec3, device=device)
             wp.launch(node_gradient_kernel(dtype), dim=volume.shape, inputs=[dv.values, *dv.axes],
                       outputs=[grads], device=device)
-            norms = np.linalg.norm(grads.numpy().astype(np.float64).reshape(-1, 3), axis=1)
-            dv.g_eps = 1e-6 * float(norms.max()) if norms.size else 0.0
+            max_sq = wp.zeros(1, dtype=wp.float64, device=device)
+            wp.launch(max_norm_kernel(dtype), dim=volume.shape, inputs=[grads], outputs=[max_sq], device=device)
+            dv.g_eps = 1e-6 * math.sqrt(float(max_sq.numpy()[0]))
             dv.gradients = grads
         return dv
 

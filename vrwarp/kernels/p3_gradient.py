@@ -53,6 +53,22 @@ def node_gradient_kernel(dtype):
 
 
 @functools.cache
+def max_norm_kernel(dtype):
+    """The largest squared Euclidean norm of the node gradients (for g_eps), reduced on the device."""
+    vec3 = types_for(dtype).vec3
+
+    @wp.kernel(enable_backward=False, module="unique")
+    def max_gradient_norm(gradients: wp.array3d(dtype=vec3), max_sq_out: wp.array(dtype=wp.float64)):
+        i, j, k = wp.tid()
+        g = gradients[i, j, k]
+        # in float64: the square of a large float32 gradient must not overflow
+        sq = wp.float64(g[0]) * wp.float64(g[0]) + wp.float64(g[1]) * wp.float64(g[1]) + wp.float64(g[2]) * wp.float64(g[2])
+        wp.atomic_max(max_sq_out, 0, sq)  # max is order-independent
+
+    return max_gradient_norm
+
+
+@functools.cache
 def normal_funcs(dtype):
     T = types_for(dtype)
     vec3 = T.vec3
