@@ -113,23 +113,36 @@ def suite_effects(frames: int) -> list[dict]:
     return rows
 
 
+def _interleaved(configs: dict, frames: int) -> dict:
+    """Median seconds per config, frames taken in rounds (A B C A B C ...) after one warm-up round."""
+    times = {name: [] for name in configs}
+    for rnd in range(frames + 1):
+        for name, run in configs.items():
+            t0 = time.perf_counter()
+            run()
+            if rnd:
+                times[name].append(time.perf_counter() - t0)
+    return times
+
+
 def suite_rectilinear(frames: int) -> list[dict]:
     """The silicon data on a non-uniform grid (x_i = L (t + 0.3 t^3) / 1.3) vs the uniform grid."""
+    import dataclasses
+
     scene = silicon_scene()
     n = scene.volume.shape[0]
     t = np.arange(n) / (n - 1)
     coords = -(n - 1) / 2 + (n - 1) * (t + 0.3 * t ** 3) / 1.3
     stretched = scene.replace(volume=vs.Volume(scene.volume.values, vs.RectilinearGrid(coords, coords, coords)))
     settings = vs.RenderSettings(width=250, height=250, samples_per_ray=72)
-    rows = []
-    uniform = time_frames(scene, settings, frames)
+    configs = {"uniform": lambda: render(scene, settings)}
     for lookup in ("search", "table"):
-        import dataclasses
-
-        r = time_frames(stretched, dataclasses.replace(settings, cell_lookup=lookup), frames)
-        rows.append({"grid": f"rectilinear, {lookup}", "median_ms": r["median_ms"], "uniform_ms": uniform["median_ms"],
-                     "ratio": r["median_ms"] / uniform["median_ms"]})
-    return rows
+        st = dataclasses.replace(settings, cell_lookup=lookup)
+        configs[f"rectilinear, {lookup}"] = lambda st=st: render(stretched, st)
+    times = _interleaved(configs, frames)
+    base = statistics.median(times["uniform"])
+    return [{"grid": name, "median_ms": 1e3 * statistics.median(t), "min_ms": 1e3 * min(t),
+             "vs_uniform": statistics.median(t) / base} for name, t in times.items()]
 
 
 def suite_levers(frames: int) -> list[dict]:
@@ -147,18 +160,17 @@ def suite_levers(frames: int) -> list[dict]:
         "no empty-space skipping": (full, {"empty_space_skipping": False}),
         "plain wp.launch per plane (no recorded launches)": (full, {"recorded_launches": False}),
     }
-    times = {name: [] for name in configs}
-    for rnd in range(frames + 1):
-        for name, (settings, levers) in configs.items():
+    def runner(settings, levers):
+        def run():
             saved = dict(LEVERS)
             LEVERS.update(levers)
             try:
-                t0 = time.perf_counter()
                 render(scene, settings)
-                if rnd:  # round 0 warms every variant up
-                    times[name].append(time.perf_counter() - t0)
             finally:
                 LEVERS.update(saved)
+        return run
+
+    times = _interleaved({name: runner(*cfg) for name, cfg in configs.items()}, frames)
     base = statistics.median(times["all levers (2 threads)"])
     return [{"configuration": name, "median_ms": 1e3 * statistics.median(t), "min_ms": 1e3 * min(t),
              "vs_all_levers": statistics.median(t) / base} for name, t in times.items()]

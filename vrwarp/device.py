@@ -105,6 +105,7 @@ class DeviceVolume:
     values: wp.array
     axes: tuple  # wp.array per axis: node coordinates
     buckets: tuple  # per axis (wp.array int32 cell per bucket, 1 / bucket width)
+    inv_widths: tuple  # per axis: wp.array of 1 / cell width
     macro_min: wp.array  # per macro cell (MACRO_CELLS^3 cells): node value range, for empty-space skipping
     macro_max: wp.array
     gradients: wp.array | None = None
@@ -163,7 +164,10 @@ def device_volume(volume: Volume, precision: str, device: str, need_gradients: b
                       outputs=[macro_min, macro_max], device=device)
             tables = [bucket_table(a) for a in volume.axes()]
             buckets = tuple((wp.array(c, dtype=wp.int32, device=device), w) for c, w in tables)
-            dv = per_volume[key] = DeviceVolume(values=values, axes=axes, buckets=buckets, macro_min=macro_min,
+            inv_widths = tuple(wp.array((1.0 / np.diff(a)).astype(dt), dtype=DTYPES[precision], device=device)
+                               for a in volume.axes())
+            dv = per_volume[key] = DeviceVolume(values=values, axes=axes, buckets=buckets, inv_widths=inv_widths,
+                                                macro_min=macro_min,
                                                 macro_max=macro_max, version=volume.version)
         if need_gradients and dv.gradients is None:
             dtype = DTYPES[precision]
@@ -203,6 +207,7 @@ def grid_arg(volume: Volume, dv: DeviceVolume, precision: str):
     g.node_count = wp.vec3i(*volume.shape)
     g.x, g.y, g.z = dv.axes
     g.x_bucket, g.y_bucket, g.z_bucket = (b[0] for b in dv.buckets)
+    g.x_inv_width, g.y_inv_width, g.z_inv_width = dv.inv_widths
     g.bucket_inv_width = T.vec3(*(b[1] for b in dv.buckets))
     g.bucket_count = wp.vec3i(*(b[0].shape[0] for b in dv.buckets))
     return g

@@ -51,35 +51,42 @@ def sample_funcs(dtype, grid_kind: str = GRID_UNIFORM):
     @wp.func
     def table_axis(x: wp.array(dtype=dtype), bucket: wp.array(dtype=wp.int32), inv_width: dtype, count: int,
                    v: dtype):
-        """O(1) lookup: the bucket's cell, then a short exact walk (the table is only a starting hint)."""
+        """O(1) lookup: the bucket's cell, then a short exact walk (the table is only a starting hint).
+
+        A bucket holds at most one node below the cap, so one branch-free step past it finds
+        the cell; the loops only run where rounding put v in a neighbouring bucket or past the cap.
+        """
         b = wp.clamp(int(wp.floor((v - x[0]) * inv_width)), 0, count - 1)
-        i = bucket[b]
         last = x.shape[0] - 2
-        while i > 0 and x[i] > v:
-            i = i - 1
+        i = bucket[b]
+        i = wp.min(i + wp.where(x[i + 1] <= v, 1, 0), last)
         while i < last and x[i + 1] <= v:
             i = i + 1
+        while i > 0 and x[i] > v:
+            i = i - 1
         return i
 
     @wp.func
-    def fraction(x: wp.array(dtype=dtype), i: int, v: dtype):
-        return wp.clamp((v - x[i]) / (x[i + 1] - x[i]), zero, one)
+    def fraction(x: wp.array(dtype=dtype), inv_width: wp.array(dtype=dtype), i: int, v: dtype):
+        return wp.clamp((v - x[i]) * inv_width[i], zero, one)
 
     @wp.func
     def locate_search(p: vec3, grid: T.GridArg):
         i = search_axis(grid.x, p[0])
         j = search_axis(grid.y, p[1])
         k = search_axis(grid.z, p[2])
-        return wp.vec3i(i, j, k), vec3(fraction(grid.x, i, p[0]), fraction(grid.y, j, p[1]),
-                                       fraction(grid.z, k, p[2]))
+        return wp.vec3i(i, j, k), vec3(fraction(grid.x, grid.x_inv_width, i, p[0]),
+                                       fraction(grid.y, grid.y_inv_width, j, p[1]),
+                                       fraction(grid.z, grid.z_inv_width, k, p[2]))
 
     @wp.func
     def locate_table(p: vec3, grid: T.GridArg):
         i = table_axis(grid.x, grid.x_bucket, grid.bucket_inv_width[0], grid.bucket_count[0], p[0])
         j = table_axis(grid.y, grid.y_bucket, grid.bucket_inv_width[1], grid.bucket_count[1], p[1])
         k = table_axis(grid.z, grid.z_bucket, grid.bucket_inv_width[2], grid.bucket_count[2], p[2])
-        return wp.vec3i(i, j, k), vec3(fraction(grid.x, i, p[0]), fraction(grid.y, j, p[1]),
-                                       fraction(grid.z, k, p[2]))
+        return wp.vec3i(i, j, k), vec3(fraction(grid.x, grid.x_inv_width, i, p[0]),
+                                       fraction(grid.y, grid.y_inv_width, j, p[1]),
+                                       fraction(grid.z, grid.z_inv_width, k, p[2]))
 
     locate = {GRID_UNIFORM: locate_uniform, GRID_RECTILINEAR_SEARCH: locate_search,
               GRID_RECTILINEAR_TABLE: locate_table}[grid_kind]

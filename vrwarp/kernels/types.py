@@ -37,6 +37,9 @@ def types_for(dtype) -> SimpleNamespace:
         x_bucket: wp.array(dtype=wp.int32)
         y_bucket: wp.array(dtype=wp.int32)
         z_bucket: wp.array(dtype=wp.int32)
+        x_inv_width: wp.array(dtype=dtype)  # 1 / (x[i+1] - x[i]) per cell: fractions without a division
+        y_inv_width: wp.array(dtype=dtype)
+        z_inv_width: wp.array(dtype=dtype)
 
     @wp.struct
     class ViewArg:
