@@ -22,7 +22,7 @@ import numpy as np
 
 from .effects import EffectSet, active_lights, effect_set
 from .errors import InputError
-from .scene import RenderSettings, Scene
+from .scene import RenderSettings, Scene, check_precision
 
 __all__ = ["render", "effect_set", "EffectSet", "plan_slabs", "SlabPlan", "PaperClampWarning", "MAX_PLANES"]
 
@@ -137,12 +137,15 @@ def render(scene: Scene, settings: RenderSettings | None = None, stats: dict | N
         scene, effects, lights = general_form(scene, settings)
     else:
         effects, lights = effect_set(scene, settings), active_lights(scene)
+    check_precision(scene, settings.precision)
     width, height = settings.width, settings.height
     plan = plan_slabs(scene, settings)
     exposure = scene.camera.exposure_scale
     if plan is None:
         image = np.zeros((height, width, 4), dtype=np.float32)
-        image[..., :3] = exposure * np.asarray(settings.background, dtype=np.float32)
+        # saturate at the float32 maximum rather than overflow to inf
+        image[..., :3] = np.minimum(exposure * np.asarray(settings.background, dtype=np.float64),
+                                    float(np.finfo(np.float32).max))
         _fill_stats(stats, 0, 0, 0, start, effects)
         return image
 

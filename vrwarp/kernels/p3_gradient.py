@@ -75,15 +75,25 @@ def normal_funcs(dtype):
     zero = dtype(0.0)
 
     @wp.func
+    def max_abs(v: vec3):
+        return wp.max(wp.max(wp.abs(v[0]), wp.abs(v[1])), wp.abs(v[2]))
+
+    @wp.func
     def shading_normal(g_grid: vec3, view_dir: vec3, shade: T.ShadeArg):
-        """Unit normal facing the viewer, or the zero vector when the sample has no normal."""
-        if wp.length(g_grid) <= shade.g_eps:
+        """Unit normal facing the viewer, or the zero vector when the sample has no normal.
+
+        Lengths are taken of the vector scaled by its largest component, so that g.g can
+        neither overflow (|g| > ~1e19 in float32) nor underflow (tiny or subnormal gradients).
+        """
+        m = max_abs(g_grid)
+        if m == zero or m * wp.length(g_grid / m) <= shade.g_eps:
             return vec3(zero, zero, zero)
-        g_world = shade.normal_from_grid * g_grid
-        length = wp.length(g_world)
-        if length == zero:
+        g_world = shade.normal_from_grid * (g_grid / m)  # the direction is all that is needed
+        mw = max_abs(g_world)
+        if mw == zero or not wp.isfinite(mw):
             return vec3(zero, zero, zero)
-        n = -g_world / length
+        u = g_world / mw
+        n = -u / wp.length(u)
         if wp.dot(n, view_dir) < zero:
             n = -n
         return n

@@ -25,9 +25,15 @@ def light_funcs(dtype, diffuse: bool, specular: bool):
     """Phong terms per light kind (SPEC 5); diffuse/specular parts exist only if called for."""
     T = types_for(dtype)
     vec3 = T.vec3
+    big = dtype(3.4028234663852886e38 if dtype is wp.float32 else 1.7976931348623157e308)
     zero = dtype(0.0)
     one = dtype(1.0)
     two = dtype(2.0)
+
+    @wp.func
+    def saturate(v: vec3):
+        """Clamp to the largest finite value: a light next to a sample is bright, never inf (SPEC 5)."""
+        return vec3(wp.min(v[0], big), wp.min(v[1], big), wp.min(v[2], big))
 
     @wp.func
     def phong(n: vec3, to_light: vec3, view_dir: vec3, c: vec3, e: vec3, kd_l: dtype, ks_l: dtype,
@@ -42,7 +48,7 @@ def light_funcs(dtype, diffuse: bool, specular: bool):
                 r = two * ndl * n - to_light
                 out = out + vec3(one, one, one) * (shade.ks * ks_l * wp.pow(wp.max(wp.dot(r, view_dir), zero),
                                                                            shade.shininess))
-            out = wp.cw_mul(out, e)
+            out = saturate(wp.cw_mul(out, e))
         return out
 
     @wp.func
@@ -72,7 +78,7 @@ def light_funcs(dtype, diffuse: bool, specular: bool):
             if r > zero:
                 to_light = d / r
             rr = wp.max(r, lights.point_rmin[l])
-            e = lights.point_e[l] / (rr * rr)
+            e = saturate(lights.point_e[l] / (rr * rr))
             out = out + phong(n, to_light, view_dir, c, e, lights.point_kd[l], lights.point_ks[l], shade)
         return out
 
@@ -99,11 +105,11 @@ def light_funcs(dtype, diffuse: bool, specular: bool):
                     s = spot_factor(to_light, lights.spot_axis[l], lights.spot_cone[l], lights.spot_softness[l],
                                     lights.spot_focus[l], lights.spot_tint[l])
                     rr = wp.max(r, lights.spot_rmin[l])
-                    e = wp.cw_mul(lights.spot_e[l], s) / (rr * rr)
+                    e = saturate(wp.cw_mul(lights.spot_e[l], s) / (rr * rr))
                     out = out + phong(n, to_light, view_dir, c, e, lights.spot_kd[l], lights.spot_ks[l], shade)
         return out
 
-    return SimpleNamespace(phong=phong, smoothstep=smoothstep, spot_factor=spot_factor,
+    return SimpleNamespace(saturate=saturate, phong=phong, smoothstep=smoothstep, spot_factor=spot_factor,
                            directional_lights=directional_lights, point_lights=point_lights,
                            spot_lights=spot_lights)
 
@@ -131,7 +137,7 @@ def shade_funcs(effects: EffectSet):
             out = out + L.point_lights(lights, p_world, n, view_dir, c, shade)
         if wp.static(effects.spot):
             out = out + L.spot_lights(lights, p_world, n, view_dir, c, shade)
-        return out
+        return L.saturate(out)
 
     return shade_sample
 
@@ -231,13 +237,31 @@ def resolve_kernels(dtype):
     T = types_for(dtype)
     vec3 = T.vec3
 
+    f32_max = dtype(3.4028234663852886e38)
+
+    @wp.func
+    def scaled_channel(exposure: dtype, x: dtype):
+        y = exposure * x
+        if wp.isfinite(y):
+            return y
+        if exposure == dtype(0.0) or x == dtype(0.0):
+            return dtype(0.0)
+        return f32_max
+
+    @wp.func
+    def scaled(exposure: dtype, rgb: vec3):
+        """exposure * rgb, where an overflow (inf) saturates and 0 * inf stays 0."""
+        return vec3(scaled_channel(exposure, rgb[0]), scaled_channel(exposure, rgb[1]),
+                    scaled_channel(exposure, rgb[2]))
+
     @wp.func
     def store(rgba_out: wp.array3d(dtype=wp.float32), tile: wp.vec4i, pixel: int, rgb: vec3, alpha: dtype):
+        """Write one pixel; radiance saturates at the float32 maximum instead of becoming inf."""
         col = tile[2] + pixel % tile[3]
         row = tile[0] + tile[1] * (pixel / tile[3])
-        rgba_out[row, col, 0] = wp.float32(rgb[0])
-        rgba_out[row, col, 1] = wp.float32(rgb[1])
-        rgba_out[row, col, 2] = wp.float32(rgb[2])
+        rgba_out[row, col, 0] = wp.float32(wp.min(rgb[0], f32_max))
+        rgba_out[row, col, 1] = wp.float32(wp.min(rgb[1], f32_max))
+        rgba_out[row, col, 2] = wp.float32(wp.min(rgb[2], f32_max))
         rgba_out[row, col, 3] = wp.float32(alpha)
 
     @wp.kernel(enable_backward=False, module="unique")
@@ -249,7 +273,7 @@ def resolve_kernels(dtype):
         rgba_out: wp.array3d(dtype=wp.float32),
     ):
         """Every tile pixel as a ray that meets nothing: C = 0, T = 1."""
-        store(rgba_out, tile, wp.tid(), exposure * background, dtype(0.0))
+        store(rgba_out, tile, wp.tid(), scaled(exposure, background), dtype(0.0))
 
     @wp.kernel(enable_backward=False, module="unique")
     def resolve_pixels(
@@ -264,7 +288,7 @@ def resolve_kernels(dtype):
     ):
         slot = wp.tid()
         t = transmittance_in[slot]
-        store(rgba_out, tile, slot_pixel[slot], exposure * (color_in[slot] + t * background), dtype(1.0) - t)
+        store(rgba_out, tile, slot_pixel[slot], scaled(exposure, color_in[slot] + t * background), dtype(1.0) - t)
 
     return fill_background, resolve_pixels
 

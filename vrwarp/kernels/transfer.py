@@ -15,6 +15,7 @@ def transfer_funcs(dtype):
     T = types_for(dtype)
     vec3 = T.vec3
     one = dtype(1.0)
+    half = dtype(0.5)
     below_all = dtype(-1e30 if dtype is wp.float32 else -1e300)  # log10 of a value <= 0
 
     bisect_cell = bisect_func(dtype)
@@ -47,6 +48,8 @@ def transfer_funcs(dtype):
         if i >= x.shape[0] - 1 or constant != 0:
             return y[i]
         w = (v - x[i]) / (x[i + 1] - x[i])
+        if not wp.isfinite(w):  # knots near the float maximum: the differences overflowed
+            w = (v * half - x[i] * half) / (x[i + 1] * half - x[i] * half)
         return y[i] * (one - w) + y[i + 1] * w
 
     @wp.func
