@@ -93,7 +93,7 @@ def _increasing(coords, name: str) -> np.ndarray:
     if bad.size:
         i = int(bad[0])
         raise InputError(f"{name}: coordinates must be strictly increasing; "
-                         f"{name}[{i}] = {a[i]!r} >= {name}[{i + 1}] = {a[i + 1]!r}")
+                         f"{name}[{i}] = {float(a[i])!r} >= {name}[{i + 1}] = {float(a[i + 1])!r}")
     a.setflags(write=False)
     return a
 
@@ -292,7 +292,7 @@ def _knots(positions, name: str) -> np.ndarray:
         i = int(bad[0])
         what = "duplicate" if p[i] == p[i + 1] else "unsorted"
         raise InputError(f"{name}: knot positions must be strictly increasing ({what}: "
-                         f"{name}[{i}] = {p[i]!r}, {name}[{i + 1}] = {p[i + 1]!r})")
+                         f"{name}[{i}] = {float(p[i])!r}, {name}[{i + 1}] = {float(p[i + 1])!r})")
     p.setflags(write=False)
     return p
 
@@ -340,7 +340,7 @@ class TransferFunction:
         bad = np.nonzero(~(np.isfinite(o) & (o >= 0) & (o <= 1)))[0]
         if bad.size:
             i = int(bad[0])
-            raise InputError(f"TransferFunction.opacities[{i}] = {o[i]!r}: opacities must be in [0, 1]")
+            raise InputError(f"TransferFunction.opacities[{i}] = {float(o[i])!r}: opacities must be in [0, 1]")
         for a in (c, o):
             a.setflags(write=False)
         object.__setattr__(self, "color_positions", cp)
@@ -612,6 +612,78 @@ class Scene:
 
     def replace(self, **changes) -> "Scene":
         return dataclasses.replace(self, **changes)
+
+
+_F32_MAX = float(np.finfo(np.float32).max)
+
+
+def _f32_finite(values, name: str) -> None:
+    a = np.asarray(values, dtype=np.float64)
+    big = np.abs(a) > _F32_MAX
+    if np.any(big):
+        count = int(np.count_nonzero(big))
+        if a.ndim:
+            first = np.unravel_index(int(np.argmax(big.reshape(-1))), a.shape)
+            at = f"; first at index [{', '.join(str(int(i)) for i in first)}] = {float(a[first])!r}"
+        else:
+            at = f": {float(a)!r}"
+        raise InputError(f"{name}: {count} value(s) beyond the float32 range (|x| > {_F32_MAX:.7g}){at}; "
+                         f"render with precision='float64'")
+
+
+def _f32_increasing(coords, name: str) -> None:
+    a = np.asarray(coords, dtype=np.float64)
+    _f32_finite(a, name)
+    with np.errstate(over="ignore"):
+        same = np.nonzero(np.diff(a.astype(np.float32)) <= 0)[0]
+    if same.size:
+        i = int(same[0])
+        raise InputError(f"{name}: {name}[{i}] = {float(a[i])!r} and {name}[{i + 1}] = {float(a[i + 1])!r} "
+                         f"are the same float32 number, so float32 cannot keep them strictly increasing; "
+                         f"render with precision='float64'")
+
+
+def check_precision(scene: Scene, precision: str) -> None:
+    """Refuse a scene that ``precision`` cannot represent (SPEC 8): an InputError naming the field.
+
+    float64 holds every valid scene. float32 cannot hold values beyond +-3.4e38, and rounding to it
+    can merge grid coordinates or transfer-function knots that are distinct in float64 (a silently
+    different image, or 0/0 in a cell of zero width). A shininess or spot focus that underflows to 0
+    would turn ``max(x, 0)^n`` into ``0^0 = 1``. Values of a Warp array volume are checked on the device.
+    """
+    _choice(precision, "precision", PRECISIONS)
+    if precision == "float64":
+        return
+    vol, tf, mat, cam = scene.volume, scene.transfer, scene.material, scene.camera
+    if not is_device_array(vol.values) and np.issubdtype(vol.values.dtype, np.floating) and vol.values.size:
+        if float(np.max(np.abs(vol.values))) > _F32_MAX:
+            _f32_finite(vol.values, "Volume.values")
+    grid = type(vol.grid).__name__
+    for axis, coords in zip("xyz", vol.axes()):
+        _f32_increasing(coords, f"{grid}.{axis}" if grid == "RectilinearGrid" else f"{grid} axis {axis}")
+    m = vol.world_from_grid
+    _f32_finite(m, "Volume.world_from_grid")
+    _f32_finite(np.linalg.inv(m), "Volume.world_from_grid (its inverse)")
+    _f32_increasing(tf.color_positions, "TransferFunction.color_positions")
+    _f32_increasing(tf.opacity_positions, "TransferFunction.opacity_positions")
+    _f32_finite(tf.colors, "TransferFunction.colors")
+    for name in ("ka", "kd", "ks", "shininess"):
+        _f32_finite(getattr(mat, name), f"Material.{name}")
+    if mat.shininess > 0.0 and np.float32(mat.shininess) == 0.0:
+        raise InputError(f"Material.shininess: {mat.shininess!r} underflows to 0 in float32, where 0^0 = 1 "
+                         f"changes the specular term; use 0 or render with precision='float64'")
+    _f32_finite(cam.world_from_camera, "Camera.world_from_camera")
+    for i, light in enumerate(scene.lights):
+        kind = f"Scene.lights[{i}] ({type(light).__name__})"
+        _f32_finite(light.strength, f"{kind} color * intensity")
+        if isinstance(light, PointLight):
+            _f32_finite(light.position, f"{kind}.position")
+            _f32_finite(light.radius, f"{kind}.radius")
+        if isinstance(light, SpotLight):
+            _f32_finite(light.focus, f"{kind}.focus")
+            if light.focus > 0.0 and np.float32(light.focus) == 0.0:
+                raise InputError(f"{kind}.focus: {light.focus!r} underflows to 0 in float32, where 0^0 = 1 "
+                                 f"changes the focus term; use 0 or render with precision='float64'")
 
 
 MAX_SAMPLES_PER_RAY = 10_000_000  # = render.MAX_PLANES: more planes than this is a mistake, not a render
