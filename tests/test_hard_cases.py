@@ -822,10 +822,6 @@ def test_data_near_the_float_maximum(compositing, precision, big):
 
 
 @pytest.mark.parametrize("case", ["kd_times_colour", "ks_times_specular"])
-@pytest.mark.xfail(strict=True, reason=(
-    "float32 phong(): kd * c = 1e30 * 1e30 (or ks * ks_l) overflows to inf before cw_mul(out, e); in the light's "
-    "zero channel inf * 0 = NaN, and saturate() (wp.min(NaN, big) = big) turns it into FLT_MAX: a 2.5e38 red "
-    "channel where float64 gives 0. Saturate each factor before it can meet a zero"))
 def test_coefficient_products_beyond_float32(case):
     """Each input is a valid float32 number, only their product is not: the image must still follow float64."""
     mat, colors, light = {

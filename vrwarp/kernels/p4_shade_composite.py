@@ -42,12 +42,14 @@ def light_funcs(dtype, diffuse: bool, specular: bool):
         ndl = wp.dot(n, to_light)
         out = vec3(zero, zero, zero)
         if ndl > zero:
+            # each factor saturates before it meets a zero channel of e (inf * 0 would be NaN)
             if wp.static(diffuse):
-                out = (shade.kd * kd_l * ndl) * c
+                out = saturate(wp.min(shade.kd * kd_l, big) * ndl * c)
             if wp.static(specular):
                 r = two * ndl * n - to_light
-                out = out + vec3(one, one, one) * (shade.ks * ks_l * wp.pow(wp.max(wp.dot(r, view_dir), zero),
-                                                                           shade.shininess))
+                spec = wp.min(wp.min(shade.ks * ks_l, big) * wp.pow(wp.max(wp.dot(r, view_dir), zero),
+                                                                     shade.shininess), big)
+                out = saturate(out + vec3(spec, spec, spec))
             out = saturate(wp.cw_mul(out, e))
         return out
 
