@@ -74,26 +74,39 @@ def normal_funcs(dtype):
     vec3 = T.vec3
     zero = dtype(0.0)
 
+    tiny = dtype(1e-30 if dtype is wp.float32 else 1e-300)  # below: v.v lost precision (or is 0)
+    huge = dtype(1e30 if dtype is wp.float32 else 1e300)  # above: v.v is near overflow
+
     @wp.func
     def max_abs(v: vec3):
         return wp.max(wp.max(wp.abs(v[0]), wp.abs(v[1])), wp.abs(v[2]))
 
     @wp.func
+    def safe_length(v: vec3):
+        """|v|, also where v.v would overflow or underflow (then scaled by the largest component)."""
+        l2 = wp.dot(v, v)
+        if l2 > tiny and l2 < huge:
+            return wp.sqrt(l2)
+        m = max_abs(v)
+        if m == zero or not wp.isfinite(m):
+            return m
+        return m * wp.length(v / m)
+
+    @wp.func
     def shading_normal(g_grid: vec3, view_dir: vec3, shade: T.ShadeArg):
         """Unit normal facing the viewer, or the zero vector when the sample has no normal.
 
-        Lengths are taken of the vector scaled by its largest component, so that g.g can
-        neither overflow (|g| > ~1e19 in float32) nor underflow (tiny or subnormal gradients).
+        Lengths are safe against g.g overflowing (|g| > ~1e19 in float32) or underflowing
+        (tiny or subnormal gradients); the common case costs one dot product and a sqrt.
         """
-        m = max_abs(g_grid)
-        if m == zero or m * wp.length(g_grid / m) <= shade.g_eps:
+        length_grid = safe_length(g_grid)
+        if length_grid == zero or length_grid <= shade.g_eps:
             return vec3(zero, zero, zero)
-        g_world = shade.normal_from_grid * (g_grid / m)  # the direction is all that is needed
-        mw = max_abs(g_world)
-        if mw == zero or not wp.isfinite(mw):
+        g_world = shade.normal_from_grid * (g_grid / length_grid)  # unit-scale: no overflow
+        length = safe_length(g_world)
+        if length == zero or not wp.isfinite(length):
             return vec3(zero, zero, zero)
-        u = g_world / mw
-        n = -u / wp.length(u)
+        n = -g_world / length
         if wp.dot(n, view_dir) < zero:
             n = -n
         return n
