@@ -798,11 +798,6 @@ def test_nearly_opaque_thin_slabs_float32_tracks_float64():
 
 @pytest.mark.parametrize("precision,big", [("float32", 3e38), ("float64", 1.7e308)])
 @pytest.mark.parametrize("compositing", ["physical", "paper"])
-@pytest.mark.xfail(strict=True, reason=(
-    "data and TF knots near +-float max: in transfer.piecewise x[i+1] - x[i] overflows to inf, so "
-    "w = (v - x[i]) / inf = 0 is finite and the halved retry (taken only when w is not finite) never runs: "
-    "every sample gets the lower knot's colour and opacity. The retry must test the operands: "
-    "if not (isfinite(v - x[i]) and isfinite(x[i+1] - x[i]))"))
 def test_data_near_the_float_maximum(compositing, precision, big):
     """Data and knots scaled to near the float maximum: the image of the same scene at unit scale."""
     def scene(scale):

@@ -47,9 +47,12 @@ def transfer_funcs(dtype):
             return y[0]
         if i >= x.shape[0] - 1 or constant != 0:
             return y[i]
-        w = (v - x[i]) / (x[i + 1] - x[i])
-        if not wp.isfinite(w):  # knots near the float maximum: the differences overflowed
-            w = (v * half - x[i] * half) / (x[i + 1] * half - x[i] * half)
+        num = v - x[i]
+        den = x[i + 1] - x[i]
+        if not (wp.isfinite(num) and wp.isfinite(den)):  # knots near the float maximum: a difference overflowed
+            num = v * half - x[i] * half
+            den = x[i + 1] * half - x[i] * half
+        w = num / den
         return y[i] * (one - w) + y[i + 1] * w
 
     @wp.func
