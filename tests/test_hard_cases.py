@@ -8,7 +8,7 @@ float32 path against the float64 one. Pixels with a live sample within rounding 
 of the model's discontinuities (domain faces, a hard cone edge, the specular N.L switch,
 the termination threshold, ...) are left out of reference comparisons.
 
-Known defects are ``xfail(strict=True)`` with the reason; see the report in the PR.
+Known defects would be ``xfail(strict=True)`` with the reason (none at present).
 """
 
 from __future__ import annotations
@@ -263,11 +263,6 @@ def test_faint_medium_thick_float64_converges_to_closed_form():
     np.testing.assert_allclose(img[0, 0, :3], SLAB_COLOR * want, rtol=2.0 ** -24, atol=FAINT_F64_ABS)
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "float32 A = (1 - a)^r is formed as 1 - a in float32: 1 - 1e-7 rounds to 1 - 1.19e-7 (ulp 6e-8 below 1), "
-    "so each slab absorbs 19% too much; alpha 0.01186 vs 0.00995 (and a float32 C summing 10^5 terms of 1e-7 "
-    "rounds with a bias of its own). Needs float64 accumulators for C and T (A = (1 - double(a))^r), or a "
-    "compensated float32 optical-depth sum"))
 def test_faint_medium_thick_float32_converges_to_closed_form():
     img, want = _faint_thick("float32")
     assert abs(float(img[0, 0, 3]) - want) <= FAINT_F32_REL * want
@@ -784,10 +779,6 @@ def test_huge_exposure_and_background_stay_finite(view):
                vr.RenderSettings(width=2, height=2, precision=p, background=(1e20, 0.0, 1.0)))
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "float32 forms 1 - a from the interpolated opacity: a = 0.999999 rounds to 1 - 17 ulps (1 - 1.0133e-6), "
-    "1.3% off in 1 - a, so A = (1 - a)^(LEN/L_ref) is 0.3% off at LEN/L_ref = 0.2 (alpha 1.4e-4 off). "
-    "Interpolating transparency knots 1 - a (formed in float64 on the host) keeps it exact"))
 def test_nearly_opaque_thin_slabs_float32_tracks_float64():
     vol, tf, mat, _ = slab(0.999999, unit_distance=10.0)  # depth 2, one sample: LEN/L_ref = 0.2
     scene = vr.Scene(volume=vol, transfer=tf, camera=ortho_down(1.0, 1.0), material=mat)

@@ -85,8 +85,9 @@ def _run_ray_setup(scene, w, h, precision):
     view = dev.view_arg(scene.camera, scene.volume, w, h, plan.t_near, plan.dt, plan.plane_count,
                         plan.ref_length_world, precision)
     n = w * h
+    # colour and transmittance accumulators are float64 at both precisions
     outs = [wp.empty(n, dtype=T.vec3) for _ in range(5)] + [wp.empty(n, dtype=dtype), wp.empty(n, dtype=wp.vec2i),
-                                                           wp.empty(n, dtype=T.vec3), wp.empty(n, dtype=dtype)]
+                                                           wp.empty(n, dtype=wp.vec3d), wp.empty(n, dtype=wp.float64)]
     whole_image = wp.vec4i(0, 1, 0, w)  # one tile: rows 0, 1, ..., all columns
     identity = wp.array(np.arange(n, dtype=np.int32))  # slot i holds pixel i
     ranges_kernel, setup_kernel = ray_setup_kernels(dtype)

@@ -47,6 +47,7 @@ def blob_frame(tmp_path_factory):
 
 TILES = [(1, 1), (1, 30), (40, 1), (7, 5), (16, 16), (13, 30), (40, 30), (64, 64)]
 BPP = bytes_per_pixel("float32")
+BPP64 = bytes_per_pixel("float64")
 BUDGETS = [BPP, 3 * BPP, 39 * BPP, 40 * BPP, 41 * BPP, 10_000, "1MB"]
 
 
@@ -93,8 +94,8 @@ def test_threaded_tiles_match_serial_over_several_runs(silicon, silicon_referenc
 
 
 def test_budget_too_small_for_one_pixel_api(silicon):
-    with pytest.raises(InputError, match=r"RenderSettings.max_memory: 91 bytes cannot hold one pixel's state "
-                                         r"\(92 bytes\)"):
+    with pytest.raises(InputError, match=rf"RenderSettings.max_memory: {BPP - 1} bytes cannot hold one pixel's state "
+                                         rf"\({BPP} bytes\)"):
         vr.render(silicon, _silicon_settings(max_memory=BPP - 1))
     with pytest.raises(InputError, match="RenderSettings.max_memory"):
         vr.RenderSettings(max_memory="lots")
@@ -121,7 +122,7 @@ def _pixels(folder, frames=FRAMES, pattern="f.{:04d}.exr"):
 def test_cli_split_flags_give_the_same_frames(scene, tmp_path):
     assert cli.main(["render", str(scene), "-o", str(tmp_path / "a" / "f.####.exr"), "-q", "--threads", "1"]) == 0
     for i, flags in enumerate((["--threads", "2", "--tile-size", "7x5"], ["--tile-size", "8"],
-                               ["--max-memory", "1KB", "--threads", "3"], ["--max-memory", "92"])):
+                               ["--max-memory", "1KB", "--threads", "3"], ["--max-memory", str(BPP)])):
         out = tmp_path / f"b{i}"
         assert cli.main(["render", str(scene), "-o", str(out / "f.####.exr"), "-q", *flags]) == 0, flags
         for f, px in _pixels(out).items():
@@ -131,13 +132,14 @@ def test_cli_split_flags_give_the_same_frames(scene, tmp_path):
 
 
 def test_cli_budget_too_small_for_one_pixel(scene, tmp_path, capsys):
-    assert cli.main(["render", str(scene), "-o", str(tmp_path / "f.####.exr"), "--max-memory", "91"]) == 2
+    assert cli.main(["render", str(scene), "-o", str(tmp_path / "f.####.exr"), "--max-memory", str(BPP - 1)]) == 2
     err = capsys.readouterr().err
-    assert err.startswith("vrwarp: error: --max-memory: 91 bytes cannot hold one pixel's state (92 bytes at float32)")
+    assert err.startswith(f"vrwarp: error: --max-memory: {BPP - 1} bytes cannot hold one pixel's state "
+                          f"({BPP} bytes at float32)")
     assert len(err.strip().splitlines()) == 1
     assert cli.main(["render", str(scene), "-o", str(tmp_path / "f.####.exr"), "--max-memory", "100",
                      "--precision", "float64"]) == 2
-    assert "(172 bytes at float64)" in capsys.readouterr().err
+    assert f"({BPP64} bytes at float64)" in capsys.readouterr().err
     assert not any(tmp_path.glob("f.*"))
 
 
@@ -296,15 +298,15 @@ def test_cli_resume_and_errors_on_a_scheduler(farm_client, scene, tmp_path):
     assert (out / "f.0001.exr").stat().st_mtime_ns == before and not stale.exists()
     for fr, px in _pixels(out).items():
         np.testing.assert_array_equal(px, want[fr])
-    # an error raised on a worker (float64 state needs 172 bytes a pixel) comes back as exit 2, one line
+    # an error raised on a worker (float64 state needs BPP64 bytes a pixel) comes back as exit 2, one line
     bad = write_scene(tmp_path / "bad", SCENE4.replace("int vrwarp:render:samplesPerRay = 24",
                                                        'int vrwarp:render:samplesPerRay = 24\n'
                                                        '        token vrwarp:render:precision = "float64"'))
     res = _run(["render", str(bad), "-o", str(tmp_path / "bad_out" / "f.####.exr"), "--scheduler",
-                lc.scheduler_address, "--max-memory", "100", "-q"])
+                lc.scheduler_address, "--max-memory", str(BPP + 20), "-q"])
     assert res.returncode == 2, res.stderr
-    assert res.stderr.strip() == ("vrwarp: error: --max-memory: 100 bytes cannot hold one pixel's state "
-                                  "(172 bytes at float64); give at least 172 bytes, e.g. --max-memory 64MB")
+    assert res.stderr.strip() == (f"vrwarp: error: --max-memory: {BPP + 20} bytes cannot hold one pixel's state "
+                                  f"({BPP64} bytes at float64); give at least {BPP64} bytes, e.g. --max-memory 64MB")
     assert not (tmp_path / "bad_out").exists() or not any((tmp_path / "bad_out").iterdir())
 
 

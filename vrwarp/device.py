@@ -221,6 +221,7 @@ def transfer_arg(tf: TransferFunction, precision: str, device: str):
     a.color_rgb = wp.array(tf.colors.astype(dt), dtype=T.vec3, device=device)
     a.opacity_x = wp.array(tf.opacity_positions.astype(dt), dtype=T.dtype, device=device)
     a.opacity_a = wp.array(tf.opacities.astype(dt), dtype=T.dtype, device=device)
+    a.opacity_t = wp.array((1.0 - tf.opacities).astype(dt), dtype=T.dtype, device=device)
     a.constant = 1 if tf.interpolation == "constant" else 0
     a.log10 = 1 if tf.scale == "log10" else 0
     return a

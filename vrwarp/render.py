@@ -242,9 +242,10 @@ class Tile:
 
 
 def bytes_per_pixel(precision: str) -> int:
-    """Per-pixel state of a tile: 6 vec3, 2 scalars, a plane range and a list slot."""
+    """Per-pixel state of a tile: 5 vec3 and a scalar of ray data in ``precision``, the colour and
+    transmittance accumulators in float64, two plane ranges, a slot map and three list slots."""
     s = 4 if precision == "float32" else 8
-    return 20 * s + 8 + 4
+    return 16 * s + 24 + 8 + 2 * 8 + 4 + 3 * 4
 
 
 def resolve_threads(settings: RenderSettings, pixel_bytes: int | None = None) -> int:
@@ -338,8 +339,8 @@ class _TileBuffers:
         self.vec = [wp.empty(pixels, dtype=T.vec3, device=dev) for _ in range(5)]  # o_w, step_w, o_g, step_g, view
         self.segment_ratio = wp.empty(pixels, dtype=frame.dtype, device=dev)
         self.plane_range = wp.empty(pixels, dtype=wp.vec2i, device=dev)
-        self.color = wp.empty(pixels, dtype=T.vec3, device=dev)
-        self.transmittance = wp.empty(pixels, dtype=frame.dtype, device=dev)
+        self.color = wp.empty(pixels, dtype=wp.vec3d, device=dev)  # accumulators: float64 at both precisions
+        self.transmittance = wp.empty(pixels, dtype=wp.float64, device=dev)
         self.live = wp.empty(pixels, dtype=wp.int32, device=dev)
         self.active = (wp.empty(pixels, dtype=wp.int32, device=dev), wp.empty(pixels, dtype=wp.int32, device=dev))
         self.pixel_range = wp.empty(pixels, dtype=wp.vec2i, device=dev)  # in pixel order

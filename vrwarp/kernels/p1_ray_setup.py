@@ -102,8 +102,8 @@ def ray_setup_kernels(dtype):
         view_dir_out: wp.array(dtype=vec3),
         segment_ratio_out: wp.array(dtype=dtype),
         plane_range_out: wp.array(dtype=wp.vec2i),
-        color_out: wp.array(dtype=vec3),
-        transmittance_out: wp.array(dtype=dtype),
+        color_out: wp.array(dtype=wp.vec3d),
+        transmittance_out: wp.array(dtype=wp.float64),
     ):
         """Per-slot ray state. Slots hold pixels sorted by their first plane, so the active
         list of every plane stays in slot order and its memory accesses stream."""
@@ -118,7 +118,7 @@ def ray_setup_kernels(dtype):
         # LEN = dt / cos_fwd (orthographic: cos_fwd = 1)
         segment_ratio_out[slot] = view.dt / cos_fwd * view.inv_ref_length
         plane_range_out[slot] = plane_range(origin_grid, step_grid, grid, view)
-        color_out[slot] = vec3(zero, zero, zero)
-        transmittance_out[slot] = one
+        color_out[slot] = wp.vec3d(0.0, 0.0, 0.0)
+        transmittance_out[slot] = wp.float64(1.0)
 
     return ray_plane_ranges, setup_rays

@@ -279,7 +279,7 @@ def advance_kernel(dtype, grid_kind: str = GRID_UNIFORM):
         origin_grid_in: wp.array(dtype=vec3),
         step_grid_in: wp.array(dtype=vec3),
         plane_range_in: wp.array(dtype=wp.vec2i),
-        transmittance_in: wp.array(dtype=dtype),
+        transmittance_in: wp.array(dtype=wp.float64),
         active_in: wp.array(dtype=wp.int32),
         active_in_count: wp.int32,
         entrants_start: wp.int32,  # slots [entrants_start, ...) enter at this plane
@@ -292,7 +292,7 @@ def advance_kernel(dtype, grid_kind: str = GRID_UNIFORM):
         pixel = entrants_start + c - active_in_count  # a slot (pixels are stored sorted by first plane)
         if c < active_in_count:
             pixel = active_in[c]
-        if plane > plane_range_in[pixel][1] or transmittance_in[pixel] < eps_t:
+        if plane > plane_range_in[pixel][1] or transmittance_in[pixel] < wp.float64(eps_t):
             return  # done for good: past its range, or opaque enough (early ray termination)
         active_out[wp.atomic_add(counts_out, 1, 1)] = pixel
         p = origin_grid_in[pixel] + t_plane * step_grid_in[pixel]

@@ -184,8 +184,8 @@ def shade_composite_kernel(effects: EffectSet, skip_empty_space: bool = True):
         view_dir_in: wp.array(dtype=vec3),
         segment_ratio_in: wp.array(dtype=dtype),
         # outputs
-        color_out: wp.array(dtype=vec3),
-        transmittance_out: wp.array(dtype=dtype),
+        color_out: wp.array(dtype=wp.vec3d),
+        transmittance_out: wp.array(dtype=wp.float64),
         clamp_flag_out: wp.array(dtype=wp.int32),
     ):
         pixel = live_in[wp.tid()]
@@ -202,8 +202,11 @@ def shade_composite_kernel(effects: EffectSet, skip_empty_space: bool = True):
             value = S.trilinear(values, cell, u)
 
         a = TF.transfer_opacity(tf, value)
-        t_old = transmittance_out[pixel]
-        ratio = segment_ratio_in[pixel]
+        tr = wp.float64(1.0) - wp.float64(a)  # 1 - a
+        if a > dtype(0.5):
+            tr = wp.float64(TF.transfer_transparency(tf, value))
+        t_old = transmittance_out[pixel]  # float64 at both precisions
+        ratio = wp.float64(segment_ratio_in[pixel])
         if a > zero:
             c = TF.transfer_color(tf, value)
             view_dir = view_dir_in[pixel]
@@ -216,15 +219,16 @@ def shade_composite_kernel(effects: EffectSet, skip_empty_space: bool = True):
                 n = shading_normal(g, view_dir, shade)
             p_world = origin_world_in[pixel] + t_plane * step_world_in[pixel]
             intensity = shade_sample(c, p_world, n, view_dir, lights, shade)
+            i64 = wp.vec3d(wp.float64(intensity[0]), wp.float64(intensity[1]), wp.float64(intensity[2]))
             if wp.static(paper):
-                color_out[pixel] = color_out[pixel] + intensity * (a * t_old)
+                color_out[pixel] = color_out[pixel] + i64 * (wp.float64(a) * t_old)
             else:
-                big_a = wp.pow(one - a, ratio)
-                color_out[pixel] = color_out[pixel] + intensity * ((one - big_a) * t_old)
+                big_a = wp.pow(tr, ratio)
+                color_out[pixel] = color_out[pixel] + i64 * ((wp.float64(1.0) - big_a) * t_old)
                 transmittance_out[pixel] = t_old * big_a
         if wp.static(paper):
             # the seed's T <- T * A * LEN / L_ref, for every live sample; never allowed to grow
-            t_new = t_old * (one - a) * ratio
+            t_new = t_old * tr * ratio
             if t_new > t_old:
                 t_new = t_old
                 clamp_flag_out[0] = 1
@@ -283,14 +287,18 @@ def resolve_kernels(dtype):
         exposure: dtype,
         background: vec3,
         slot_pixel: wp.array(dtype=wp.int32),
-        color_in: wp.array(dtype=vec3),
-        transmittance_in: wp.array(dtype=dtype),
+        color_in: wp.array(dtype=wp.vec3d),
+        transmittance_in: wp.array(dtype=wp.float64),
         # outputs
         rgba_out: wp.array3d(dtype=wp.float32),
     ):
         slot = wp.tid()
         t = transmittance_in[slot]
-        store(rgba_out, tile, slot_pixel[slot], scaled(exposure, color_in[slot] + t * background), dtype(1.0) - t)
+        bg = wp.vec3d(wp.float64(background[0]), wp.float64(background[1]), wp.float64(background[2]))
+        c = color_in[slot] + t * bg  # float64; to dtype saturating (a float32 C may exceed FLT_MAX here)
+        big = wp.float64(3.4028234663852886e38)
+        rgb = vec3(dtype(wp.min(c[0], big)), dtype(wp.min(c[1], big)), dtype(wp.min(c[2], big)))
+        store(rgba_out, tile, slot_pixel[slot], scaled(exposure, rgb), dtype(wp.float64(1.0) - t))
 
     return fill_background, resolve_pixels
 

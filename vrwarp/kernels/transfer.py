@@ -60,6 +60,11 @@ def transfer_funcs(dtype):
         return piecewise(tf.opacity_x, tf.opacity_a, tf.constant, lookup_position(tf, value))
 
     @wp.func
+    def transfer_transparency(tf: T.TransferArg, value: dtype):
+        """1 - opacity from knots of 1 - a formed in float64: no cancellation near a = 1."""
+        return piecewise(tf.opacity_x, tf.opacity_t, tf.constant, lookup_position(tf, value))
+
+    @wp.func
     def transfer_color(tf: T.TransferArg, value: dtype):
         return piecewise(tf.color_x, tf.color_rgb, tf.constant, lookup_position(tf, value))
 
@@ -74,4 +79,5 @@ def transfer_funcs(dtype):
                 m = wp.max(m, tf.opacity_a[i])
         return m
 
-    return SimpleNamespace(transfer_opacity=transfer_opacity, transfer_color=transfer_color, max_opacity=max_opacity)
+    return SimpleNamespace(transfer_opacity=transfer_opacity, transfer_transparency=transfer_transparency,
+                           transfer_color=transfer_color, max_opacity=max_opacity)

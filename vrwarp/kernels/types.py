@@ -68,6 +68,7 @@ def types_for(dtype) -> SimpleNamespace:
         color_rgb: wp.array(dtype=vec3)
         opacity_x: wp.array(dtype=dtype)
         opacity_a: wp.array(dtype=dtype)
+        opacity_t: wp.array(dtype=dtype)  # 1 - opacity, formed in float64: full precision near a = 1
         constant: wp.int32  # 1: lower knot's value between knots
         log10: wp.int32  # 1: knots are looked up at log10(value)
 
