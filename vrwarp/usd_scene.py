@@ -34,7 +34,7 @@ import numpy as np
 
 from pxr import Plug
 
-from .errors import InputError, SceneFileError
+from .errors import InputError, SceneFileError, VrwarpError
 
 SCHEMA_DIR = Path(__file__).resolve().with_name("usd_schema")
 _schema_registered = False
@@ -211,6 +211,14 @@ class LightInfo:
 # ----------------------------------------------------------------------------- the reader
 
 
+# what USD or a numeric conversion raises for a value of the wrong type or range (inf, NaN, huge)
+_MALFORMED = (Tf.ErrorException, OverflowError, ValueError, TypeError, ArithmeticError, IndexError)
+
+
+def _detail(exc: BaseException) -> str:
+    return (" ".join(str(exc).split()) or type(exc).__name__)[:300]
+
+
 class UsdScene:
     """A USD stage opened once; ``frame(f)`` gives that frame's ``(Scene, RenderSettings)``.
 
@@ -234,7 +242,12 @@ class UsdScene:
             raise SceneFileError(f"{self.name}: cannot open the USD stage: {_first_line(exc)}") from None
         if self.stage is None:
             raise SceneFileError(f"{self.name}: cannot open the USD stage")
-        self._init_common()
+        try:
+            self._init_common()
+        except VrwarpError:
+            raise
+        except _MALFORMED as exc:
+            raise SceneFileError(f"{self.name}: malformed value in the scene: {_detail(exc)}") from None
 
     @classmethod
     def from_stage(cls, stage, name: str | None = None) -> "UsdScene":
@@ -546,7 +559,19 @@ class UsdScene:
         return Usd.TimeCode(float(frame))
 
     def frame(self, frame=None) -> tuple[Scene, RenderSettings]:
-        """The scene and render settings at integer frame ``frame`` (default: the stage's start)."""
+        """The scene and render settings at integer frame ``frame`` (default: the stage's start).
+
+        Anything malformed raises SceneFileError: USD's own errors (a value of the wrong type
+        for an xformOp, say) and numeric conversions of values such as inf are wrapped too.
+        """
+        try:
+            return self._frame(frame)
+        except VrwarpError:
+            raise
+        except _MALFORMED as exc:
+            raise SceneFileError(f"{self.name}: frame {frame}: malformed value in the scene: {_detail(exc)}") from None
+
+    def _frame(self, frame=None) -> tuple[Scene, RenderSettings]:
         if frame is None:
             frame = self.frames[0]
         t = self.time(frame)
@@ -993,6 +1018,8 @@ class UsdScene:
         color = np.array(get(api.GetColorAttr(), "inputs:color"), dtype=np.float64)
         if bool(api.GetEnableColorTemperatureAttr().Get(t)):
             temp = float(get(api.GetColorTemperatureAttr(), "inputs:colorTemperature"))
+            if not (math.isfinite(temp) and temp > 0):  # USD's blackbody table crashes on NaN
+                raise self.error(prim, "inputs:colorTemperature", f"must be a finite temperature > 0 K, got {temp}")
             color = color * np.array(UsdLux.BlackbodyTemperatureAsRgb(temp), dtype=np.float64)
         normalize = bool(api.GetNormalizeAttr().Get(t))
         strength = intensity * 2.0 ** exposure
