@@ -164,6 +164,7 @@ def shade_composite_kernel(effects: EffectSet, skip_empty_space: bool = True):
     nearest = effects.interpolation == "nearest"
     paper = effects.compositing == "paper"
     normals = effects.normals
+    single = dtype is wp.float32
     skip_empty = not paper and skip_empty_space
 
     @wp.kernel(enable_backward=False, module="unique")
@@ -223,7 +224,15 @@ def shade_composite_kernel(effects: EffectSet, skip_empty_space: bool = True):
             if wp.static(paper):
                 color_out[pixel] = color_out[pixel] + i64 * (wp.float64(a) * t_old)
             else:
-                big_a = wp.pow(tr, ratio)
+                big_a = wp.float64(0.0)
+                if wp.static(single):
+                    # float32 is exact enough unless 1 - a sits within a few ulps of 1 (faint media)
+                    if a > dtype(1e-3):
+                        big_a = wp.float64(wp.pow(dtype(tr), segment_ratio_in[pixel]))
+                    else:
+                        big_a = wp.pow(tr, ratio)
+                else:
+                    big_a = wp.pow(tr, ratio)
                 color_out[pixel] = color_out[pixel] + i64 * ((wp.float64(1.0) - big_a) * t_old)
                 transmittance_out[pixel] = t_old * big_a
         if wp.static(paper):
