@@ -1,6 +1,5 @@
 """Shared test setup: Warp on the CPU, quiet, compiled kernels cached on disk across runs."""
 
-import os
 import sys
 from pathlib import Path
 

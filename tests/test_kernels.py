@@ -14,7 +14,6 @@ from vrwarp import device as dev
 from vrwarp.effects import EffectSet, active_lights
 from vrwarp.kernels.p1_ray_setup import ray_setup_kernels
 from vrwarp.kernels.p2_samples import advance_kernel, entrant_kernels, interpolate_kernel
-from vrwarp.kernels.p3_gradient import node_gradient_kernel
 from vrwarp.kernels.p4_shade_composite import light_terms_kernel
 from vrwarp.kernels.types import DTYPES, types_for
 from vrwarp.render import plan_slabs

@@ -7,9 +7,8 @@ import pytest
 
 import vrwarp as vr
 from vrwarp import device as dev
-from vrwarp.effects import GRID_RECTILINEAR_SEARCH, GRID_RECTILINEAR_TABLE, GRID_UNIFORM
+from vrwarp.effects import GRID_RECTILINEAR_SEARCH, GRID_RECTILINEAR_TABLE
 from vrwarp.kernels.p2_samples import locate_kernel
-from vrwarp.kernels.types import DTYPES, types_for
 
 from conftest import real_data
 

@@ -63,6 +63,7 @@ from pathlib import Path
 import numpy as np
 
 from . import scene as vs
+from .cli import _positive_int  # the CLI owns argument parsing; this module adds a subcommand
 from .errors import InputError, VrwarpError
 
 __all__ = [
@@ -552,7 +553,7 @@ def summary_lines(study: Study) -> list[str]:
     ladder = sorted(base)
     if ladder:
         reach = [n for n in ladder if base[n]["psnr"] >= 40.0]
-        out.append(f"- baseline samples per ray for 40 dB: " + (f"**{reach[0]}**" if reach else
+        out.append("- baseline samples per ray for 40 dB: " + (f"**{reach[0]}**" if reach else
                                                                  f"not reached up to {ladder[-1]}"))
     other_precision = [r for r in rows if r["knob"] == "precision"]
     ratios = [r["median_ms"] / base[r["samples_per_ray"]]["median_ms"] for r in other_precision
@@ -606,7 +607,7 @@ def markdown_header(study: Study) -> list[str]:
         f"- baseline: early_termination={b.early_termination:g} precision={b.precision} "
         f"interpolation={b.interpolation} gradient={b.gradient} compositing={b.compositing}",
         f"- reference: {study.reference} ({study.reference_seconds:.1f} s)",
-        f"- error on linear RGBA, all pixels and channels; PSNR = 10 log10(1 / MSE)",
+        "- error on linear RGBA, all pixels and channels; PSNR = 10 log10(1 / MSE)",
         f"- machine: {study.machine}{load}",
     ]
 
@@ -717,16 +718,6 @@ def _crowded(labelled, x: float, y: float, decades: float = 0.06) -> bool:
 
 
 # ----------------------------------------------------------------------------- command line
-
-
-def _positive_int(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
-    if v < 1:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {v}")
-    return v
 
 
 def _int_list(text: str) -> tuple[int, ...]:

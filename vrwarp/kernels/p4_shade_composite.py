@@ -155,7 +155,6 @@ def shade_composite_kernel(effects: EffectSet, skip_empty_space: bool = True):
     T = types_for(dtype)
     vec3 = T.vec3
     zero = dtype(0.0)
-    one = dtype(1.0)
     S = sample_funcs(dtype, effects.grid)
     TF = transfer_funcs(dtype)
     shading_normal = normal_funcs(dtype)

@@ -13,7 +13,6 @@ from .types import types_for
 @functools.cache
 def transfer_funcs(dtype):
     T = types_for(dtype)
-    vec3 = T.vec3
     one = dtype(1.0)
     half = dtype(0.5)
     below_all = dtype(-1e30 if dtype is wp.float32 else -1e300)  # log10 of a value <= 0
