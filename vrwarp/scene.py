@@ -655,9 +655,12 @@ def check_precision(scene: Scene, precision: str) -> None:
     if precision == "float64":
         return
     vol, tf, mat, cam = scene.volume, scene.transfer, scene.material, scene.camera
-    if not is_device_array(vol.values) and np.issubdtype(vol.values.dtype, np.floating) and vol.values.size:
+    # the O(n) scan of the values runs once per volume and version, not once per frame
+    if (getattr(vol, "_f32_values_checked", None) != vol.version and not is_device_array(vol.values)
+            and np.issubdtype(vol.values.dtype, np.floating) and vol.values.size):
         if float(np.max(np.abs(vol.values))) > _F32_MAX:
             _f32_finite(vol.values, "Volume.values")
+        object.__setattr__(vol, "_f32_values_checked", vol.version)
     grid = type(vol.grid).__name__
     for axis, coords in zip("xyz", vol.axes()):
         _f32_increasing(coords, f"{grid}.{axis}" if grid == "RectilinearGrid" else f"{grid} axis {axis}")
