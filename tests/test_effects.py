@@ -9,7 +9,7 @@ import vrwarp as vr
 from vrwarp.kernels import p1_ray_setup, p2_samples, p3_gradient, p4_shade_composite
 
 FACTORIES = [p1_ray_setup.ray_setup_kernels, p2_samples.entrant_kernels, p2_samples.advance_kernel,
-             p2_samples.macro_visibility_kernel, p2_samples.macro_range_kernel, p3_gradient.node_gradient_kernel,
+             p2_samples.cell_visibility_kernel, p2_samples.cell_range_kernel, p3_gradient.node_gradient_kernel,
              p4_shade_composite.shade_composite_kernel, p4_shade_composite.resolve_kernels]
 
 
@@ -114,7 +114,7 @@ def test_gradient_modes_render(mode):
 
 @pytest.mark.parametrize("precision", ["float32", "float64"])
 def test_empty_space_skipping_changes_nothing(precision):
-    """Samples in macro cells the TF makes fully transparent are dropped: bit-identical image."""
+    """Samples in cells the TF makes fully transparent are dropped: bit-identical image."""
     from vrwarp.render import LEVERS
 
     rng = np.random.default_rng(3)

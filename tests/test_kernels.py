@@ -18,6 +18,8 @@ from vrwarp.kernels.p4_shade_composite import light_terms_kernel
 from vrwarp.kernels.types import DTYPES, types_for
 from vrwarp.render import plan_slabs
 
+import reference as ref  # tests/reference.py: the independent float64 building blocks
+
 # float64 kernels vs float64 NumPy: only reassociation differs
 F64_TOL = 1e-12
 # float32 kernels: ~1e-7 relative per operation, a few dozen operations
@@ -201,12 +203,14 @@ def test_compaction_lists_exactly_the_live_pixels():
         t = plan.plane_depth(k)
         counts = wp.zeros(2, dtype=wp.int32)
         live = wp.full(n_slots, -1, dtype=wp.int32)
+        live_cell = wp.empty(n_slots, dtype=wp.vec3i)
+        live_fraction = wp.empty(n_slots, dtype=wp.vec3d)
         dim = n_active + int(starts[k + 1] - starts[k])
-        wp.launch(advance_kernel(wp.float64, "uniform"), dim=dim,
+        wp.launch(advance_kernel(wp.float64, "uniform", skip_empty=False), dim=1,
                   inputs=[k, t, eps_t, grid, wp.array(o_g, dtype=wp.vec3d), wp.array(step_g, dtype=wp.vec3d),
-                          plane_range, wp.array(transmittance, dtype=wp.float64), active[k % 2], n_active,
-                          int(starts[k])],
-                  outputs=[active[1 - k % 2], counts, live], device="cpu")
+                          plane_range, wp.array(transmittance, dtype=wp.float64), dev.dummy_visibility("cpu"),
+                          active[k % 2], n_active, int(starts[k]), dim, 1],
+                  outputs=[active[1 - k % 2], counts, live, live_cell, live_fraction], device="cpu")
         n_live, n_active = (int(c) for c in counts.numpy())
         p = o_g + t * step_g
         expected = np.all((p >= lo) & (p <= hi), axis=1) & (transmittance >= eps_t)
@@ -216,6 +220,11 @@ def test_compaction_lists_exactly_the_live_pixels():
         np.testing.assert_array_equal(np.sort(got[:n_live]), np.nonzero(expected)[0], err_msg=f"live list of plane {k}")
         assert np.all(np.diff(got[:n_live]) > 0), "on the CPU the live list comes out in slot order"
         assert np.all(got[n_live:] == -1), "nothing written past the count"
+        q = p[got[:n_live]]
+        for axis, coords in enumerate((x, y, z)):  # each live sample carries its SPEC 2 cell and fraction
+            i, u = ref.find_cell(coords, q[:, axis])
+            np.testing.assert_array_equal(live_cell.numpy()[:n_live, axis], i, err_msg=f"cells, axis {axis}")
+            np.testing.assert_allclose(live_fraction.numpy()[:n_live, axis], u, rtol=0, atol=1e-12)
         checked += n_live
     assert checked > 50
 
@@ -433,7 +442,7 @@ def _sample_gradients(volume, points, mode, grid_kind="uniform"):
     dv = dev.device_volume(volume, "float64", "cpu", need_gradients=True)
     out = wp.empty(len(points), dtype=wp.vec3d)
     wp.launch(gradient_points_kernel(wp.float64, grid_kind, mode), dim=len(points),
-              inputs=[dev.grid_arg(volume, dv, "float64"), dv.values, dv.gradients, wp.array(points, dtype=wp.vec3d)],
+              inputs=[dev.grid_arg(volume, dv, "float64"), dv.values, dv.nodes, wp.array(points, dtype=wp.vec3d)],
               outputs=[out], device="cpu")
     return out.numpy()
 

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 import warp as wp
 
-from .kernels.p2_samples import MACRO_CELLS, macro_range_kernel
+from .kernels.p2_samples import cell_range_kernel, cell_visibility_kernel
 from .kernels.p3_gradient import max_norm_kernel, node_gradient_kernel
 from .kernels.types import cast_kernel, nonfinite_kernel, replace_nonfinite_kernel
 from .kernels.types import DTYPES, types_for
@@ -106,11 +106,14 @@ class DeviceVolume:
     axes: tuple  # wp.array per axis: node coordinates
     buckets: tuple  # per axis (wp.array int32 cell per bucket, 1 / bucket width)
     inv_widths: tuple  # per axis: wp.array of 1 / cell width
-    macro_min: wp.array  # per macro cell (MACRO_CELLS^3 cells): node value range, for empty-space skipping
-    macro_max: wp.array
-    gradients: wp.array | None = None
+    cell_min: wp.array  # per cell: its 8 nodes' value range, for empty-space skipping
+    cell_max: wp.array
+    nodes: wp.array | None = None  # vec4 per node: (gx, gy, gz, value), node gradients of SPEC 3
+    gradients: wp.array | None = None  # vec3 view of nodes' gradient part
     g_eps: float = 0.0
     version: int = 0  # Volume.version these were computed from
+    visible: wp.array | None = None  # uint8 per cell, for the transfer function of visible_key
+    visible_key: tuple | None = None
 
 
 _volume_cache: "weakref.WeakKeyDictionary[Volume, dict]" = weakref.WeakKeyDictionary()
@@ -157,39 +160,62 @@ def device_volume(volume: Volume, precision: str, device: str, need_gradients: b
             dt = np_dtype(precision)
             values = _values_on(volume, precision, device)
             axes = tuple(wp.array(a.astype(dt), dtype=DTYPES[precision], device=device) for a in volume.axes())
-            macro_shape = tuple(-(-(n - 1) // MACRO_CELLS) for n in volume.shape)
-            macro_min = wp.empty(macro_shape, dtype=DTYPES[precision], device=device)
-            macro_max = wp.empty(macro_shape, dtype=DTYPES[precision], device=device)
-            wp.launch(macro_range_kernel(DTYPES[precision]), dim=macro_shape, inputs=[values],
-                      outputs=[macro_min, macro_max], device=device)
+            cells = tuple(n - 1 for n in volume.shape)
+            cell_min = wp.empty(cells, dtype=DTYPES[precision], device=device)
+            cell_max = wp.empty(cells, dtype=DTYPES[precision], device=device)
+            wp.launch(cell_range_kernel(DTYPES[precision]), dim=cells, inputs=[values],
+                      outputs=[cell_min, cell_max], device=device)
             tables = [bucket_table(a) for a in volume.axes()]
             buckets = tuple((wp.array(c, dtype=wp.int32, device=device), w) for c, w in tables)
             inv_widths = tuple(wp.array((1.0 / np.diff(a)).astype(dt), dtype=DTYPES[precision], device=device)
                                for a in volume.axes())
             dv = per_volume[key] = DeviceVolume(values=values, axes=axes, buckets=buckets, inv_widths=inv_widths,
-                                                macro_min=macro_min,
-                                                macro_max=macro_max, version=volume.version)
+                                                cell_min=cell_min, cell_max=cell_max, version=volume.version)
         if need_gradients and dv.gradients is None:
             dtype = DTYPES[precision]
-            vec3 = types_for(dtype).vec3
-            grads = wp.empty(volume.shape, dtype=vec3, device=device)
+            T = types_for(dtype)
+            nodes = wp.empty(volume.shape, dtype=T.vec4, device=device)
             wp.launch(node_gradient_kernel(dtype), dim=volume.shape, inputs=[dv.values, *dv.axes],
-                      outputs=[grads], device=device)
+                      outputs=[nodes], device=device)
+            grads = wp.array(ptr=nodes.ptr, dtype=T.vec3, shape=nodes.shape, strides=nodes.strides, device=device)
             max_sq = wp.zeros(1, dtype=wp.float64, device=device)
             wp.launch(max_norm_kernel(dtype), dim=volume.shape, inputs=[grads], outputs=[max_sq], device=device)
             dv.g_eps = 1e-6 * math.sqrt(float(max_sq.numpy()[0]))
-            dv.gradients = grads
+            dv.nodes, dv.gradients = nodes, grads
         return dv
+
+
+def cell_visibility(dv: DeviceVolume, tf: TransferFunction, tf_arg, precision: str, device) -> wp.array:
+    """uint8 per cell: 1 where the TF's opacity is above 0 somewhere on the cell's value range.
+
+    Rebuilt only when the opacity knots change (a new array each time: renders in flight keep theirs).
+    """
+    key = (tf.interpolation, tf.scale, tf.opacity_positions.tobytes(), tf.opacities.tobytes())
+    with _volume_lock:
+        if dv.visible_key != key:
+            visible = wp.empty(dv.cell_min.shape, dtype=wp.uint8, device=device)
+            wp.launch(cell_visibility_kernel(DTYPES[precision]), dim=dv.cell_min.shape,
+                      inputs=[tf_arg, dv.cell_min, dv.cell_max], outputs=[visible], device=device)
+            dv.visible, dv.visible_key = visible, key
+        return dv.visible
 
 
 _dummy_cache: dict = {}
 
 
-def dummy_gradients(precision: str, device: str) -> wp.array:
-    """A 1-node gradient volume for variants that compiled normals out."""
+def dummy_nodes(precision: str, device: str) -> wp.array:
+    """A 1-node (gradient, value) volume for variants that never read it."""
     key = (precision, str(device))
     if key not in _dummy_cache:
-        _dummy_cache[key] = wp.zeros((1, 1, 1), dtype=types_for(DTYPES[precision]).vec3, device=device)
+        _dummy_cache[key] = wp.zeros((1, 1, 1), dtype=types_for(DTYPES[precision]).vec4, device=device)
+    return _dummy_cache[key]
+
+
+def dummy_visibility(device: str) -> wp.array:
+    """A 1-cell visibility grid for variants that do not skip empty space (never read)."""
+    key = ("visibility", str(device))
+    if key not in _dummy_cache:
+        _dummy_cache[key] = wp.ones((1, 1, 1), dtype=wp.uint8, device=device)
     return _dummy_cache[key]
 
 

@@ -3,8 +3,9 @@
 Launch order per frame (Takei's processes):
   1. ``setup_rays``                     all pixels, once
   2. per plane k, front to back:
-     ``compact_live_samples``           all pixels whose plane range holds k -> live list (atomic slots);
-                                        samples in macro cells the TF makes fully transparent are skipped
+     ``advance_samples``                the active pixels whose plane range holds k -> live list of samples
+                                        with their cells (atomic slots); samples in cells the TF makes
+                                        fully transparent are left out
      ``shade_composite_samples``        the live list only: reconstruct, TF, gradient, light, composite
   3. ``resolve_pixels``                 C, T -> linear RGBA
 """
@@ -154,7 +155,6 @@ def render(scene: Scene, settings: RenderSettings | None = None, stats: dict | N
     dev.ensure_warp()
     import warp as wp
 
-    from .kernels.p2_samples import macro_visibility_kernel
     from .kernels.types import DTYPES, types_for
 
     device = _device(settings.device)
@@ -172,7 +172,7 @@ def render(scene: Scene, settings: RenderSettings | None = None, stats: dict | N
         lights=dev.lights_arg(lights, precision, device),
         shade=dev.shade_arg(scene.material, scene.volume, dv.g_eps, settings.early_termination, precision),
         values=dv.values,
-        gradients=dv.gradients if effects.node_gradients else dev.dummy_gradients(precision, device),
+        nodes=dv.nodes if effects.node_gradients else dev.dummy_nodes(precision, device),
         eps_t=settings.early_termination, exposure=exposure, background=T.vec3(*settings.background),
         skip_empty=settings.compositing == "physical" and LEVERS["empty_space_skipping"],
     )
@@ -182,12 +182,9 @@ def render(scene: Scene, settings: RenderSettings | None = None, stats: dict | N
         frame.rgba = wp.empty((height, width, 4), dtype=wp.float32)
         # empty-space skipping: with physical compositing a sample of opacity 0 changes nothing
         if frame.skip_empty:
-            frame.macro_visible = wp.empty(dv.macro_min.shape, dtype=wp.int32)
-            wp.launch(macro_visibility_kernel(dtype), dim=dv.macro_min.shape, inputs=[frame.tf, dv.macro_min,
-                                                                                     dv.macro_max],
-                      outputs=[frame.macro_visible])
+            frame.cell_visible = dev.cell_visibility(dv, scene.transfer, frame.tf, precision, device)
         else:
-            frame.macro_visible = wp.zeros((1, 1, 1), dtype=wp.int32)
+            frame.cell_visible = dev.dummy_visibility(device)
         _compile(frame)  # every kernel loaded before any worker thread launches one
         max_pixels = max(t.pixel_count for t in tiles)
         if workers <= 1:
@@ -243,9 +240,10 @@ class Tile:
 
 def bytes_per_pixel(precision: str) -> int:
     """Per-pixel state of a tile: 5 vec3 and a scalar of ray data in ``precision``, the colour and
-    transmittance accumulators in float64, two plane ranges, a slot map and three list slots."""
+    transmittance accumulators in float64, two plane ranges, a slot map, three list slots and the
+    live list's cell (3 int32) and fractions (a vec3)."""
     s = 4 if precision == "float32" else 8
-    return 16 * s + 24 + 8 + 2 * 8 + 4 + 3 * 4
+    return 16 * s + 24 + 8 + 2 * 8 + 4 + 3 * 4 + 12 + 3 * s
 
 
 def resolve_threads(settings: RenderSettings, pixel_bytes: int | None = None) -> int:
@@ -300,13 +298,13 @@ class _Frame:
     lights: object
     shade: object
     values: object
-    gradients: object
+    nodes: object  # vec4 (node gradient, value) or a dummy
     eps_t: float
     exposure: float
     background: object
     skip_empty: bool
     rgba: object = None
-    macro_visible: object = None
+    cell_visible: object = None
 
 
 def _kernels(frame: _Frame):
@@ -315,8 +313,8 @@ def _kernels(frame: _Frame):
     from .kernels.p4_shade_composite import resolve_kernels, shade_composite_kernel
 
     return (*ray_setup_kernels(frame.dtype), *entrant_kernels(frame.dtype),
-            advance_kernel(frame.dtype, frame.effects.grid),
-            shade_composite_kernel(frame.effects, frame.skip_empty), *resolve_kernels(frame.dtype))
+            advance_kernel(frame.dtype, frame.effects.grid, frame.skip_empty),
+            shade_composite_kernel(frame.effects), *resolve_kernels(frame.dtype))
 
 
 def _compile(frame: _Frame) -> None:
@@ -342,6 +340,8 @@ class _TileBuffers:
         self.color = wp.empty(pixels, dtype=wp.vec3d, device=dev)  # accumulators: float64 at both precisions
         self.transmittance = wp.empty(pixels, dtype=wp.float64, device=dev)
         self.live = wp.empty(pixels, dtype=wp.int32, device=dev)
+        self.live_cell = wp.empty(pixels, dtype=wp.vec3i, device=dev)  # each live sample's cell and fractions
+        self.live_fraction = wp.empty(pixels, dtype=T.vec3, device=dev)
         self.active = (wp.empty(pixels, dtype=wp.int32, device=dev), wp.empty(pixels, dtype=wp.int32, device=dev))
         self.pixel_range = wp.empty(pixels, dtype=wp.vec2i, device=dev)  # in pixel order
         self.slot_pixel = wp.empty(pixels, dtype=wp.int32, device=dev)  # pixels sorted by first plane
@@ -382,17 +382,20 @@ def _render_tile(frame: _Frame, tile: Tile, b: _TileBuffers) -> tuple[int, bool]
                        b.color, b.transmittance])
 
     # processes 2-4, plane by plane; recorded launches cut the per-plane Python overhead
+    # list kernels are worker loops: one worker on the CPU (arguments read once per launch),
+    # one per list entry on a GPU
+    cpu = frame.device.is_cpu
+    advance_inputs = [origin_grid, step_grid, b.plane_range, b.transmittance, frame.cell_visible]
+    advance_outputs = [b.counts, b.live, b.live_cell, b.live_fraction]
     advance = [wp.launch(advance_k, dim=1,
-                         inputs=[0, dtype(0.0), dtype(frame.eps_t), frame.grid, origin_grid, step_grid, b.plane_range,
-                                 b.transmittance, b.active[i], 0, 0],
-                         outputs=[b.active[1 - i], b.counts, b.live], record_cmd=True)
+                         inputs=[0, dtype(0.0), dtype(frame.eps_t), frame.grid, *advance_inputs, b.active[i], 0, 0, 0, 1],
+                         outputs=[b.active[1 - i], *advance_outputs], record_cmd=True)
                for i in (0, 1)]
-    shade = wp.launch(shade_k, dim=1,
-                      inputs=[dtype(0.0), b.live, frame.grid, frame.values, frame.gradients, frame.macro_visible,
-                              frame.tf, frame.lights,
-                              frame.shade, origin_world, step_world, origin_grid, step_grid, view_dir,
-                              b.segment_ratio],
-                      outputs=[b.color, b.transmittance, b.clamp_flag], record_cmd=True)
+    shade_inputs = [b.live, b.live_cell, b.live_fraction, frame.grid, frame.values, frame.nodes, frame.tf, frame.lights,
+                    frame.shade, origin_world, step_world, origin_grid, step_grid, view_dir, b.segment_ratio]
+    shade_outputs = [b.color, b.transmittance, b.clamp_flag]
+    shade = wp.launch(shade_k, dim=1, inputs=[dtype(0.0), 0, 1, *shade_inputs], outputs=shade_outputs,
+                      record_cmd=True)
     recorded = LEVERS["recorded_launches"]
     taken = 0
     active = 0
@@ -406,36 +409,38 @@ def _render_tile(frame: _Frame, tile: Tile, b: _TileBuffers) -> tuple[int, bool]
         else:
             b.counts.zero_()
         t_plane = frame.plan.plane_depth(k)
+        candidates = active + entering
+        workers = 1 if cpu else candidates
         if recorded:
             launch = advance[parity]
             launch.set_param_at_index(0, k)
             launch.set_param_at_index(1, t_plane)
-            launch.set_param_at_index(9, active)
-            launch.set_param_at_index(10, int(starts[k]))
-            launch.set_dim(active + entering)
+            launch.set_param_at_index(10, active)
+            launch.set_param_at_index(11, int(starts[k]))
+            launch.set_param_at_index(12, candidates)
+            launch.set_param_at_index(13, workers)
+            launch.set_dim(workers)
             launch.launch()
         else:
-            wp.launch(advance_k, dim=active + entering,
-                      inputs=[k, dtype(t_plane), dtype(frame.eps_t), frame.grid, origin_grid, step_grid,
-                              b.plane_range, b.transmittance, b.active[parity], active, int(starts[k])],
-                      outputs=[b.active[1 - parity], b.counts, b.live])
+            wp.launch(advance_k, dim=workers,
+                      inputs=[k, dtype(t_plane), dtype(frame.eps_t), frame.grid, *advance_inputs, b.active[parity],
+                              active, int(starts[k]), candidates, workers],
+                      outputs=[b.active[1 - parity], *advance_outputs])
         counts = b.counts_host if b.counts_host is not None else b.counts.numpy()
         n, active = int(counts[0]), int(counts[1])
         parity = 1 - parity
         if n == 0:
             continue
         taken += n
+        workers = 1 if cpu else n
         if recorded:
             shade.set_param_at_index(0, t_plane)
-            shade.set_dim(n)
+            shade.set_param_at_index(1, n)
+            shade.set_param_at_index(2, workers)
+            shade.set_dim(workers)
             shade.launch()
         else:
-            wp.launch(shade_k, dim=n,
-                      inputs=[dtype(t_plane), b.live, frame.grid, frame.values, frame.gradients, frame.macro_visible,
-                              frame.tf, frame.lights,
-                              frame.shade, origin_world, step_world, origin_grid, step_grid, view_dir,
-                              b.segment_ratio],
-                      outputs=[b.color, b.transmittance, b.clamp_flag])
+            wp.launch(shade_k, dim=workers, inputs=[dtype(t_plane), n, workers, *shade_inputs], outputs=shade_outputs)
 
     # process 5 (in memory): this tile's final pixels
     wp.launch(resolve_k, dim=n_slots, inputs=[tile_vec, dtype(frame.exposure), frame.background, b.slot_pixel,

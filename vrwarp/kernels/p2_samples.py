@@ -18,9 +18,6 @@ from .search import bisect_func
 from .transfer import transfer_funcs
 from .types import types_for
 
-MACRO_CELLS = 4  # cells per macro cell along each axis, for empty-space skipping
-
-
 @functools.cache
 def sample_funcs(dtype, grid_kind: str = GRID_UNIFORM):
     """@wp.func building blocks for ``dtype`` and a grid kind (cell lookup differs per kind)."""
@@ -39,9 +36,10 @@ def sample_funcs(dtype, grid_kind: str = GRID_UNIFORM):
     def locate_uniform(p: vec3, grid: T.GridArg):
         """Cell (i, j, k) with x[i] <= p.x < x[i+1] (last cell takes x_last) and fractions u, v, w."""
         f = wp.cw_mul(p - grid.lo, grid.inv_spacing)
-        i = wp.clamp(int(wp.floor(f[0])), 0, grid.node_count[0] - 2)
-        j = wp.clamp(int(wp.floor(f[1])), 0, grid.node_count[1] - 2)
-        k = wp.clamp(int(wp.floor(f[2])), 0, grid.node_count[2] - 2)
+        # max(min(., n - 2), 0): the compiler can see the index is >= 0 and drops negative-index wrapping
+        i = wp.max(wp.min(int(wp.floor(f[0])), grid.node_count[0] - 2), 0)
+        j = wp.max(wp.min(int(wp.floor(f[1])), grid.node_count[1] - 2), 0)
+        k = wp.max(wp.min(int(wp.floor(f[2])), grid.node_count[2] - 2), 0)
         u = vec3(wp.clamp(f[0] - dtype(i), zero, one), wp.clamp(f[1] - dtype(j), zero, one),
                  wp.clamp(f[2] - dtype(k), zero, one))
         return wp.vec3i(i, j, k), u
@@ -122,62 +120,56 @@ def sample_funcs(dtype, grid_kind: str = GRID_UNIFORM):
 
 
 @functools.cache
-def macro_range_kernel(dtype):
-    """Min and max node value of each macro cell (MACRO_CELLS^3 cells, their nodes inclusive)."""
+def cell_range_kernel(dtype):
+    """Min and max of each cell's 8 node values (once per volume, for empty-space skipping)."""
 
     @wp.kernel(enable_backward=False, module="unique")
-    def macro_value_range(
+    def cell_value_range(
         values: wp.array3d(dtype=dtype),
         # outputs
         min_out: wp.array3d(dtype=dtype),
         max_out: wp.array3d(dtype=dtype),
     ):
-        mi, mj, mk = wp.tid()
-        i0 = mi * MACRO_CELLS
-        j0 = mj * MACRO_CELLS
-        k0 = mk * MACRO_CELLS
-        i1 = wp.min(i0 + MACRO_CELLS, values.shape[0] - 1)
-        j1 = wp.min(j0 + MACRO_CELLS, values.shape[1] - 1)
-        k1 = wp.min(k0 + MACRO_CELLS, values.shape[2] - 1)
-        lo = values[i0, j0, k0]
+        i, j, k = wp.tid()
+        lo = values[i, j, k]
         hi = lo
-        for i in range(i0, i1 + 1):
-            for j in range(j0, j1 + 1):
-                for k in range(k0, k1 + 1):
-                    v = values[i, j, k]
+        for di in range(2):
+            for dj in range(2):
+                for dk in range(2):
+                    v = values[i + di, j + dj, k + dk]
                     lo = wp.min(lo, v)
                     hi = wp.max(hi, v)
-        min_out[mi, mj, mk] = lo
-        max_out[mi, mj, mk] = hi
+        min_out[i, j, k] = lo
+        max_out[i, j, k] = hi
 
-    return macro_value_range
+    return cell_value_range
 
 
 @functools.cache
-def macro_visibility_kernel(dtype):
-    """Per macro cell: 1 if the transfer function gives any opacity > 0 on its value range."""
+def cell_visibility_kernel(dtype):
+    """Per cell: 1 if the transfer function gives any opacity > 0 on its node value range."""
     T = types_for(dtype)
     TF = transfer_funcs(dtype)
 
     @wp.kernel(enable_backward=False, module="unique")
-    def macro_visibility(
+    def cell_visibility(
         tf: T.TransferArg,
         min_in: wp.array3d(dtype=dtype),
         max_in: wp.array3d(dtype=dtype),
         # outputs
-        visible_out: wp.array3d(dtype=wp.int32),
+        visible_out: wp.array3d(dtype=wp.uint8),
     ):
         i, j, k = wp.tid()
         lo = min_in[i, j, k]
         hi = max_in[i, j, k]
         # widen by a few ulps: a trilinear value may round just outside its nodes' range
         pad = (wp.abs(lo) + wp.abs(hi)) * dtype(1e-5)
-        visible = 0
+        visible = wp.uint8(0)
         if TF.max_opacity(tf, lo - pad, hi + pad) > dtype(0.0):
-            visible = 1
+            visible = wp.uint8(1)
         visible_out[i, j, k] = visible
 
-    return macro_visibility
+    return cell_visibility
 
 
 @functools.cache
@@ -258,13 +250,15 @@ def entrant_kernels(dtype):
 
 
 @functools.cache
-def advance_kernel(dtype, grid_kind: str = GRID_UNIFORM):
-    """Process 2 for plane k: keep the active pixels, list the live samples (atomic slots).
+def advance_kernel(dtype, grid_kind: str = GRID_UNIFORM, skip_empty: bool = True):
+    """Process 2 for plane k: keep the active pixels, list the live samples (atomic slots) and their cells.
 
     Candidates are last plane's active slots plus the slots whose plane range starts at k
     (slots are sorted by first plane, so the active list stays in slot order). A pixel
     stays active while k is in its plane range and T >= eps_T; its sample is live when it
-    lies in the closed domain.
+    lies in the closed domain and, with ``skip_empty``, in a cell the transfer function
+    does not make fully transparent (such a sample changes neither C nor T). Each live
+    sample's cell and fractions (SPEC 2) go into the list beside it.
     """
     T = types_for(dtype)
     vec3 = T.vec3
@@ -280,23 +274,36 @@ def advance_kernel(dtype, grid_kind: str = GRID_UNIFORM):
         step_grid_in: wp.array(dtype=vec3),
         plane_range_in: wp.array(dtype=wp.vec2i),
         transmittance_in: wp.array(dtype=wp.float64),
+        cell_visible: wp.array3d(dtype=wp.uint8),  # read only with skip_empty
         active_in: wp.array(dtype=wp.int32),
         active_in_count: wp.int32,
         entrants_start: wp.int32,  # slots [entrants_start, ...) enter at this plane
+        candidate_count: wp.int32,  # active_in_count + entrants
+        stride: wp.int32,  # launch dim: worker w takes candidates w, w + stride, ...
         # outputs
         active_out: wp.array(dtype=wp.int32),
         counts_out: wp.array(dtype=wp.int32),  # [0]: live samples, [1]: active pixels
         live_out: wp.array(dtype=wp.int32),
+        live_cell_out: wp.array(dtype=wp.vec3i),
+        live_fraction_out: wp.array(dtype=vec3),
     ):
-        c = wp.tid()
-        pixel = entrants_start + c - active_in_count  # a slot (pixels are stored sorted by first plane)
-        if c < active_in_count:
-            pixel = active_in[c]
-        if plane > plane_range_in[pixel][1] or transmittance_in[pixel] < wp.float64(eps_t):
-            return  # done for good: past its range, or opaque enough (early ray termination)
-        active_out[wp.atomic_add(counts_out, 1, 1)] = pixel
-        p = origin_grid_in[pixel] + t_plane * step_grid_in[pixel]
-        if f.inside_domain(p, grid):
-            live_out[wp.atomic_add(counts_out, 0, 1)] = pixel
+        # a worker loop, not a thread per candidate: on the CPU the arguments are read once per launch
+        for c in range(wp.tid(), candidate_count, stride):
+            pixel = entrants_start + c - active_in_count  # a slot (pixels are stored sorted by first plane)
+            if c < active_in_count:
+                pixel = active_in[c]
+            if plane > plane_range_in[pixel][1] or transmittance_in[pixel] < wp.float64(eps_t):
+                continue  # done for good: past its range, or opaque enough (early ray termination)
+            active_out[wp.atomic_add(counts_out, 1, 1)] = pixel
+            p = origin_grid_in[pixel] + t_plane * step_grid_in[pixel]
+            if f.inside_domain(p, grid):
+                cell, u = f.locate(p, grid)
+                if wp.static(skip_empty):
+                    if cell_visible[cell[0], cell[1], cell[2]] == wp.uint8(0):
+                        continue
+                slot = wp.atomic_add(counts_out, 0, 1)
+                live_out[slot] = pixel
+                live_cell_out[slot] = cell
+                live_fraction_out[slot] = u
 
     return advance_samples

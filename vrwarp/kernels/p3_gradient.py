@@ -12,13 +12,13 @@ import functools
 
 import warp as wp
 
-from .types import types_for
+from .types import finite_func, types_for
 
 
 @functools.cache
 def node_gradient_kernel(dtype):
     T = types_for(dtype)
-    vec3 = T.vec3
+    vec4 = T.vec4
 
     @wp.func
     def axis_derivative(d_minus: dtype, d_plus: dtype, x_minus: dtype, x_plus: dtype):
@@ -31,7 +31,7 @@ def node_gradient_kernel(dtype):
         y: wp.array(dtype=dtype),
         z: wp.array(dtype=dtype),
         # outputs
-        gradients_out: wp.array3d(dtype=vec3),
+        nodes_out: wp.array3d(dtype=vec4),  # (gx, gy, gz, value): one fetch serves value and gradient
     ):
         i, j, k = wp.tid()
         nx = values.shape[0]
@@ -43,10 +43,11 @@ def node_gradient_kernel(dtype):
         j1 = wp.min(j + 1, ny - 1)
         k0 = wp.max(k - 1, 0)
         k1 = wp.min(k + 1, nz - 1)
-        gradients_out[i, j, k] = vec3(
+        nodes_out[i, j, k] = vec4(
             axis_derivative(values[i0, j, k], values[i1, j, k], x[i0], x[i1]),
             axis_derivative(values[i, j0, k], values[i, j1, k], y[j0], y[j1]),
             axis_derivative(values[i, j, k0], values[i, j, k1], z[k0], z[k1]),
+            values[i, j, k],
         )
 
     return node_gradients
@@ -74,6 +75,7 @@ def normal_funcs(dtype):
     vec3 = T.vec3
     zero = dtype(0.0)
 
+    finite = finite_func(dtype)
     tiny = dtype(1e-30 if dtype is wp.float32 else 1e-300)  # below: v.v lost precision (or is 0)
     huge = dtype(1e30 if dtype is wp.float32 else 1e300)  # above: v.v is near overflow
 
@@ -88,7 +90,7 @@ def normal_funcs(dtype):
         if l2 > tiny and l2 < huge:
             return wp.sqrt(l2)
         m = max_abs(v)
-        if m == zero or not wp.isfinite(m):
+        if m == zero or not finite(m):
             return m
         return m * wp.length(v / m)
 
@@ -104,7 +106,7 @@ def normal_funcs(dtype):
             return vec3(zero, zero, zero)
         g_world = shade.normal_from_grid * (g_grid / length_grid)  # unit-scale: no overflow
         length = safe_length(g_world)
-        if length == zero or not wp.isfinite(length):
+        if length == zero or not finite(length):
             return vec3(zero, zero, zero)
         n = -g_world / length
         if wp.dot(n, view_dir) < zero:
@@ -121,7 +123,8 @@ GRADIENT_MODES = ("paper", "analytic", "central")
 def sample_gradient_func(dtype, grid_kind: str, mode: str):
     """The grid-local gradient at a sample, by mode (SPEC 3; the accuracy study compares them).
 
-    paper:    trilinear interpolation of the 8 node gradients of the cell (the paper's)
+    paper:    trilinear interpolation of the 8 node gradients of the cell (the paper's; the shading
+              kernel fetches them together with the values, see p4_shade_composite)
     analytic: the exact gradient of the trilinear interpolant inside the cell
     central:  central differences of the reconstructed field at p +- one cell width per axis,
               one-sided where that leaves the domain
@@ -139,12 +142,13 @@ def sample_gradient_func(dtype, grid_kind: str, mode: str):
                     grid.z[cell[2] + 1] - grid.z[cell[2]])
 
     @wp.func
-    def paper(values: wp.array3d(dtype=dtype), gradients: wp.array3d(dtype=vec3), grid: T.GridArg,
-              cell: wp.vec3i, u: vec3, p: vec3):
-        return S.trilinear(gradients, cell, u)
+    def paper(values: wp.array3d(dtype=dtype), nodes: wp.array3d(dtype=T.vec4), grid: T.GridArg, cell: wp.vec3i,
+              u: vec3, p: vec3):
+        q = S.trilinear(nodes, cell, u)
+        return vec3(q[0], q[1], q[2])
 
     @wp.func
-    def analytic(values: wp.array3d(dtype=dtype), gradients: wp.array3d(dtype=vec3), grid: T.GridArg,
+    def analytic(values: wp.array3d(dtype=dtype), nodes: wp.array3d(dtype=T.vec4), grid: T.GridArg,
                  cell: wp.vec3i, u: vec3, p: vec3):
         i, j, k = cell[0], cell[1], cell[2]
         a, b, c = u[0], u[1], u[2]
@@ -180,7 +184,7 @@ def sample_gradient_func(dtype, grid_kind: str, mode: str):
         return (field_at(values, grid, p + (b - x) * e) - field_at(values, grid, p + (a - x) * e)) / (b - a)
 
     @wp.func
-    def central(values: wp.array3d(dtype=dtype), gradients: wp.array3d(dtype=vec3), grid: T.GridArg,
+    def central(values: wp.array3d(dtype=dtype), nodes: wp.array3d(dtype=T.vec4), grid: T.GridArg,
                 cell: wp.vec3i, u: vec3, p: vec3):
         w = cell_width(grid, cell)
         zero = dtype(0.0)
@@ -204,7 +208,7 @@ def gradient_points_kernel(dtype, grid_kind: str, mode: str):
     def gradient_points(
         grid: T.GridArg,
         values: wp.array3d(dtype=dtype),
-        gradients: wp.array3d(dtype=T.vec3),
+        nodes: wp.array3d(dtype=T.vec4),
         points_in: wp.array(dtype=T.vec3),
         # outputs
         gradients_out: wp.array(dtype=T.vec3),
@@ -212,6 +216,6 @@ def gradient_points_kernel(dtype, grid_kind: str, mode: str):
         s = wp.tid()
         p = points_in[s]
         cell, u = S.locate(p, grid)
-        gradients_out[s] = sample_gradient(values, gradients, grid, cell, u, p)
+        gradients_out[s] = sample_gradient(values, nodes, grid, cell, u, p)
 
     return gradient_points

@@ -14,7 +14,7 @@ from types import SimpleNamespace
 import warp as wp
 
 from ..effects import EffectSet
-from .p2_samples import MACRO_CELLS, sample_funcs
+from .p2_samples import sample_funcs
 from .p3_gradient import normal_funcs, sample_gradient_func
 from .transfer import transfer_funcs
 from .types import DTYPES, types_for
@@ -145,11 +145,11 @@ def shade_funcs(effects: EffectSet):
 
 
 @functools.cache
-def shade_composite_kernel(effects: EffectSet, skip_empty_space: bool = True):
+def shade_composite_kernel(effects: EffectSet):
     """The fused list kernel of one plane: processes 2 (reconstruction), 3 and 4.
 
-    With physical compositing, a sample in a macro cell where the transfer function is 0
-    everywhere stops right after its cell lookup: it would change neither C nor T.
+    The live list of process 2 carries each sample's cell and fractions; empty space was
+    already left out of it.
     """
     dtype = DTYPES[effects.precision]
     T = types_for(dtype)
@@ -163,17 +163,20 @@ def shade_composite_kernel(effects: EffectSet, skip_empty_space: bool = True):
     nearest = effects.interpolation == "nearest"
     paper = effects.compositing == "paper"
     normals = effects.normals
+    fused_nodes = normals and not nearest and effects.gradient == "paper"
     single = dtype is wp.float32
-    skip_empty = not paper and skip_empty_space
 
     @wp.kernel(enable_backward=False, module="unique")
     def shade_composite_samples(
         t_plane: dtype,
+        sample_count: wp.int32,
+        stride: wp.int32,  # launch dim: worker w takes list entries w, w + stride, ...
         live_in: wp.array(dtype=wp.int32),
+        live_cell_in: wp.array(dtype=wp.vec3i),
+        live_fraction_in: wp.array(dtype=vec3),
         grid: T.GridArg,
         values: wp.array3d(dtype=dtype),
-        gradients: wp.array3d(dtype=vec3),
-        macro_visible: wp.array3d(dtype=wp.int32),
+        nodes: wp.array3d(dtype=T.vec4),  # (node gradient, value); read only by variants that need it
         tf: T.TransferArg,
         lights: T.LightsArg,
         shade: T.ShadeArg,
@@ -188,59 +191,65 @@ def shade_composite_kernel(effects: EffectSet, skip_empty_space: bool = True):
         transmittance_out: wp.array(dtype=wp.float64),
         clamp_flag_out: wp.array(dtype=wp.int32),
     ):
-        pixel = live_in[wp.tid()]
-        p_grid = origin_grid_in[pixel] + t_plane * step_grid_in[pixel]
-        cell, u = S.locate(p_grid, grid)
-        if wp.static(skip_empty):
-            if macro_visible[cell[0] / MACRO_CELLS, cell[1] / MACRO_CELLS, cell[2] / MACRO_CELLS] == 0:
-                return
-        node = wp.vec3i(0, 0, 0)
-        if wp.static(nearest):
-            node = S.nearest_node(cell, u)
-            value = values[node[0], node[1], node[2]]
-        else:
-            value = S.trilinear(values, cell, u)
-
-        a = TF.transfer_opacity(tf, value)
-        tr = wp.float64(1.0) - wp.float64(a)  # 1 - a
-        if a > dtype(0.5):
-            tr = wp.float64(TF.transfer_transparency(tf, value))
-        t_old = transmittance_out[pixel]  # float64 at both precisions
-        ratio = wp.float64(segment_ratio_in[pixel])
-        if a > zero:
-            c = TF.transfer_color(tf, value)
-            view_dir = view_dir_in[pixel]
-            n = vec3(zero, zero, zero)
-            if wp.static(normals):
-                if wp.static(nearest):
-                    g = gradients[node[0], node[1], node[2]]
-                else:
-                    g = sample_gradient(values, gradients, grid, cell, u, p_grid)
-                n = shading_normal(g, view_dir, shade)
-            p_world = origin_world_in[pixel] + t_plane * step_world_in[pixel]
-            intensity = shade_sample(c, p_world, n, view_dir, lights, shade)
-            i64 = wp.vec3d(wp.float64(intensity[0]), wp.float64(intensity[1]), wp.float64(intensity[2]))
-            if wp.static(paper):
-                color_out[pixel] = color_out[pixel] + i64 * (wp.float64(a) * t_old)
+        # a worker loop, not a thread per sample: on the CPU the arguments are read once per launch
+        for s in range(wp.tid(), sample_count, stride):
+            pixel = live_in[s]
+            cell = live_cell_in[s]
+            u = live_fraction_in[s]
+            node = wp.vec3i(0, 0, 0)
+            q = T.vec4(zero, zero, zero, zero)
+            if wp.static(nearest):
+                node = S.nearest_node(cell, u)
+                value = values[node[0], node[1], node[2]]
+            elif wp.static(fused_nodes):
+                q = S.trilinear(nodes, cell, u)  # value and paper gradient from one fetch of 8 nodes
+                value = q[3]
             else:
-                big_a = wp.float64(0.0)
-                if wp.static(single):
-                    # float32 is exact enough unless 1 - a sits within a few ulps of 1 (faint media)
-                    if a > dtype(1e-3):
-                        big_a = wp.float64(wp.pow(dtype(tr), segment_ratio_in[pixel]))
+                value = S.trilinear(values, cell, u)
+
+            a = TF.transfer_opacity(tf, value)
+            tr = wp.float64(1.0) - wp.float64(a)  # 1 - a
+            if a > dtype(0.5):
+                tr = wp.float64(TF.transfer_transparency(tf, value))
+            t_old = transmittance_out[pixel]  # float64 at both precisions
+            ratio = wp.float64(segment_ratio_in[pixel])
+            if a > zero:
+                c = TF.transfer_color(tf, value)
+                view_dir = view_dir_in[pixel]
+                n = vec3(zero, zero, zero)
+                if wp.static(normals):
+                    g = vec3(q[0], q[1], q[2])
+                    if wp.static(nearest):
+                        nq = nodes[node[0], node[1], node[2]]
+                        g = vec3(nq[0], nq[1], nq[2])
+                    elif wp.static(not fused_nodes):
+                        p_grid = origin_grid_in[pixel] + t_plane * step_grid_in[pixel]
+                        g = sample_gradient(values, nodes, grid, cell, u, p_grid)
+                    n = shading_normal(g, view_dir, shade)
+                p_world = origin_world_in[pixel] + t_plane * step_world_in[pixel]
+                intensity = shade_sample(c, p_world, n, view_dir, lights, shade)
+                i64 = wp.vec3d(wp.float64(intensity[0]), wp.float64(intensity[1]), wp.float64(intensity[2]))
+                if wp.static(paper):
+                    color_out[pixel] = color_out[pixel] + i64 * (wp.float64(a) * t_old)
+                else:
+                    big_a = wp.float64(0.0)
+                    if wp.static(single):
+                        # float32 is exact enough unless 1 - a sits within a few ulps of 1 (faint media)
+                        if a > dtype(1e-3):
+                            big_a = wp.float64(wp.pow(dtype(tr), segment_ratio_in[pixel]))
+                        else:
+                            big_a = wp.pow(tr, ratio)
                     else:
                         big_a = wp.pow(tr, ratio)
-                else:
-                    big_a = wp.pow(tr, ratio)
-                color_out[pixel] = color_out[pixel] + i64 * ((wp.float64(1.0) - big_a) * t_old)
-                transmittance_out[pixel] = t_old * big_a
-        if wp.static(paper):
-            # the seed's T <- T * A * LEN / L_ref, for every live sample; never allowed to grow
-            t_new = t_old * tr * ratio
-            if t_new > t_old:
-                t_new = t_old
-                clamp_flag_out[0] = 1
-            transmittance_out[pixel] = t_new
+                    color_out[pixel] = color_out[pixel] + i64 * ((wp.float64(1.0) - big_a) * t_old)
+                    transmittance_out[pixel] = t_old * big_a
+            if wp.static(paper):
+                # the seed's T <- T * A * LEN / L_ref, for every live sample; never allowed to grow
+                t_new = t_old * tr * ratio
+                if t_new > t_old:
+                    t_new = t_old
+                    clamp_flag_out[0] = 1
+                transmittance_out[pixel] = t_new
 
     return shade_composite_samples
 

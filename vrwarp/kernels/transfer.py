@@ -7,7 +7,7 @@ from typing import Any
 import warp as wp
 
 from .search import bisect_func
-from .types import types_for
+from .types import finite_func, types_for
 
 
 @functools.cache
@@ -17,6 +17,7 @@ def transfer_funcs(dtype):
     half = dtype(0.5)
     below_all = dtype(-1e30 if dtype is wp.float32 else -1e300)  # log10 of a value <= 0
 
+    finite = finite_func(dtype)
     bisect_cell = bisect_func(dtype)
 
     @wp.func
@@ -48,7 +49,7 @@ def transfer_funcs(dtype):
             return y[i]
         num = v - x[i]
         den = x[i + 1] - x[i]
-        if not (wp.isfinite(num) and wp.isfinite(den)):  # knots near the float maximum: a difference overflowed
+        if not (finite(num) and finite(den)):  # knots near the float maximum: a difference overflowed
             num = v * half - x[i] * half
             den = x[i + 1] * half - x[i] * half
         w = num / den

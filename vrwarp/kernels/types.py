@@ -18,6 +18,7 @@ DTYPES = {"float32": wp.float32, "float64": wp.float64}
 def types_for(dtype) -> SimpleNamespace:
     """Vector/matrix types and argument structs for ``dtype`` (wp.float32 or wp.float64)."""
     vec3 = wp.types.vector(3, dtype)
+    vec4 = wp.types.vector(4, dtype)
     mat33 = wp.types.matrix((3, 3), dtype)
 
     @wp.struct
@@ -110,8 +111,20 @@ def types_for(dtype) -> SimpleNamespace:
         g_eps: dtype  # no normal when |grid-local gradient| <= g_eps
         eps_t: dtype  # early ray termination threshold
 
-    return SimpleNamespace(dtype=dtype, vec3=vec3, mat33=mat33, GridArg=GridArg, ViewArg=ViewArg,
+    return SimpleNamespace(dtype=dtype, vec3=vec3, vec4=vec4, mat33=mat33, GridArg=GridArg, ViewArg=ViewArg,
                            TransferArg=TransferArg, LightsArg=LightsArg, ShadeArg=ShadeArg)
+
+
+@functools.cache
+def finite_func(dtype):
+    """``isfinite`` inline: Warp's CPU ``wp.isfinite`` is an out-of-line call, too dear per sample."""
+    largest = dtype(3.4028234663852886e38 if dtype is wp.float32 else 1.7976931348623157e308)
+
+    @wp.func
+    def finite(x: dtype):
+        return wp.abs(x) <= largest  # false for inf and NaN
+
+    return finite
 
 
 @functools.cache
