@@ -93,8 +93,9 @@ def _run_ray_setup(scene, w, h, precision):
     identity = wp.array(np.arange(n, dtype=np.int32))  # slot i holds pixel i
     ranges_kernel, setup_kernel = ray_setup_kernels(dtype)
     ranges = wp.empty(n, dtype=wp.vec2i)
-    wp.launch(ranges_kernel, dim=n, inputs=[view, grid, whole_image], outputs=[ranges], device="cpu")
-    wp.launch(setup_kernel, dim=n, inputs=[view, grid, whole_image, identity], outputs=outs, device="cpu")
+    # worker loops: one worker (the CPU's launch) and one worker per item (a GPU's) give the same result
+    wp.launch(ranges_kernel, dim=1, inputs=[view, grid, whole_image, n, 1], outputs=[ranges], device="cpu")
+    wp.launch(setup_kernel, dim=n, inputs=[view, grid, whole_image, identity, n, n], outputs=outs, device="cpu")
     np.testing.assert_array_equal(ranges.numpy(), outs[6].numpy(), err_msg="both passes agree on plane ranges")
     return plan, [o.numpy().astype(np.float64) if o.dtype != wp.vec2i else o.numpy() for o in outs]
 

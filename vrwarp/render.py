@@ -363,10 +363,18 @@ def _render_tile(frame: _Frame, tile: Tile, b: _TileBuffers) -> tuple[int, bool]
     tile_vec = wp.vec4i(tile.row_start, tile.row_step, tile.col_start, tile.col_count)
     origin_world, step_world, origin_grid, step_grid, view_dir = b.vec
     b.clamp_flag.zero_()
-    wp.launch(fill_k, dim=n_pix, inputs=[tile_vec, dtype(frame.exposure), frame.background], outputs=[frame.rgba])
+    cpu = frame.device.is_cpu
+
+    def workers(n: int) -> int:
+        """Kernels are worker loops: one worker on the CPU (arguments read once per launch), n on a GPU."""
+        return 1 if cpu else max(n, 1)
+
+    wp.launch(fill_k, dim=workers(n_pix), inputs=[tile_vec, dtype(frame.exposure), frame.background, n_pix,
+                                                  workers(n_pix)], outputs=[frame.rgba])
 
     # process 1: plane ranges in pixel order; pixels into slots sorted by first plane; each slot's ray
-    wp.launch(ranges_k, dim=n_pix, inputs=[frame.view, frame.grid, tile_vec], outputs=[b.pixel_range])
+    wp.launch(ranges_k, dim=workers(n_pix), inputs=[frame.view, frame.grid, tile_vec, n_pix, workers(n_pix)],
+              outputs=[b.pixel_range])
     b.per_plane.zero_()
     wp.launch(count_entrants, dim=n_pix, inputs=[b.pixel_range], outputs=[b.per_plane])
     per_plane = b.per_plane.numpy()
@@ -377,14 +385,12 @@ def _render_tile(frame: _Frame, tile: Tile, b: _TileBuffers) -> tuple[int, bool]
         return 0, False
     b.cursor.assign(starts[:-1].astype(np.int32))
     wp.launch(scatter_entrants, dim=n_pix, inputs=[b.pixel_range, b.cursor], outputs=[b.slot_pixel])
-    wp.launch(setup_k, dim=n_slots, inputs=[frame.view, frame.grid, tile_vec, b.slot_pixel],
+    wp.launch(setup_k, dim=workers(n_slots), inputs=[frame.view, frame.grid, tile_vec, b.slot_pixel, n_slots,
+                                                     workers(n_slots)],
               outputs=[origin_world, step_world, origin_grid, step_grid, view_dir, b.segment_ratio, b.plane_range,
                        b.color, b.transmittance])
 
     # processes 2-4, plane by plane; recorded launches cut the per-plane Python overhead
-    # list kernels are worker loops: one worker on the CPU (arguments read once per launch),
-    # one per list entry on a GPU
-    cpu = frame.device.is_cpu
     advance_inputs = [origin_grid, step_grid, b.plane_range, b.transmittance, frame.cell_visible]
     advance_outputs = [b.counts, b.live, b.live_cell, b.live_fraction]
     advance = [wp.launch(advance_k, dim=1,
@@ -410,7 +416,7 @@ def _render_tile(frame: _Frame, tile: Tile, b: _TileBuffers) -> tuple[int, bool]
             b.counts.zero_()
         t_plane = frame.plan.plane_depth(k)
         candidates = active + entering
-        workers = 1 if cpu else candidates
+        n_workers = workers(candidates)
         if recorded:
             launch = advance[parity]
             launch.set_param_at_index(0, k)
@@ -418,13 +424,13 @@ def _render_tile(frame: _Frame, tile: Tile, b: _TileBuffers) -> tuple[int, bool]
             launch.set_param_at_index(10, active)
             launch.set_param_at_index(11, int(starts[k]))
             launch.set_param_at_index(12, candidates)
-            launch.set_param_at_index(13, workers)
-            launch.set_dim(workers)
+            launch.set_param_at_index(13, n_workers)
+            launch.set_dim(n_workers)
             launch.launch()
         else:
-            wp.launch(advance_k, dim=workers,
+            wp.launch(advance_k, dim=n_workers,
                       inputs=[k, dtype(t_plane), dtype(frame.eps_t), frame.grid, *advance_inputs, b.active[parity],
-                              active, int(starts[k]), candidates, workers],
+                              active, int(starts[k]), candidates, n_workers],
                       outputs=[b.active[1 - parity], *advance_outputs])
         counts = b.counts_host if b.counts_host is not None else b.counts.numpy()
         n, active = int(counts[0]), int(counts[1])
@@ -432,19 +438,21 @@ def _render_tile(frame: _Frame, tile: Tile, b: _TileBuffers) -> tuple[int, bool]
         if n == 0:
             continue
         taken += n
-        workers = 1 if cpu else n
+        n_workers = workers(n)
         if recorded:
             shade.set_param_at_index(0, t_plane)
             shade.set_param_at_index(1, n)
-            shade.set_param_at_index(2, workers)
-            shade.set_dim(workers)
+            shade.set_param_at_index(2, n_workers)
+            shade.set_dim(n_workers)
             shade.launch()
         else:
-            wp.launch(shade_k, dim=workers, inputs=[dtype(t_plane), n, workers, *shade_inputs], outputs=shade_outputs)
+            wp.launch(shade_k, dim=n_workers, inputs=[dtype(t_plane), n, n_workers, *shade_inputs],
+                      outputs=shade_outputs)
 
     # process 5 (in memory): this tile's final pixels
-    wp.launch(resolve_k, dim=n_slots, inputs=[tile_vec, dtype(frame.exposure), frame.background, b.slot_pixel,
-                                              b.color, b.transmittance], outputs=[frame.rgba])
+    wp.launch(resolve_k, dim=workers(n_slots), inputs=[tile_vec, dtype(frame.exposure), frame.background,
+                                                       b.slot_pixel, b.color, b.transmittance, n_slots,
+                                                       workers(n_slots)], outputs=[frame.rgba])
     return taken, bool(b.clamp_flag.numpy()[0])
 
 

@@ -79,14 +79,16 @@ def ray_setup_kernels(dtype):
         view: T.ViewArg,
         grid: T.GridArg,
         tile: wp.vec4i,
+        pixel_count: wp.int32,
+        stride: wp.int32,  # launch dim (worker loops: see p2_samples.advance_kernel)
         # outputs
         plane_range_out: wp.array(dtype=wp.vec2i),
     ):
         """The plane range of every tile pixel, in pixel order (used to sort pixels into slots)."""
-        pixel = wp.tid()
-        origin, direction = pixel_ray(view, tile, pixel)
-        origin_world, step_world, origin_grid, step_grid, cos_fwd = steps(view, origin, direction)
-        plane_range_out[pixel] = plane_range(origin_grid, step_grid, grid, view)
+        for pixel in range(wp.tid(), pixel_count, stride):
+            origin, direction = pixel_ray(view, tile, pixel)
+            origin_world, step_world, origin_grid, step_grid, cos_fwd = steps(view, origin, direction)
+            plane_range_out[pixel] = plane_range(origin_grid, step_grid, grid, view)
 
     @wp.kernel(enable_backward=False, module="unique")
     def setup_rays(
@@ -94,6 +96,8 @@ def ray_setup_kernels(dtype):
         grid: T.GridArg,
         tile: wp.vec4i,
         slot_pixel: wp.array(dtype=wp.int32),  # the tile pixel held by each slot
+        slot_count: wp.int32,
+        stride: wp.int32,
         # outputs
         origin_world_out: wp.array(dtype=vec3),
         step_world_out: wp.array(dtype=vec3),
@@ -107,18 +111,18 @@ def ray_setup_kernels(dtype):
     ):
         """Per-slot ray state. Slots hold pixels sorted by their first plane, so the active
         list of every plane stays in slot order and its memory accesses stream."""
-        slot = wp.tid()
-        origin, direction = pixel_ray(view, tile, slot_pixel[slot])
-        origin_world, step_world, origin_grid, step_grid, cos_fwd = steps(view, origin, direction)
-        origin_world_out[slot] = origin_world
-        step_world_out[slot] = step_world
-        origin_grid_out[slot] = origin_grid
-        step_grid_out[slot] = step_grid
-        view_dir_out[slot] = -direction
-        # LEN = dt / cos_fwd (orthographic: cos_fwd = 1)
-        segment_ratio_out[slot] = view.dt / cos_fwd * view.inv_ref_length
-        plane_range_out[slot] = plane_range(origin_grid, step_grid, grid, view)
-        color_out[slot] = wp.vec3d(0.0, 0.0, 0.0)
-        transmittance_out[slot] = wp.float64(1.0)
+        for slot in range(wp.tid(), slot_count, stride):
+            origin, direction = pixel_ray(view, tile, slot_pixel[slot])
+            origin_world, step_world, origin_grid, step_grid, cos_fwd = steps(view, origin, direction)
+            origin_world_out[slot] = origin_world
+            step_world_out[slot] = step_world
+            origin_grid_out[slot] = origin_grid
+            step_grid_out[slot] = step_grid
+            view_dir_out[slot] = -direction
+            # LEN = dt / cos_fwd (orthographic: cos_fwd = 1)
+            segment_ratio_out[slot] = view.dt / cos_fwd * view.inv_ref_length
+            plane_range_out[slot] = plane_range(origin_grid, step_grid, grid, view)
+            color_out[slot] = wp.vec3d(0.0, 0.0, 0.0)
+            transmittance_out[slot] = wp.float64(1.0)
 
     return ray_plane_ranges, setup_rays

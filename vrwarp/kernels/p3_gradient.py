@@ -74,6 +74,7 @@ def normal_funcs(dtype):
     T = types_for(dtype)
     vec3 = T.vec3
     zero = dtype(0.0)
+    one = dtype(1.0)
 
     finite = finite_func(dtype)
     tiny = dtype(1e-30 if dtype is wp.float32 else 1e-300)  # below: v.v lost precision (or is 0)
@@ -101,6 +102,18 @@ def normal_funcs(dtype):
         Lengths are safe against g.g overflowing (|g| > ~1e19 in float32) or underflowing
         (tiny or subnormal gradients); the common case costs one dot product and a sqrt.
         """
+        l2 = wp.dot(g_grid, g_grid)
+        if l2 > tiny and l2 < huge:
+            # common case: no overflow or underflow anywhere, one reciprocal instead of six divisions
+            if wp.sqrt(l2) <= shade.g_eps:
+                return vec3(zero, zero, zero)
+            gw = shade.normal_from_grid * g_grid
+            l2w = wp.dot(gw, gw)
+            if l2w > tiny and l2w < huge:
+                nw = gw * (-one / wp.sqrt(l2w))
+                if wp.dot(nw, view_dir) < zero:
+                    nw = -nw
+                return nw
         length_grid = safe_length(g_grid)
         if length_grid == zero or length_grid <= shade.g_eps:
             return vec3(zero, zero, zero)
