@@ -130,3 +130,19 @@ def test_empty_space_skipping_changes_nothing(precision):
     finally:
         LEVERS["empty_space_skipping"] = True
     assert np.array_equal(skipped, full)
+
+
+@pytest.mark.parametrize("compositing", ["physical", "paper"])
+def test_fused_cpu_sweep_equals_one_launch_per_plane(compositing):
+    """The CPU's one-launch sweep and the per-plane launches (the GPU path) give the same image, bit for bit."""
+    from vrwarp.render import LEVERS
+
+    scene = _scene()
+    st = vr.RenderSettings(width=23, height=17, compositing=compositing, tile_size=(8, 8))
+    fused = vr.render(scene, st)
+    LEVERS["fused_sweep"] = False
+    try:
+        per_plane = vr.render(scene, st)
+    finally:
+        LEVERS["fused_sweep"] = True
+    assert np.array_equal(fused, per_plane)

@@ -195,37 +195,43 @@ def test_compaction_lists_exactly_the_live_pixels():
     np.testing.assert_array_equal(slot_pixel, nonempty[np.argsort(prange[nonempty, 0], kind="stable")],
                                   err_msg="slots hold the pixels sorted by first plane")
     o_g, step_g, transmittance = o_g[slot_pixel], step_g[slot_pixel], transmittance[slot_pixel]
-    plane_range = wp.array(prange[slot_pixel], dtype=wp.vec2i)
-    active = [wp.empty(n_slots, dtype=wp.int32), wp.empty(n_slots, dtype=wp.int32)]
+    T = types_for(wp.float64)
+    rays = T.RayArg()
+    rays.origin_grid = wp.array(o_g, dtype=wp.vec3d)
+    rays.step_grid = wp.array(step_g, dtype=wp.vec3d)
+    rays.plane_range = wp.array(prange[slot_pixel], dtype=wp.vec2i)
+    rays.transmittance = wp.array(transmittance, dtype=wp.float64)
+    lists = T.ListArg()
+    lists.plane_depth = wp.array([plan.plane_depth(k) for k in range(plan.plane_count)], dtype=wp.float64)
+    lists.entrants_start = wp.array(starts.astype(np.int32))
+    lists.active = wp.empty(2 * n_slots, dtype=wp.int32)
+    lists.counts = wp.zeros((plan.plane_count, 2), dtype=wp.int32)
+    lists.live_cell = wp.empty(n_slots, dtype=wp.vec3i)
+    lists.live_fraction = wp.empty(n_slots, dtype=wp.vec3d)
     lo, hi = volume.bounds()
     x, y, z = volume.axes()
-    n_active, checked = 0, 0
+    checked = 0
     for k in range(plan.plane_count):
         t = plan.plane_depth(k)
-        counts = wp.zeros(2, dtype=wp.int32)
-        live = wp.full(n_slots, -1, dtype=wp.int32)
-        live_cell = wp.empty(n_slots, dtype=wp.vec3i)
-        live_fraction = wp.empty(n_slots, dtype=wp.vec3d)
-        dim = n_active + int(starts[k + 1] - starts[k])
-        wp.launch(advance_kernel(wp.float64, "uniform", skip_empty=False), dim=1,
-                  inputs=[k, t, eps_t, grid, wp.array(o_g, dtype=wp.vec3d), wp.array(step_g, dtype=wp.vec3d),
-                          plane_range, wp.array(transmittance, dtype=wp.float64), dev.dummy_visibility("cpu"),
-                          active[k % 2], n_active, int(starts[k]), dim, 1],
-                  outputs=[active[1 - k % 2], counts, live, live_cell, live_fraction], device="cpu")
-        n_live, n_active = (int(c) for c in counts.numpy())
+        lists.live = wp.full(n_slots, -1, dtype=wp.int32)
+        # a worker loop: one worker (the CPU's launch) on even planes, one per slot (a GPU's) on odd ones
+        stride = 1 if k % 2 == 0 else n_slots
+        wp.launch(advance_kernel(wp.float64, "uniform", skip_empty=False), dim=stride,
+                  inputs=[k, stride, eps_t, grid, rays, dev.dummy_visibility("cpu")], outputs=[lists], device="cpu")
+        n_live, n_active = (int(c) for c in lists.counts.numpy()[k])
         p = o_g + t * step_g
         expected = np.all((p >= lo) & (p <= hi), axis=1) & (transmittance >= eps_t)
         in_range = (prange[slot_pixel, 0] <= k) & (k <= prange[slot_pixel, 1]) & (transmittance >= eps_t)
         assert n_active == np.count_nonzero(in_range), f"active pixels after plane {k}"
-        got = live.numpy()
+        got = lists.live.numpy()
         np.testing.assert_array_equal(np.sort(got[:n_live]), np.nonzero(expected)[0], err_msg=f"live list of plane {k}")
         assert np.all(np.diff(got[:n_live]) > 0), "on the CPU the live list comes out in slot order"
         assert np.all(got[n_live:] == -1), "nothing written past the count"
         q = p[got[:n_live]]
         for axis, coords in enumerate((x, y, z)):  # each live sample carries its SPEC 2 cell and fraction
             i, u = ref.find_cell(coords, q[:, axis])
-            np.testing.assert_array_equal(live_cell.numpy()[:n_live, axis], i, err_msg=f"cells, axis {axis}")
-            np.testing.assert_allclose(live_fraction.numpy()[:n_live, axis], u, rtol=0, atol=1e-12)
+            np.testing.assert_array_equal(lists.live_cell.numpy()[:n_live, axis], i, err_msg=f"cells, axis {axis}")
+            np.testing.assert_allclose(lists.live_fraction.numpy()[:n_live, axis], u, rtol=0, atol=1e-12)
         checked += n_live
     assert checked > 50
 

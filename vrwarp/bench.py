@@ -158,7 +158,7 @@ def suite_levers(frames: int) -> list[dict]:
         "1 thread": (dataclasses.replace(full, threads=1), {}),
         "no early ray termination": (dataclasses.replace(full, early_termination=0.0), {}),
         "no empty-space skipping": (full, {"empty_space_skipping": False}),
-        "plain wp.launch per plane (no recorded launches)": (full, {"recorded_launches": False}),
+        "one launch per plane and kernel (no fused CPU sweep)": (full, {"fused_sweep": False}),
     }
     def runner(settings, levers):
         def run():

@@ -32,7 +32,7 @@ MAX_PLANES = 10_000_000  # a sampling distance this fine is a mistake, not a ren
 
 # Benchmark hooks: switch an optimisation off to measure what it buys (vrwarp.bench --suite levers).
 # None of them changes the image beyond rounding.
-LEVERS = {"empty_space_skipping": True, "recorded_launches": True}
+LEVERS = {"empty_space_skipping": True, "fused_sweep": True}
 
 
 class PaperClampWarning(UserWarning):
@@ -307,20 +307,30 @@ class _Frame:
     cell_visible: object = None
 
 
+def _fused_sweep(frame: _Frame) -> bool:
+    """CPU: all planes in one launch (sweep.py); GPU: one launch per plane and kernel."""
+    return frame.device.is_cpu and LEVERS["fused_sweep"]
+
+
 def _kernels(frame: _Frame):
+    """(ray ranges, ray setup, count entrants, scatter entrants, sweep or (advance, shade), fill, resolve)."""
     from .kernels.p1_ray_setup import ray_setup_kernels
     from .kernels.p2_samples import advance_kernel, entrant_kernels
     from .kernels.p4_shade_composite import resolve_kernels, shade_composite_kernel
+    from .kernels.sweep import sweep_kernel
 
-    return (*ray_setup_kernels(frame.dtype), *entrant_kernels(frame.dtype),
-            advance_kernel(frame.dtype, frame.effects.grid, frame.skip_empty),
-            shade_composite_kernel(frame.effects), *resolve_kernels(frame.dtype))
+    if _fused_sweep(frame):
+        planes = (sweep_kernel(frame.effects, frame.skip_empty),)
+    else:
+        planes = (advance_kernel(frame.dtype, frame.effects.grid, frame.skip_empty), shade_composite_kernel(frame.effects))
+    return (*ray_setup_kernels(frame.dtype), *entrant_kernels(frame.dtype), planes, *resolve_kernels(frame.dtype))
 
 
 def _compile(frame: _Frame) -> None:
     import warp as wp
 
-    for kernel in _kernels(frame):
+    ranges_k, setup_k, count_k, scatter_k, plane_ks, fill_k, resolve_k = _kernels(frame)
+    for kernel in (ranges_k, setup_k, count_k, scatter_k, *plane_ks, fill_k, resolve_k):
         wp.load_module(kernel.module, device=frame.device)
 
 
@@ -342,33 +352,45 @@ class _TileBuffers:
         self.live = wp.empty(pixels, dtype=wp.int32, device=dev)
         self.live_cell = wp.empty(pixels, dtype=wp.vec3i, device=dev)  # each live sample's cell and fractions
         self.live_fraction = wp.empty(pixels, dtype=T.vec3, device=dev)
-        self.active = (wp.empty(pixels, dtype=wp.int32, device=dev), wp.empty(pixels, dtype=wp.int32, device=dev))
+        self.active = wp.empty(2 * pixels, dtype=wp.int32, device=dev)  # two halves: even and odd planes
         self.pixel_range = wp.empty(pixels, dtype=wp.vec2i, device=dev)  # in pixel order
         self.slot_pixel = wp.empty(pixels, dtype=wp.int32, device=dev)  # pixels sorted by first plane
-        self.counts = wp.zeros(2, dtype=wp.int32, device=dev)  # live samples, active pixels
         self.clamp_flag = wp.zeros(1, dtype=wp.int32, device=dev)
-        self.counts_host = self.counts.numpy() if dev.is_cpu else None  # zero-copy view on the CPU
         planes = frame.plan.plane_count
         self.per_plane = wp.empty(planes, dtype=wp.int32, device=dev)
         self.cursor = wp.empty(planes, dtype=wp.int32, device=dev)
+        self.entrants_start = wp.empty(planes + 1, dtype=wp.int32, device=dev)
+        self.plane_depth = wp.array(np.array([frame.plan.plane_depth(k) for k in range(planes)]), dtype=frame.dtype,
+                                    device=dev)
+        self.counts = wp.empty((planes, 2), dtype=wp.int32, device=dev)  # per plane: live samples, active pixels
+        self.rays = T.RayArg()
+        r = self.rays
+        r.origin_world, r.step_world, r.origin_grid, r.step_grid, r.view_dir = self.vec
+        r.segment_ratio, r.plane_range, r.color, r.transmittance = (self.segment_ratio, self.plane_range, self.color,
+                                                                    self.transmittance)
+        self.lists = T.ListArg()
+        lists = self.lists
+        lists.plane_depth, lists.entrants_start, lists.active, lists.counts = (self.plane_depth, self.entrants_start,
+                                                                               self.active, self.counts)
+        lists.live, lists.live_cell, lists.live_fraction = self.live, self.live_cell, self.live_fraction
+        lists.clamp_flag = self.clamp_flag
 
 
 def _render_tile(frame: _Frame, tile: Tile, b: _TileBuffers) -> tuple[int, bool]:
     """Processes 1-4 for one tile; writes its pixels of ``frame.rgba``. Returns (samples taken, clamped)."""
     import warp as wp
 
-    ranges_k, setup_k, count_entrants, scatter_entrants, advance_k, shade_k, fill_k, resolve_k = _kernels(frame)
+    ranges_k, setup_k, count_entrants, scatter_entrants, plane_ks, fill_k, resolve_k = _kernels(frame)
     dtype = frame.dtype
     n_pix = tile.pixel_count
     tile_vec = wp.vec4i(tile.row_start, tile.row_step, tile.col_start, tile.col_count)
-    origin_world, step_world, origin_grid, step_grid, view_dir = b.vec
-    b.clamp_flag.zero_()
     cpu = frame.device.is_cpu
 
     def workers(n: int) -> int:
         """Kernels are worker loops: one worker on the CPU (arguments read once per launch), n on a GPU."""
         return 1 if cpu else max(n, 1)
 
+    b.clamp_flag.zero_()
     wp.launch(fill_k, dim=workers(n_pix), inputs=[tile_vec, dtype(frame.exposure), frame.background, n_pix,
                                                   workers(n_pix)], outputs=[frame.rgba])
 
@@ -383,76 +405,39 @@ def _render_tile(frame: _Frame, tile: Tile, b: _TileBuffers) -> tuple[int, bool]
     n_slots = int(starts[-1])
     if n_slots == 0:
         return 0, False
-    b.cursor.assign(starts[:-1].astype(np.int32))
+    b.entrants_start.assign(starts.astype(np.int32))
+    wp.copy(b.cursor, b.entrants_start, count=per_plane.size)
     wp.launch(scatter_entrants, dim=n_pix, inputs=[b.pixel_range, b.cursor], outputs=[b.slot_pixel])
     wp.launch(setup_k, dim=workers(n_slots), inputs=[frame.view, frame.grid, tile_vec, b.slot_pixel, n_slots,
                                                      workers(n_slots)],
-              outputs=[origin_world, step_world, origin_grid, step_grid, view_dir, b.segment_ratio, b.plane_range,
-                       b.color, b.transmittance])
+              outputs=[*b.vec, b.segment_ratio, b.plane_range, b.color, b.transmittance])
 
-    # processes 2-4, plane by plane; recorded launches cut the per-plane Python overhead
-    advance_inputs = [origin_grid, step_grid, b.plane_range, b.transmittance, frame.cell_visible]
-    advance_outputs = [b.counts, b.live, b.live_cell, b.live_fraction]
-    advance = [wp.launch(advance_k, dim=1,
-                         inputs=[0, dtype(0.0), dtype(frame.eps_t), frame.grid, *advance_inputs, b.active[i], 0, 0, 0, 1],
-                         outputs=[b.active[1 - i], *advance_outputs], record_cmd=True)
-               for i in (0, 1)]
-    shade_inputs = [b.live, b.live_cell, b.live_fraction, frame.grid, frame.values, frame.nodes, frame.tf, frame.lights,
-                    frame.shade, origin_world, step_world, origin_grid, step_grid, view_dir, b.segment_ratio]
-    shade_outputs = [b.color, b.transmittance, b.clamp_flag]
-    shade = wp.launch(shade_k, dim=1, inputs=[dtype(0.0), 0, 1, *shade_inputs], outputs=shade_outputs,
-                      record_cmd=True)
-    recorded = LEVERS["recorded_launches"]
-    taken = 0
-    active = 0
-    parity = 0
-    for k in range(frame.plan.plane_count):
-        entering = int(starts[k + 1] - starts[k])
-        if active + entering == 0:
-            continue
-        if b.counts_host is not None:
-            b.counts_host[:] = 0
-        else:
-            b.counts.zero_()
-        t_plane = frame.plan.plane_depth(k)
-        candidates = active + entering
-        n_workers = workers(candidates)
-        if recorded:
-            launch = advance[parity]
-            launch.set_param_at_index(0, k)
-            launch.set_param_at_index(1, t_plane)
-            launch.set_param_at_index(10, active)
-            launch.set_param_at_index(11, int(starts[k]))
-            launch.set_param_at_index(12, candidates)
-            launch.set_param_at_index(13, n_workers)
-            launch.set_dim(n_workers)
-            launch.launch()
-        else:
-            wp.launch(advance_k, dim=n_workers,
-                      inputs=[k, dtype(t_plane), dtype(frame.eps_t), frame.grid, *advance_inputs, b.active[parity],
-                              active, int(starts[k]), candidates, n_workers],
-                      outputs=[b.active[1 - parity], *advance_outputs])
-        counts = b.counts_host if b.counts_host is not None else b.counts.numpy()
-        n, active = int(counts[0]), int(counts[1])
-        parity = 1 - parity
-        if n == 0:
-            continue
-        taken += n
-        n_workers = workers(n)
-        if recorded:
-            shade.set_param_at_index(0, t_plane)
-            shade.set_param_at_index(1, n)
-            shade.set_param_at_index(2, n_workers)
-            shade.set_dim(n_workers)
-            shade.launch()
-        else:
-            wp.launch(shade_k, dim=n_workers, inputs=[dtype(t_plane), n, n_workers, *shade_inputs],
-                      outputs=shade_outputs)
+    # processes 2-4, plane by plane (the counts of each plane's lists stay on the device)
+    b.counts.zero_()
+    eps_t = dtype(frame.eps_t)
+    planes = frame.plan.plane_count
+    if len(plane_ks) == 1:  # the CPU: the whole sweep in one launch
+        wp.launch(plane_ks[0], dim=1, inputs=[planes, eps_t, frame.grid, frame.cell_visible, frame.values,
+                                              frame.nodes, frame.tf, frame.lights, frame.shade],
+                  outputs=[b.lists, b.rays])
+    else:
+        advance_k, shade_k = plane_ks
+        stride = workers(n_slots)
+        advance = wp.launch(advance_k, dim=stride, inputs=[0, stride, eps_t, frame.grid, b.rays, frame.cell_visible],
+                            outputs=[b.lists], record_cmd=True)
+        shade = wp.launch(shade_k, dim=stride, inputs=[0, stride, frame.grid, frame.values, frame.nodes, frame.tf,
+                                                       frame.lights, frame.shade, b.lists],
+                          outputs=[b.rays], record_cmd=True)
+        for k in range(planes):
+            for launch in (advance, shade):
+                launch.set_param_at_index(0, k)
+                launch.launch()
 
     # process 5 (in memory): this tile's final pixels
     wp.launch(resolve_k, dim=workers(n_slots), inputs=[tile_vec, dtype(frame.exposure), frame.background,
                                                        b.slot_pixel, b.color, b.transmittance, n_slots,
                                                        workers(n_slots)], outputs=[frame.rgba])
+    taken = int(b.counts.numpy()[:, 0].sum())
     return taken, bool(b.clamp_flag.numpy()[0])
 
 

@@ -250,7 +250,7 @@ def entrant_kernels(dtype):
 
 
 @functools.cache
-def advance_kernel(dtype, grid_kind: str = GRID_UNIFORM, skip_empty: bool = True):
+def advance_func(dtype, grid_kind: str = GRID_UNIFORM, skip_empty: bool = True):
     """Process 2 for plane k: keep the active pixels, list the live samples (atomic slots) and their cells.
 
     Candidates are last plane's active slots plus the slots whose plane range starts at k
@@ -259,51 +259,63 @@ def advance_kernel(dtype, grid_kind: str = GRID_UNIFORM, skip_empty: bool = True
     lies in the closed domain and, with ``skip_empty``, in a cell the transfer function
     does not make fully transparent (such a sample changes neither C nor T). Each live
     sample's cell and fractions (SPEC 2) go into the list beside it.
+
+    A worker loop: worker w of ``stride`` takes candidates w, w + stride, ... (one worker
+    on the CPU, where the arguments are then read once per launch; one per candidate on a GPU).
     """
     T = types_for(dtype)
-    vec3 = T.vec3
     f = sample_funcs(dtype, grid_kind)
 
-    @wp.kernel(enable_backward=False, module="unique")
-    def advance_samples(
-        plane: wp.int32,
-        t_plane: dtype,
-        eps_t: dtype,
-        grid: T.GridArg,
-        origin_grid_in: wp.array(dtype=vec3),
-        step_grid_in: wp.array(dtype=vec3),
-        plane_range_in: wp.array(dtype=wp.vec2i),
-        transmittance_in: wp.array(dtype=wp.float64),
-        cell_visible: wp.array3d(dtype=wp.uint8),  # read only with skip_empty
-        active_in: wp.array(dtype=wp.int32),
-        active_in_count: wp.int32,
-        entrants_start: wp.int32,  # slots [entrants_start, ...) enter at this plane
-        candidate_count: wp.int32,  # active_in_count + entrants
-        stride: wp.int32,  # launch dim: worker w takes candidates w, w + stride, ...
-        # outputs
-        active_out: wp.array(dtype=wp.int32),
-        counts_out: wp.array(dtype=wp.int32),  # [0]: live samples, [1]: active pixels
-        live_out: wp.array(dtype=wp.int32),
-        live_cell_out: wp.array(dtype=wp.vec3i),
-        live_fraction_out: wp.array(dtype=vec3),
-    ):
-        # a worker loop, not a thread per candidate: on the CPU the arguments are read once per launch
-        for c in range(wp.tid(), candidate_count, stride):
+    @wp.func
+    def advance_plane(plane: int, worker: int, stride: int, eps_t: dtype, grid: T.GridArg, rays: T.RayArg,
+                      cell_visible: wp.array3d(dtype=wp.uint8), lists: T.ListArg):
+        half = lists.live.shape[0]  # the active list's two halves: even planes read the first
+        active_in = (plane % 2) * half
+        active_out = half - active_in
+        active_in_count = 0
+        if plane > 0:
+            active_in_count = lists.counts[plane - 1, 1]
+        entrants_start = lists.entrants_start[plane]
+        candidates = active_in_count + lists.entrants_start[plane + 1] - entrants_start
+        t_plane = lists.plane_depth[plane]
+        for c in range(worker, candidates, stride):
             pixel = entrants_start + c - active_in_count  # a slot (pixels are stored sorted by first plane)
             if c < active_in_count:
-                pixel = active_in[c]
-            if plane > plane_range_in[pixel][1] or transmittance_in[pixel] < wp.float64(eps_t):
+                pixel = lists.active[active_in + c]
+            if plane > rays.plane_range[pixel][1] or rays.transmittance[pixel] < wp.float64(eps_t):
                 continue  # done for good: past its range, or opaque enough (early ray termination)
-            active_out[wp.atomic_add(counts_out, 1, 1)] = pixel
-            p = origin_grid_in[pixel] + t_plane * step_grid_in[pixel]
+            lists.active[active_out + wp.atomic_add(lists.counts, plane, 1, 1)] = pixel
+            p = rays.origin_grid[pixel] + t_plane * rays.step_grid[pixel]
             if f.inside_domain(p, grid):
                 cell, u = f.locate(p, grid)
                 if wp.static(skip_empty):
                     if cell_visible[cell[0], cell[1], cell[2]] == wp.uint8(0):
                         continue
-                slot = wp.atomic_add(counts_out, 0, 1)
-                live_out[slot] = pixel
-                live_cell_out[slot] = cell
-                live_fraction_out[slot] = u
+                slot = wp.atomic_add(lists.counts, plane, 0, 1)
+                lists.live[slot] = pixel
+                lists.live_cell[slot] = cell
+                lists.live_fraction[slot] = u
+
+    return advance_plane
+
+
+@functools.cache
+def advance_kernel(dtype, grid_kind: str = GRID_UNIFORM, skip_empty: bool = True):
+    """One plane of process 2 as its own launch (GPUs; the CPU runs the whole sweep in one, see sweep.py)."""
+    T = types_for(dtype)
+    advance_plane = advance_func(dtype, grid_kind, skip_empty)
+
+    @wp.kernel(enable_backward=False, module="unique")
+    def advance_samples(
+        plane: wp.int32,
+        stride: wp.int32,  # the launch dim
+        eps_t: dtype,
+        grid: T.GridArg,
+        rays: T.RayArg,
+        cell_visible: wp.array3d(dtype=wp.uint8),  # read only with skip_empty
+        # outputs
+        lists: T.ListArg,
+    ):
+        advance_plane(plane, wp.tid(), stride, eps_t, grid, rays, cell_visible, lists)
 
     return advance_samples

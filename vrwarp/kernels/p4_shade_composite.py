@@ -145,11 +145,12 @@ def shade_funcs(effects: EffectSet):
 
 
 @functools.cache
-def shade_composite_kernel(effects: EffectSet):
-    """The fused list kernel of one plane: processes 2 (reconstruction), 3 and 4.
+def shade_func(effects: EffectSet):
+    """The fused list work of one plane: processes 2 (reconstruction), 3 and 4.
 
     The live list of process 2 carries each sample's cell and fractions; empty space was
-    already left out of it.
+    already left out of it. A worker loop, as process 2's (worker w of ``stride`` takes list
+    entries w, w + stride, ...).
     """
     dtype = DTYPES[effects.precision]
     T = types_for(dtype)
@@ -166,36 +167,15 @@ def shade_composite_kernel(effects: EffectSet):
     fused_nodes = normals and not nearest and effects.gradient == "paper"
     single = dtype is wp.float32
 
-    @wp.kernel(enable_backward=False, module="unique")
-    def shade_composite_samples(
-        t_plane: dtype,
-        sample_count: wp.int32,
-        stride: wp.int32,  # launch dim: worker w takes list entries w, w + stride, ...
-        live_in: wp.array(dtype=wp.int32),
-        live_cell_in: wp.array(dtype=wp.vec3i),
-        live_fraction_in: wp.array(dtype=vec3),
-        grid: T.GridArg,
-        values: wp.array3d(dtype=dtype),
-        nodes: wp.array3d(dtype=T.vec4),  # (node gradient, value); read only by variants that need it
-        tf: T.TransferArg,
-        lights: T.LightsArg,
-        shade: T.ShadeArg,
-        origin_world_in: wp.array(dtype=vec3),
-        step_world_in: wp.array(dtype=vec3),
-        origin_grid_in: wp.array(dtype=vec3),
-        step_grid_in: wp.array(dtype=vec3),
-        view_dir_in: wp.array(dtype=vec3),
-        segment_ratio_in: wp.array(dtype=dtype),
-        # outputs
-        color_out: wp.array(dtype=wp.vec3d),
-        transmittance_out: wp.array(dtype=wp.float64),
-        clamp_flag_out: wp.array(dtype=wp.int32),
-    ):
-        # a worker loop, not a thread per sample: on the CPU the arguments are read once per launch
-        for s in range(wp.tid(), sample_count, stride):
-            pixel = live_in[s]
-            cell = live_cell_in[s]
-            u = live_fraction_in[s]
+    @wp.func
+    def shade_plane(plane: int, worker: int, stride: int, grid: T.GridArg, values: wp.array3d(dtype=dtype),
+                    nodes: wp.array3d(dtype=T.vec4), tf: T.TransferArg, lights: T.LightsArg, shade: T.ShadeArg,
+                    rays: T.RayArg, lists: T.ListArg):
+        t_plane = lists.plane_depth[plane]
+        for s in range(worker, lists.counts[plane, 0], stride):
+            pixel = lists.live[s]
+            cell = lists.live_cell[s]
+            u = lists.live_fraction[s]
             node = wp.vec3i(0, 0, 0)
             q = T.vec4(zero, zero, zero, zero)
             if wp.static(nearest):
@@ -211,11 +191,11 @@ def shade_composite_kernel(effects: EffectSet):
             tr = wp.float64(1.0) - wp.float64(a)  # 1 - a
             if a > dtype(0.5):
                 tr = wp.float64(TF.transfer_transparency(tf, value))
-            t_old = transmittance_out[pixel]  # float64 at both precisions
-            ratio = wp.float64(segment_ratio_in[pixel])
+            t_old = rays.transmittance[pixel]  # float64 at both precisions
+            ratio = wp.float64(rays.segment_ratio[pixel])
             if a > zero:
                 c = TF.transfer_color(tf, value)
-                view_dir = view_dir_in[pixel]
+                view_dir = rays.view_dir[pixel]
                 n = vec3(zero, zero, zero)
                 if wp.static(normals):
                     g = vec3(q[0], q[1], q[2])
@@ -223,33 +203,59 @@ def shade_composite_kernel(effects: EffectSet):
                         nq = nodes[node[0], node[1], node[2]]
                         g = vec3(nq[0], nq[1], nq[2])
                     elif wp.static(not fused_nodes):
-                        p_grid = origin_grid_in[pixel] + t_plane * step_grid_in[pixel]
+                        p_grid = rays.origin_grid[pixel] + t_plane * rays.step_grid[pixel]
                         g = sample_gradient(values, nodes, grid, cell, u, p_grid)
                     n = shading_normal(g, view_dir, shade)
-                p_world = origin_world_in[pixel] + t_plane * step_world_in[pixel]
+                p_world = rays.origin_world[pixel] + t_plane * rays.step_world[pixel]
                 intensity = shade_sample(c, p_world, n, view_dir, lights, shade)
                 i64 = wp.vec3d(wp.float64(intensity[0]), wp.float64(intensity[1]), wp.float64(intensity[2]))
                 if wp.static(paper):
-                    color_out[pixel] = color_out[pixel] + i64 * (wp.float64(a) * t_old)
+                    rays.color[pixel] = rays.color[pixel] + i64 * (wp.float64(a) * t_old)
                 else:
                     big_a = wp.float64(0.0)
                     if wp.static(single):
                         # float32 is exact enough unless 1 - a sits within a few ulps of 1 (faint media)
                         if a > dtype(1e-3):
-                            big_a = wp.float64(wp.pow(dtype(tr), segment_ratio_in[pixel]))
+                            big_a = wp.float64(wp.pow(dtype(tr), rays.segment_ratio[pixel]))
                         else:
                             big_a = wp.pow(tr, ratio)
                     else:
                         big_a = wp.pow(tr, ratio)
-                    color_out[pixel] = color_out[pixel] + i64 * ((wp.float64(1.0) - big_a) * t_old)
-                    transmittance_out[pixel] = t_old * big_a
+                    rays.color[pixel] = rays.color[pixel] + i64 * ((wp.float64(1.0) - big_a) * t_old)
+                    rays.transmittance[pixel] = t_old * big_a
             if wp.static(paper):
                 # the seed's T <- T * A * LEN / L_ref, for every live sample; never allowed to grow
                 t_new = t_old * tr * ratio
                 if t_new > t_old:
                     t_new = t_old
-                    clamp_flag_out[0] = 1
-                transmittance_out[pixel] = t_new
+                    lists.clamp_flag[0] = 1
+                rays.transmittance[pixel] = t_new
+
+    return shade_plane
+
+
+@functools.cache
+def shade_composite_kernel(effects: EffectSet):
+    """One plane of processes 2-4 as its own launch (GPUs; the CPU runs the whole sweep in one, see sweep.py)."""
+    dtype = DTYPES[effects.precision]
+    T = types_for(dtype)
+    shade_plane = shade_func(effects)
+
+    @wp.kernel(enable_backward=False, module="unique")
+    def shade_composite_samples(
+        plane: wp.int32,
+        stride: wp.int32,  # the launch dim
+        grid: T.GridArg,
+        values: wp.array3d(dtype=dtype),
+        nodes: wp.array3d(dtype=T.vec4),  # (node gradient, value); read only by variants that need it
+        tf: T.TransferArg,
+        lights: T.LightsArg,
+        shade: T.ShadeArg,
+        lists: T.ListArg,
+        # outputs
+        rays: T.RayArg,  # C and T
+    ):
+        shade_plane(plane, wp.tid(), stride, grid, values, nodes, tf, lights, shade, rays, lists)
 
     return shade_composite_samples
 

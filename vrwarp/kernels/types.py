@@ -111,7 +111,34 @@ def types_for(dtype) -> SimpleNamespace:
         g_eps: dtype  # no normal when |grid-local gradient| <= g_eps
         eps_t: dtype  # early ray termination threshold
 
-    return SimpleNamespace(dtype=dtype, vec3=vec3, vec4=vec4, mat33=mat33, GridArg=GridArg, ViewArg=ViewArg,
+    @wp.struct
+    class RayArg:
+        """A tile's per-slot ray state (process 1); C and T are updated by process 4."""
+
+        origin_world: wp.array(dtype=vec3)  # sample at depth t: origin + t * step
+        step_world: wp.array(dtype=vec3)
+        origin_grid: wp.array(dtype=vec3)
+        step_grid: wp.array(dtype=vec3)
+        view_dir: wp.array(dtype=vec3)
+        segment_ratio: wp.array(dtype=dtype)  # LEN / (s * L_ref)
+        plane_range: wp.array(dtype=wp.vec2i)
+        color: wp.array(dtype=wp.vec3d)  # float64 accumulators at both precisions
+        transmittance: wp.array(dtype=wp.float64)
+
+    @wp.struct
+    class ListArg:
+        """A tile's per-plane lists (process 2). Counts stay on the device: no host read per plane."""
+
+        plane_depth: wp.array(dtype=dtype)  # t_k, world units
+        entrants_start: wp.array(dtype=wp.int32)  # slots [start[k], start[k + 1]) enter at plane k
+        active: wp.array(dtype=wp.int32)  # two halves, used alternately by even and odd planes
+        counts: wp.array2d(dtype=wp.int32)  # per plane: (live samples, active pixels after it)
+        live: wp.array(dtype=wp.int32)  # the live samples' slots,
+        live_cell: wp.array(dtype=wp.vec3i)  # their cells
+        live_fraction: wp.array(dtype=vec3)  # and fractions (SPEC 2)
+        clamp_flag: wp.array(dtype=wp.int32)  # paper compositing: set when T was clamped
+
+    return SimpleNamespace(dtype=dtype, vec3=vec3, vec4=vec4, mat33=mat33, RayArg=RayArg, ListArg=ListArg, GridArg=GridArg, ViewArg=ViewArg,
                            TransferArg=TransferArg, LightsArg=LightsArg, ShadeArg=ShadeArg)
 
 
