@@ -239,7 +239,23 @@ def grid_arg(volume: Volume, dv: DeviceVolume, precision: str):
     return g
 
 
+_arg_lock = threading.Lock()
+_transfer_args: "weakref.WeakKeyDictionary[TransferFunction, dict]" = weakref.WeakKeyDictionary()
+_lights_args: dict = {}  # (kinds and lights, precision, device) -> LightsArg; lights are frozen values
+_LIGHTS_ARGS_MAX = 32
+
+
 def transfer_arg(tf: TransferFunction, precision: str, device: str):
+    """The TF's device struct, built once per TransferFunction object, precision and device."""
+    with _arg_lock:
+        per_tf = _transfer_args.setdefault(tf, {})
+        key = (precision, str(device))
+        if key not in per_tf:
+            per_tf[key] = _transfer_arg(tf, precision, device)
+        return per_tf[key]
+
+
+def _transfer_arg(tf: TransferFunction, precision: str, device: str):
     T = types_for(DTYPES[precision])
     dt = np_dtype(precision)
     a = T.TransferArg()
@@ -262,6 +278,22 @@ def _arr(values, n_cols: int, dtype, vec, device):
 
 
 def lights_arg(active: dict, precision: str, device: str):
+    """The lights' device struct, built once per set of light values (lights are frozen dataclasses)."""
+    key = (tuple((kind, tuple(ls)) for kind, ls in sorted(active.items())), precision, str(device))
+    try:
+        hash(key)
+    except TypeError:  # a light built around an unhashable value: no caching
+        return _lights_arg(active, precision, device)
+    with _arg_lock:
+        arg = _lights_args.get(key)
+        if arg is None:
+            if len(_lights_args) >= _LIGHTS_ARGS_MAX:
+                _lights_args.pop(next(iter(_lights_args)))
+            arg = _lights_args[key] = _lights_arg(active, precision, device)
+        return arg
+
+
+def _lights_arg(active: dict, precision: str, device: str):
     T = types_for(DTYPES[precision])
     dt, vec = T.dtype, T.vec3
     a = T.LightsArg()

@@ -188,17 +188,18 @@ def render(scene: Scene, settings: RenderSettings | None = None, stats: dict | N
         _compile(frame)  # every kernel loaded before any worker thread launches one
         max_pixels = max(t.pixel_count for t in tiles)
         if workers <= 1:
-            buffers = _TileBuffers(frame, max_pixels)
+            buffers = _take_buffers(frame, max_pixels)
             results = [_render_tile(frame, tile, buffers) for tile in tiles]
+            _give_back(frame, max_pixels, [buffers])
         else:
             # each worker owns its buffers and counters: CPU atomics are plain read-modify-writes
-            from concurrent.futures import ThreadPoolExecutor
-
             queue = list(reversed(tiles))
             lock = threading.Lock()
+            held = []
 
             def work():
-                buffers = _TileBuffers(frame, max_pixels)
+                buffers = _take_buffers(frame, max_pixels)
+                held.append(buffers)
                 done = []
                 with wp.ScopedDevice(device):
                     while True:
@@ -208,8 +209,9 @@ def render(scene: Scene, settings: RenderSettings | None = None, stats: dict | N
                             tile = queue.pop()
                         done.append(_render_tile(frame, tile, buffers))
 
-            with ThreadPoolExecutor(max_workers=workers, thread_name_prefix="vrwarp-tile") as pool:
-                results = [r for f in [pool.submit(work) for _ in range(workers)] for r in f.result()]
+            futures = [_executor(workers).submit(work) for _ in range(workers)]
+            results = [r for f in futures for r in f.result()]
+            _give_back(frame, max_pixels, held)
         samples_taken = sum(r[0] for r in results)
         image = frame.rgba.numpy()
         if settings.compositing == "paper" and any(r[1] for r in results):
@@ -334,6 +336,53 @@ def _compile(frame: _Frame) -> None:
         wp.load_module(kernel.module, device=frame.device)
 
 
+_POOL_BYTES_MAX = 64 * 2**20  # tile state kept for the next frame (most renders); bigger states are freed
+_pool: dict = {}  # (dtype, device, pixels, planes) -> free _TileBuffers of the latest frame shape
+_pool_lock = threading.Lock()
+_pool_executor = None
+
+
+def _executor(workers: int):
+    """The tile threads, kept between frames (starting threads every frame costs time)."""
+    global _pool_executor
+    from concurrent.futures import ThreadPoolExecutor
+
+    with _pool_lock:
+        if _pool_executor is None or _pool_executor._max_workers < workers:
+            _pool_executor = ThreadPoolExecutor(max_workers=workers, thread_name_prefix="vrwarp-tile")
+        return _pool_executor
+
+
+def _pool_key(frame: _Frame, pixels: int) -> tuple:
+    return frame.dtype, str(frame.device), pixels, frame.plan.plane_count
+
+
+def _take_buffers(frame: _Frame, pixels: int) -> "_TileBuffers":
+    """A worker's tile state: reused from the last frame of the same shape, else new."""
+    with _pool_lock:
+        free = _pool.get(_pool_key(frame, pixels))
+        buffers = free.pop() if free else None
+    if buffers is None:
+        return _TileBuffers(frame, pixels)
+    buffers.plane_depth.assign(_plane_depths(frame.plan))
+    return buffers
+
+
+def _give_back(frame: _Frame, pixels: int, used: list) -> None:
+    if pixels * bytes_per_pixel(frame.effects.precision) > _POOL_BYTES_MAX:
+        return
+    key = _pool_key(frame, pixels)
+    with _pool_lock:
+        for other in [k for k in _pool if k != key]:  # only the latest frame shape is kept
+            del _pool[other]
+        _pool.setdefault(key, []).extend(used)
+
+
+def _plane_depths(plan: SlabPlan) -> np.ndarray:
+    """t_k = t_near + (k + 1/2) dt for every plane (float64, as SlabPlan.plane_depth)."""
+    return plan.t_near + (np.arange(plan.plane_count, dtype=np.float64) + 0.5) * plan.dt
+
+
 class _TileBuffers:
     """One worker's per-pixel state, sized for its largest tile and reused across tiles."""
 
@@ -360,8 +409,7 @@ class _TileBuffers:
         self.per_plane = wp.empty(planes, dtype=wp.int32, device=dev)
         self.cursor = wp.empty(planes, dtype=wp.int32, device=dev)
         self.entrants_start = wp.empty(planes + 1, dtype=wp.int32, device=dev)
-        self.plane_depth = wp.array(np.array([frame.plan.plane_depth(k) for k in range(planes)]), dtype=frame.dtype,
-                                    device=dev)
+        self.plane_depth = wp.array(_plane_depths(frame.plan), dtype=frame.dtype, device=dev)
         self.counts = wp.empty((planes, 2), dtype=wp.int32, device=dev)  # per plane: live samples, active pixels
         self.rays = T.RayArg()
         r = self.rays
