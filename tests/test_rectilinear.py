@@ -32,36 +32,48 @@ def _expected_cells(axis, v):
     return np.clip(np.searchsorted(axis, v, side="right") - 1, 0, axis.size - 2)
 
 
+@pytest.mark.parametrize("precision", ["float64", "float32"])
 @pytest.mark.parametrize("lookup", LOOKUPS)
 @pytest.mark.parametrize("name", list(_adversarial_axes()))
-def test_lookup_is_exact(name, lookup, wp):
+def test_lookup_is_exact(name, lookup, precision, wp):
+    """The cell of SPEC 2 for nodes, one ulp either side of them, the ends and random points; the
+    device works on the axis and points rounded to its precision, so that is what is compared."""
+    dt = np.float32 if precision == "float32" else np.float64
     axis = _adversarial_axes()[name]
+    if precision == "float32" and np.any(np.diff(axis.astype(dt)) <= 0):
+        pytest.skip("nodes 1e-6 apart next to 1e3-wide cells do not stay distinct in float32")
     other = np.array([0.0, 1.0, 2.5])
     rng = np.random.default_rng(3)
-    lo, hi = axis[0], axis[-1]
-    v = np.concatenate([axis, lo + (hi - lo) * rng.random(5000),  # nodes, random points
-                        np.nextafter(axis[1:], -np.inf), np.nextafter(axis[:-1], np.inf)])  # one ulp either side
+    ax = axis.astype(dt)
+    lo, hi = ax[0], ax[-1]
+    v = np.concatenate([ax, (lo + (hi - lo) * rng.random(5000)).astype(dt),  # nodes, random points
+                        np.nextafter(ax[1:], dt(-np.inf)), np.nextafter(ax[:-1], dt(np.inf))])  # one ulp either side
     v = v[(v >= lo) & (v <= hi)]
     volume = vr.Volume(np.zeros((axis.size, 3, 3)), vr.RectilinearGrid(axis, other, other))
-    dv = dev.device_volume(volume, "float64", "cpu", need_gradients=False)
-    grid = dev.grid_arg(volume, dv, "float64")
+    dv = dev.device_volume(volume, precision, "cpu", need_gradients=False)
+    grid = dev.grid_arg(volume, dv, precision)
     pts = np.stack([v, np.full_like(v, 1.0), np.full_like(v, 2.5)], axis=1)
     out = wp.empty(len(v), dtype=wp.vec3i)
-    wp.launch(locate_kernel(wp.float64, lookup), dim=len(v), inputs=[grid, wp.array(pts, dtype=wp.vec3d)],
-              outputs=[out], device="cpu")
+    vec3 = wp.vec3d if precision == "float64" else wp.vec3f
+    wp.launch(locate_kernel(wp.float64 if precision == "float64" else wp.float32, lookup), dim=len(v),
+              inputs=[grid, wp.array(pts, dtype=vec3)], outputs=[out], device="cpu")
     cells = out.numpy()
-    np.testing.assert_array_equal(cells[:, 0], _expected_cells(axis, v), err_msg=f"{name}, {lookup}")
+    np.testing.assert_array_equal(cells[:, 0], _expected_cells(ax.astype(np.float64), v.astype(np.float64)),
+                                  err_msg=f"{name}, {lookup}, {precision}")
     np.testing.assert_array_equal(cells[:, 2], 1, err_msg="z = 2.5 is the last node: last cell")
 
 
-def test_bucket_table_cost_is_bounded():
+@pytest.mark.parametrize("precision", ["float64", "float32"])
+def test_bucket_table_cost_is_bounded(precision):
     for name, axis in _adversarial_axes().items():
-        cells, inv_width = dev.bucket_table(axis)
-        assert cells.size <= dev.BUCKETS_PER_NODE_MAX * axis.size, name
-        worst = dev.bucket_walk_worst_case(axis)
-        assert 1 <= worst <= axis.size, name
-    # evenly spaced or mildly stretched axes: at most 2 nodes per bucket
-    assert dev.bucket_walk_worst_case(_adversarial_axes()["cubic stretch"]) <= 2
+        if np.any(np.diff(axis.astype(np.float32 if precision == "float32" else np.float64)) <= 0):
+            continue  # not a float32 axis (see test_lookup_is_exact)
+        table = dev.bucket_table(axis, precision)
+        assert table.base.size <= dev.BUCKETS_PER_NODE_MAX * axis.size, name
+        assert 1 <= table.worst_case <= axis.size, name
+    # evenly spaced or mildly stretched axes: every lookup is one comparison
+    assert dev.bucket_walk_worst_case(_adversarial_axes()["cubic stretch"], precision) == 1
+    assert dev.bucket_walk_worst_case(np.linspace(-3.0, 7.0, 200), precision) == 1
 
 
 def _scene(grid, values, projection="perspective", world_from_grid=None):

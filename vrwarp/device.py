@@ -74,38 +74,74 @@ def np_dtype(precision: str):
 # ----------------------------------------------------------------------------- volume
 
 
-BUCKETS_PER_NODE_MAX = 16  # bounds the rectilinear lookup table at 64 bytes per node and axis
+BUCKETS_PER_NODE_MAX = 16  # bounds the rectilinear lookup table at 16 buckets (128 bytes) per node and axis
 
 
-def bucket_table(coords: np.ndarray) -> tuple[np.ndarray, float]:
-    """Uniform buckets over [x0, x_last] -> the cell holding each bucket's lower edge.
+@dataclass(frozen=True)
+class BucketTable:
+    """O(1) exact cell lookup on one axis (SPEC 2), built in the device's precision.
 
-    The bucket count is the axis length over its smallest spacing (so no bucket holds more
-    than one inner node), capped at BUCKETS_PER_NODE_MAX per node; past the cap a bucket
-    can hold several nodes and the walk after the lookup gets longer (worst case: the
-    largest number of nodes in one bucket).
+    Uniform buckets over [x0, x_last]; a point's bucket is ``floor((v - x0) * inv_width)``
+    clamped to [0, count - 1], computed on the host with the same float arithmetic as on
+    the device. That map is monotonic in v, so the nodes of earlier buckets are all below
+    v and those of later buckets all above: only the nodes in v's own bucket need a
+    comparison. ``base[b]`` is the number of nodes in earlier buckets minus one and
+    ``split[b]`` the bucket's node (+inf if none): the cell is ``base + (v >= split)``,
+    clamped to [0, n - 2]. The count starts at the axis length over its smallest spacing
+    and doubles (up to BUCKETS_PER_NODE_MAX per node) until no bucket holds two nodes; a
+    bucket that still does is marked (``base = -2 - nodes before it``) and walked.
     """
-    n = coords.size
-    length = float(coords[-1] - coords[0])
-    count = int(min(max(math.ceil(length / float(np.min(np.diff(coords)))), 1), BUCKETS_PER_NODE_MAX * n))
-    edges = coords[0] + np.arange(count) * (length / count)
-    cells = np.clip(np.searchsorted(coords, edges, side="right") - 1, 0, n - 2).astype(np.int32)
-    return cells, count / length
+
+    base: np.ndarray  # int32 per bucket
+    split: np.ndarray  # per bucket, in the device precision
+    inv_width: float  # as a value of the device precision
+    worst_case: int  # most nodes in one bucket (1: every lookup is one comparison)
 
 
-def bucket_walk_worst_case(coords: np.ndarray) -> int:
-    """The longest walk (cells stepped over after the table lookup) for this axis."""
-    cells, inv_width = bucket_table(coords)
-    b = np.clip(np.floor((coords - coords[0]) * inv_width).astype(np.int64), 0, cells.size - 1)
-    return int(np.max(np.bincount(b, minlength=cells.size))) if coords.size else 0
+def bucket_table(coords: np.ndarray, precision: str = "float64") -> BucketTable:
+    dt = np_dtype(precision)
+    x = coords.astype(dt)
+    n = x.size
+    with np.errstate(over="ignore"):
+        length = float(x[-1]) - float(x[0])
+    smallest = float(np.min(np.diff(x.astype(np.float64))))
+    cap = BUCKETS_PER_NODE_MAX * n
+    if not math.isfinite(length):
+        count = 1
+    elif smallest <= 0:  # nodes that merged in this precision (check_precision refuses such renders)
+        count = cap
+    else:
+        count = int(min(max(math.ceil(length / smallest), 1), cap))
+    while True:
+        inv = dt(count / length) if math.isfinite(length) and length > 0 else dt(0.0)
+        with np.errstate(over="ignore", invalid="ignore"):
+            f = (x - x[0]) * inv  # the device's arithmetic, in its precision
+        b = np.clip(np.floor(np.nan_to_num(f, nan=0.0, posinf=count - 1)), 0, count - 1).astype(np.int64)
+        per_bucket = np.bincount(b, minlength=count)
+        if per_bucket.max() <= 1 or count >= cap or not np.isfinite(inv) or inv == 0:
+            break
+        count = min(2 * count, cap)
+    before = np.searchsorted(b, np.arange(count), side="left")  # nodes in earlier buckets (b is sorted)
+    base = (before - 1).astype(np.int64)
+    first = np.minimum(before, n - 1)
+    split = np.where((before < n) & (b[first] == np.arange(count)), x[first], dt(np.inf)).astype(dt)
+    multi = per_bucket > 1
+    base[multi] = -2 - before[multi]
+    return BucketTable(base=base.astype(np.int32), split=split, inv_width=float(inv),
+                       worst_case=int(per_bucket.max()))
+
+
+def bucket_walk_worst_case(coords: np.ndarray, precision: str = "float64") -> int:
+    """The most nodes in one bucket of this axis's table: comparisons of the worst lookup."""
+    return bucket_table(coords, precision).worst_case
 
 
 @dataclass
 class DeviceVolume:
     values: wp.array
     axes: tuple  # wp.array per axis: node coordinates
-    buckets: tuple  # per axis (wp.array int32 cell per bucket, 1 / bucket width)
-    inv_widths: tuple  # per axis: wp.array of 1 / cell width
+    buckets: tuple  # per axis: (base, split) device arrays and the BucketTable
+    cells: tuple  # per axis: wp.array of vec2 (x[i], 1 / (x[i+1] - x[i])) per cell
     cell_min: wp.array  # per cell: its 8 nodes' value range, for empty-space skipping
     cell_max: wp.array
     nodes: wp.array | None = None  # vec4 per node: (gx, gy, gz, value), node gradients of SPEC 3
@@ -165,11 +201,13 @@ def device_volume(volume: Volume, precision: str, device: str, need_gradients: b
             cell_max = wp.empty(cells, dtype=DTYPES[precision], device=device)
             wp.launch(cell_range_kernel(DTYPES[precision]), dim=cells, inputs=[values],
                       outputs=[cell_min, cell_max], device=device)
-            tables = [bucket_table(a) for a in volume.axes()]
-            buckets = tuple((wp.array(c, dtype=wp.int32, device=device), w) for c, w in tables)
-            inv_widths = tuple(wp.array((1.0 / np.diff(a)).astype(dt), dtype=DTYPES[precision], device=device)
-                               for a in volume.axes())
-            dv = per_volume[key] = DeviceVolume(values=values, axes=axes, buckets=buckets, inv_widths=inv_widths,
+            tables = [bucket_table(a, precision) for a in volume.axes()]
+            buckets = tuple((wp.array(t.base, dtype=wp.int32, device=device),
+                             wp.array(t.split, dtype=DTYPES[precision], device=device), t) for t in tables)
+            vec2 = wp.types.vector(2, DTYPES[precision])
+            cells = tuple(wp.array(np.stack([a[:-1], 1.0 / np.diff(a)], axis=1).astype(dt), dtype=vec2, device=device)
+                          for a in volume.axes())
+            dv = per_volume[key] = DeviceVolume(values=values, axes=axes, buckets=buckets, cells=cells,
                                                 cell_min=cell_min, cell_max=cell_max, version=volume.version)
         if need_gradients and dv.gradients is None:
             dtype = DTYPES[precision]
@@ -232,10 +270,12 @@ def grid_arg(volume: Volume, dv: DeviceVolume, precision: str):
     g.inv_spacing = T.vec3(*(1.0 / s for s in spacing))
     g.node_count = wp.vec3i(*volume.shape)
     g.x, g.y, g.z = dv.axes
-    g.x_bucket, g.y_bucket, g.z_bucket = (b[0] for b in dv.buckets)
-    g.x_inv_width, g.y_inv_width, g.z_inv_width = dv.inv_widths
-    g.bucket_inv_width = T.vec3(*(b[1] for b in dv.buckets))
+    g.x_bucket_base, g.y_bucket_base, g.z_bucket_base = (b[0] for b in dv.buckets)
+    g.x_bucket_split, g.y_bucket_split, g.z_bucket_split = (b[1] for b in dv.buckets)
+    g.x_cell, g.y_cell, g.z_cell = dv.cells
+    g.bucket_inv_width = T.vec3(*(b[2].inv_width for b in dv.buckets))
     g.bucket_count = wp.vec3i(*(b[0].shape[0] for b in dv.buckets))
+    g.search_step = wp.vec3i(*(1 << max(n - 2, 0).bit_length() - 1 if n > 2 else 0 for n in volume.shape))
     return g
 
 

@@ -33,15 +33,17 @@ def ray_setup_kernels(dtype):
         t_out = t_hi
         for a in range(3):
             if step_grid[a] != zero:
-                t1 = (grid.lo[a] - origin_grid[a]) / step_grid[a]
-                t2 = (grid.hi[a] - origin_grid[a]) / step_grid[a]
+                inv_step = one / step_grid[a]
+                t1 = (grid.lo[a] - origin_grid[a]) * inv_step
+                t2 = (grid.hi[a] - origin_grid[a]) * inv_step
                 t_in = wp.max(t_in, wp.min(t1, t2))
                 t_out = wp.min(t_out, wp.max(t1, t2))
             elif origin_grid[a] < grid.lo[a] or origin_grid[a] > grid.hi[a]:
                 t_out = t_lo - view.dt  # never inside: empty range
         # plane k sits at depth t_near + (k + 0.5) dt
-        f_in = wp.clamp((t_in - view.t_near) / view.dt - half, dtype(-4.0), dtype(view.plane_count + 4))
-        f_out = wp.clamp((t_out - view.t_near) / view.dt - half, dtype(-4.0), dtype(view.plane_count + 4))
+        inv_dt = one / view.dt
+        f_in = wp.clamp((t_in - view.t_near) * inv_dt - half, dtype(-4.0), dtype(view.plane_count + 4))
+        f_out = wp.clamp((t_out - view.t_near) * inv_dt - half, dtype(-4.0), dtype(view.plane_count + 4))
         k_first = wp.max(int(wp.ceil(f_in)) - 1, 0)
         k_last = wp.min(int(wp.floor(f_out)) + 1, view.plane_count - 1)
         return wp.vec2i(k_first, k_last)
@@ -68,7 +70,7 @@ def ray_setup_kernels(dtype):
     def steps(view: T.ViewArg, origin: vec3, direction: vec3):
         """Sample at depth t = origin_world + t * step_world (and the same in grid-local space)."""
         cos_fwd = wp.dot(direction, view.forward)  # > 0 for both projections
-        step_world = direction / cos_fwd
+        step_world = direction * (one / cos_fwd)
         origin_world = origin - wp.dot(origin - view.eye, view.forward) * step_world
         origin_grid = view.grid_from_world * origin_world + view.grid_from_world_t
         step_grid = view.grid_from_world * step_world

@@ -14,7 +14,7 @@ from typing import Any
 import warp as wp
 
 from ..effects import GRID_RECTILINEAR_SEARCH, GRID_RECTILINEAR_TABLE, GRID_UNIFORM
-from .search import bisect_func
+from .search import cell_search_func
 from .transfer import transfer_funcs
 from .types import types_for
 
@@ -33,61 +33,73 @@ def sample_funcs(dtype, grid_kind: str = GRID_UNIFORM):
                 and p[2] >= grid.lo[2] and p[2] <= grid.hi[2])
 
     @wp.func
-    def locate_uniform(p: vec3, grid: T.GridArg):
-        """Cell (i, j, k) with x[i] <= p.x < x[i+1] (last cell takes x_last) and fractions u, v, w."""
+    def cell_uniform(p: vec3, grid: T.GridArg):
+        """Cell (i, j, k) with x[i] <= p.x < x[i+1] (the last cell takes x_last)."""
         f = wp.cw_mul(p - grid.lo, grid.inv_spacing)
         # max(min(., n - 2), 0): the compiler can see the index is >= 0 and drops negative-index wrapping
         i = wp.max(wp.min(int(wp.floor(f[0])), grid.node_count[0] - 2), 0)
         j = wp.max(wp.min(int(wp.floor(f[1])), grid.node_count[1] - 2), 0)
         k = wp.max(wp.min(int(wp.floor(f[2])), grid.node_count[2] - 2), 0)
-        u = vec3(wp.clamp(f[0] - dtype(i), zero, one), wp.clamp(f[1] - dtype(j), zero, one),
-                 wp.clamp(f[2] - dtype(k), zero, one))
-        return wp.vec3i(i, j, k), u
-
-    search_axis = bisect_func(dtype)  # the paper's search
+        return wp.vec3i(i, j, k)
 
     @wp.func
-    def table_axis(x: wp.array(dtype=dtype), bucket: wp.array(dtype=wp.int32), inv_width: dtype, count: int,
-                   v: dtype):
-        """O(1) lookup: the bucket's cell, then a short exact walk (the table is only a starting hint).
+    def fraction_uniform(p: vec3, cell: wp.vec3i, grid: T.GridArg):
+        """Fractions u, v, w of p in its cell (SPEC 2)."""
+        f = wp.cw_mul(p - grid.lo, grid.inv_spacing)
+        return vec3(wp.clamp(f[0] - dtype(cell[0]), zero, one), wp.clamp(f[1] - dtype(cell[1]), zero, one),
+                    wp.clamp(f[2] - dtype(cell[2]), zero, one))
 
-        A bucket holds at most one node below the cap, so one branch-free step past it finds
-        the cell; the loops only run where rounding put v in a neighbouring bucket or past the cap.
-        """
-        b = wp.clamp(int(wp.floor((v - x[0]) * inv_width)), 0, count - 1)
-        last = x.shape[0] - 2
-        i = bucket[b]
-        i = wp.min(i + wp.where(x[i + 1] <= v, 1, 0), last)
-        while i < last and x[i + 1] <= v:
-            i = i + 1
-        while i > 0 and x[i] > v:
-            i = i - 1
-        return i
+    search_axis = cell_search_func(dtype)  # the paper's search
 
     @wp.func
-    def fraction(x: wp.array(dtype=dtype), inv_width: wp.array(dtype=dtype), i: int, v: dtype):
-        return wp.clamp((v - x[i]) * inv_width[i], zero, one)
+    def table_axis(base_of: wp.array(dtype=wp.int32), split_of: wp.array(dtype=dtype), lo: dtype, inv_width: dtype,
+                   count: int, x: wp.array(dtype=dtype), v: dtype):
+        """O(1) lookup (device.BucketTable): the bucket's base, plus one if v is at or past its node."""
+        f = wp.clamp((v - lo) * inv_width, dtype(0.0), dtype(count - 1))
+        b = wp.max(wp.min(int(wp.floor(f)), count - 1), 0)
+        base = base_of[b]
+        i = base + wp.where(v >= split_of[b], 1, 0)
+        if base < -1:  # a bucket with several nodes (past the table's size cap): walk them
+            i = -2 - base - 1
+            while i < x.shape[0] - 1 and x[i + 1] <= v:
+                i = i + 1
+        return wp.max(wp.min(i, x.shape[0] - 2), 0)
 
     @wp.func
-    def locate_search(p: vec3, grid: T.GridArg):
-        i = search_axis(grid.x, p[0])
-        j = search_axis(grid.y, p[1])
-        k = search_axis(grid.z, p[2])
-        return wp.vec3i(i, j, k), vec3(fraction(grid.x, grid.x_inv_width, i, p[0]),
-                                       fraction(grid.y, grid.y_inv_width, j, p[1]),
-                                       fraction(grid.z, grid.z_inv_width, k, p[2]))
+    def fraction(cells: wp.array(dtype=wp.types.vector(2, dtype)), i: int, v: dtype):
+        c = cells[i]  # (x[i], 1 / width)
+        return wp.clamp((v - c[0]) * c[1], zero, one)
 
     @wp.func
-    def locate_table(p: vec3, grid: T.GridArg):
-        i = table_axis(grid.x, grid.x_bucket, grid.bucket_inv_width[0], grid.bucket_count[0], p[0])
-        j = table_axis(grid.y, grid.y_bucket, grid.bucket_inv_width[1], grid.bucket_count[1], p[1])
-        k = table_axis(grid.z, grid.z_bucket, grid.bucket_inv_width[2], grid.bucket_count[2], p[2])
-        return wp.vec3i(i, j, k), vec3(fraction(grid.x, grid.x_inv_width, i, p[0]),
-                                       fraction(grid.y, grid.y_inv_width, j, p[1]),
-                                       fraction(grid.z, grid.z_inv_width, k, p[2]))
+    def cell_search(p: vec3, grid: T.GridArg):
+        return wp.vec3i(search_axis(grid.x, grid.search_step[0], p[0]), search_axis(grid.y, grid.search_step[1], p[1]),
+                        search_axis(grid.z, grid.search_step[2], p[2]))
 
-    locate = {GRID_UNIFORM: locate_uniform, GRID_RECTILINEAR_SEARCH: locate_search,
-              GRID_RECTILINEAR_TABLE: locate_table}[grid_kind]
+    @wp.func
+    def cell_table(p: vec3, grid: T.GridArg):
+        i = table_axis(grid.x_bucket_base, grid.x_bucket_split, grid.lo[0], grid.bucket_inv_width[0],
+                       grid.bucket_count[0], grid.x, p[0])
+        j = table_axis(grid.y_bucket_base, grid.y_bucket_split, grid.lo[1], grid.bucket_inv_width[1],
+                       grid.bucket_count[1], grid.y, p[1])
+        k = table_axis(grid.z_bucket_base, grid.z_bucket_split, grid.lo[2], grid.bucket_inv_width[2],
+                       grid.bucket_count[2], grid.z, p[2])
+        return wp.vec3i(i, j, k)
+
+    @wp.func
+    def fraction_rectilinear(p: vec3, cell: wp.vec3i, grid: T.GridArg):
+        return vec3(fraction(grid.x_cell, cell[0], p[0]), fraction(grid.y_cell, cell[1], p[1]),
+                    fraction(grid.z_cell, cell[2], p[2]))
+
+    cell_of = {GRID_UNIFORM: cell_uniform, GRID_RECTILINEAR_SEARCH: cell_search,
+               GRID_RECTILINEAR_TABLE: cell_table}[grid_kind]
+    fraction_in = fraction_uniform if grid_kind == GRID_UNIFORM else fraction_rectilinear
+
+    @wp.func
+    def locate(p: vec3, grid: T.GridArg):
+        """The cell holding p and p's fractions in it (SPEC 2)."""
+        cell = cell_of(p, grid)
+        return cell, fraction_in(p, cell, grid)
+
 
     @wp.func
     def trilinear(values: wp.array3d(dtype=Any), cell: wp.vec3i, u: vec3):
@@ -115,7 +127,8 @@ def sample_funcs(dtype, grid_kind: str = GRID_UNIFORM):
             k = k + 1
         return wp.vec3i(i, j, k)
 
-    return SimpleNamespace(inside_domain=inside_domain, locate=locate, trilinear=trilinear,
+    return SimpleNamespace(inside_domain=inside_domain, locate=locate, cell_of=cell_of, fraction_in=fraction_in,
+                           trilinear=trilinear,
                            nearest_node=nearest_node)
 
 
@@ -287,14 +300,14 @@ def advance_func(dtype, grid_kind: str = GRID_UNIFORM, skip_empty: bool = True):
             lists.active[active_out + wp.atomic_add(lists.counts, plane, 1, 1)] = pixel
             p = rays.origin_grid[pixel] + t_plane * rays.step_grid[pixel]
             if f.inside_domain(p, grid):
-                cell, u = f.locate(p, grid)
+                cell = f.cell_of(p, grid)
                 if wp.static(skip_empty):
                     if cell_visible[cell[0], cell[1], cell[2]] == wp.uint8(0):
                         continue
                 slot = wp.atomic_add(lists.counts, plane, 0, 1)
                 lists.live[slot] = pixel
                 lists.live_cell[slot] = cell
-                lists.live_fraction[slot] = u
+                lists.live_fraction[slot] = f.fraction_in(p, cell, grid)  # only for samples that stay
 
     return advance_plane
 

@@ -32,15 +32,19 @@ def types_for(dtype) -> SimpleNamespace:
         x: wp.array(dtype=dtype)  # node coordinates per axis (all grid kinds)
         y: wp.array(dtype=dtype)
         z: wp.array(dtype=dtype)
-        # rectilinear O(1) lookup: per axis, uniform buckets over [lo, hi] -> a cell near the bucket
+        # rectilinear O(1) lookup (device.BucketTable): per axis, uniform buckets over [lo, hi]
         bucket_inv_width: vec3
         bucket_count: wp.vec3i
-        x_bucket: wp.array(dtype=wp.int32)
-        y_bucket: wp.array(dtype=wp.int32)
-        z_bucket: wp.array(dtype=wp.int32)
-        x_inv_width: wp.array(dtype=dtype)  # 1 / (x[i+1] - x[i]) per cell: fractions without a division
-        y_inv_width: wp.array(dtype=dtype)
-        z_inv_width: wp.array(dtype=dtype)
+        x_bucket_base: wp.array(dtype=wp.int32)  # nodes in earlier buckets - 1 (< -1: walk this bucket)
+        y_bucket_base: wp.array(dtype=wp.int32)
+        z_bucket_base: wp.array(dtype=wp.int32)
+        x_bucket_split: wp.array(dtype=dtype)  # the bucket's node, +inf if none
+        y_bucket_split: wp.array(dtype=dtype)
+        z_bucket_split: wp.array(dtype=dtype)
+        x_cell: wp.array(dtype=wp.types.vector(2, dtype))  # (x[i], 1 / (x[i+1] - x[i])) per cell
+        y_cell: wp.array(dtype=wp.types.vector(2, dtype))
+        z_cell: wp.array(dtype=wp.types.vector(2, dtype))
+        search_step: wp.vec3i  # rectilinear search: the largest power of two <= n - 2 per axis (0: n = 2)
 
     @wp.struct
     class ViewArg:
