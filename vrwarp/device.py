@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 import warp as wp
 
-from .kernels.p2_samples import cell_range_kernel, cell_visibility_kernel
+from .kernels.p2_samples import bucket_visibility_kernel, cell_range_kernel, cell_visibility_kernel
 from .kernels.p3_gradient import max_norm_kernel, node_gradient_kernel
 from .kernels.types import cast_kernel, nonfinite_kernel, replace_nonfinite_kernel
 from .kernels.types import DTYPES, types_for
@@ -86,8 +86,8 @@ class BucketTable:
     the device. That map is monotonic in v, so the nodes of earlier buckets are all below
     v and those of later buckets all above: only the nodes in v's own bucket need a
     comparison. ``base[b]`` is the number of nodes in earlier buckets minus one and
-    ``split[b]`` the bucket's node (+inf if none): the cell is ``base + (v >= split)``,
-    clamped to [0, n - 2]. The count starts at the axis length over its smallest spacing
+    ``split[b]`` the bucket's node (+inf if none, or if it is the last node): the cell is
+    ``base + (v >= split)``, at least 0. The count starts at the axis length over its smallest spacing
     and doubles (up to BUCKETS_PER_NODE_MAX per node) until no bucket holds two nodes; a
     bucket that still does is marked (``base = -2 - nodes before it``) and walked.
     """
@@ -96,6 +96,8 @@ class BucketTable:
     split: np.ndarray  # per bucket, in the device precision
     inv_width: float  # as a value of the device precision
     worst_case: int  # most nodes in one bucket (1: every lookup is one comparison)
+    cell_lo: np.ndarray  # per bucket: the first and last cell a point in it can be in
+    cell_hi: np.ndarray
 
 
 def bucket_table(coords: np.ndarray, precision: str = "float64") -> BucketTable:
@@ -125,10 +127,41 @@ def bucket_table(coords: np.ndarray, precision: str = "float64") -> BucketTable:
     base = (before - 1).astype(np.int64)
     first = np.minimum(before, n - 1)
     split = np.where((before < n) & (b[first] == np.arange(count)), x[first], dt(np.inf)).astype(dt)
+    split[before == n - 1] = np.inf  # the last node's bucket: the last cell also takes x_last (SPEC 2)
     multi = per_bucket > 1
     base[multi] = -2 - before[multi]
+    cell_lo = np.clip(before - 1, 0, max(n - 2, 0))
+    cell_hi = np.clip(before - 1 + per_bucket, 0, max(n - 2, 0))
     return BucketTable(base=base.astype(np.int32), split=split, inv_width=float(inv),
-                       worst_case=int(per_bucket.max()))
+                       worst_case=int(per_bucket.max()), cell_lo=cell_lo, cell_hi=cell_hi)
+
+
+BUCKET_BOXES_PER_CELL_MAX = 8  # memory of the rectilinear empty-space pre-test, in uint8 per cell
+
+
+def bucket_boxes(tables, cells_shape) -> tuple[tuple[int, ...], list[np.ndarray], list[np.ndarray]]:
+    """Boxes of 2^shift buckets per axis for the rectilinear empty-space pre-test.
+
+    Returns the shifts and, per axis, each box's first and last cell. Shifts grow (on the axis
+    with the most boxes per cell) until there are at most BUCKET_BOXES_PER_CELL_MAX boxes a cell.
+    """
+    shifts = [0, 0, 0]
+    counts = [t.base.size for t in tables]
+
+    def boxes(a):
+        return -(-counts[a] // (1 << shifts[a]))
+
+    budget = max(BUCKET_BOXES_PER_CELL_MAX * int(np.prod(cells_shape)), 4096)
+    while boxes(0) * boxes(1) * boxes(2) > budget:
+        a = max(range(3), key=lambda a: boxes(a) / cells_shape[a])
+        shifts[a] += 1
+    lo, hi = [], []
+    for a, t in enumerate(tables):
+        first = np.arange(boxes(a)) << shifts[a]
+        last = np.minimum(first + (1 << shifts[a]) - 1, counts[a] - 1)
+        lo.append(t.cell_lo[first].astype(np.int32))
+        hi.append(t.cell_hi[last].astype(np.int32))
+    return tuple(shifts), lo, hi
 
 
 def bucket_walk_worst_case(coords: np.ndarray, precision: str = "float64") -> int:
@@ -140,7 +173,7 @@ def bucket_walk_worst_case(coords: np.ndarray, precision: str = "float64") -> in
 class DeviceVolume:
     values: wp.array
     axes: tuple  # wp.array per axis: node coordinates
-    buckets: tuple  # per axis: (base, split) device arrays and the BucketTable
+    buckets: tuple  # per axis: device array of (split, base) per bucket, and the BucketTable
     cells: tuple  # per axis: wp.array of vec2 (x[i], 1 / (x[i+1] - x[i])) per cell
     cell_min: wp.array  # per cell: its 8 nodes' value range, for empty-space skipping
     cell_max: wp.array
@@ -149,7 +182,9 @@ class DeviceVolume:
     g_eps: float = 0.0
     version: int = 0  # Volume.version these were computed from
     visible: wp.array | None = None  # uint8 per cell, for the transfer function of visible_key
+    visible_boxes: wp.array | None = None  # uint8 per bucket box (rectilinear), same key
     visible_key: tuple | None = None
+    bucket_boxes: tuple | None = None  # rectilinear: (shifts, per-axis first cells, last cells) of the boxes
 
 
 _volume_cache: "weakref.WeakKeyDictionary[Volume, dict]" = weakref.WeakKeyDictionary()
@@ -202,12 +237,15 @@ def device_volume(volume: Volume, precision: str, device: str, need_gradients: b
             wp.launch(cell_range_kernel(DTYPES[precision]), dim=cells, inputs=[values],
                       outputs=[cell_min, cell_max], device=device)
             tables = [bucket_table(a, precision) for a in volume.axes()]
-            buckets = tuple((wp.array(t.base, dtype=wp.int32, device=device),
-                             wp.array(t.split, dtype=DTYPES[precision], device=device), t) for t in tables)
             vec2 = wp.types.vector(2, DTYPES[precision])
+            # one record per bucket: (split, base); base as a float is exact (axes have < 2^24 nodes)
+            buckets = tuple((wp.array(np.stack([t.split, t.base.astype(dt)], axis=1), dtype=vec2, device=device), t)
+                            for t in tables)
             cells = tuple(wp.array(np.stack([a[:-1], 1.0 / np.diff(a)], axis=1).astype(dt), dtype=vec2, device=device)
                           for a in volume.axes())
+            boxes = None if volume.grid.kind.value == "uniform" else bucket_boxes(tables, [n - 1 for n in volume.shape])
             dv = per_volume[key] = DeviceVolume(values=values, axes=axes, buckets=buckets, cells=cells,
+                                                bucket_boxes=boxes,
                                                 cell_min=cell_min, cell_max=cell_max, version=volume.version)
         if need_gradients and dv.gradients is None:
             dtype = DTYPES[precision]
@@ -223,10 +261,12 @@ def device_volume(volume: Volume, precision: str, device: str, need_gradients: b
         return dv
 
 
-def cell_visibility(dv: DeviceVolume, tf: TransferFunction, tf_arg, precision: str, device) -> wp.array:
-    """uint8 per cell: 1 where the TF's opacity is above 0 somewhere on the cell's value range.
+def cell_visibility(dv: DeviceVolume, tf: TransferFunction, tf_arg, precision: str, device) -> tuple:
+    """(per cell, per bucket box) uint8: 1 where the TF's opacity is above 0 somewhere on the value range.
 
-    Rebuilt only when the opacity knots change (a new array each time: renders in flight keep theirs).
+    The bucket boxes (rectilinear grids only; else None) give a cheap conservative test
+    before the exact cell lookup. Rebuilt only when the opacity knots change (new arrays
+    each time: renders in flight keep theirs).
     """
     key = (tf.interpolation, tf.scale, tf.opacity_positions.tobytes(), tf.opacities.tobytes())
     with _volume_lock:
@@ -234,8 +274,15 @@ def cell_visibility(dv: DeviceVolume, tf: TransferFunction, tf_arg, precision: s
             visible = wp.empty(dv.cell_min.shape, dtype=wp.uint8, device=device)
             wp.launch(cell_visibility_kernel(DTYPES[precision]), dim=dv.cell_min.shape,
                       inputs=[tf_arg, dv.cell_min, dv.cell_max], outputs=[visible], device=device)
-            dv.visible, dv.visible_key = visible, key
-        return dv.visible
+            boxes = None
+            if dv.bucket_boxes is not None:
+                shifts, lo, hi = dv.bucket_boxes
+                boxes = wp.empty(tuple(a.shape[0] for a in lo), dtype=wp.uint8, device=device)
+                wp.launch(bucket_visibility_kernel(), dim=boxes.shape,
+                          inputs=[visible, *(wp.array(a, dtype=wp.int32, device=device) for a in lo + hi)],
+                          outputs=[boxes], device=device)
+            dv.visible, dv.visible_boxes, dv.visible_key = visible, boxes, key
+        return dv.visible, dv.visible_boxes
 
 
 _dummy_cache: dict = {}
@@ -270,11 +317,12 @@ def grid_arg(volume: Volume, dv: DeviceVolume, precision: str):
     g.inv_spacing = T.vec3(*(1.0 / s for s in spacing))
     g.node_count = wp.vec3i(*volume.shape)
     g.x, g.y, g.z = dv.axes
-    g.x_bucket_base, g.y_bucket_base, g.z_bucket_base = (b[0] for b in dv.buckets)
-    g.x_bucket_split, g.y_bucket_split, g.z_bucket_split = (b[1] for b in dv.buckets)
+    g.x_bucket, g.y_bucket, g.z_bucket = (b[0] for b in dv.buckets)
     g.x_cell, g.y_cell, g.z_cell = dv.cells
-    g.bucket_inv_width = T.vec3(*(b[2].inv_width for b in dv.buckets))
+    g.bucket_inv_width = T.vec3(*(b[1].inv_width for b in dv.buckets))
     g.bucket_count = wp.vec3i(*(b[0].shape[0] for b in dv.buckets))
+    g.bucket_shift = wp.vec3i(*(dv.bucket_boxes[0] if dv.bucket_boxes is not None else (0, 0, 0)))
+    g.bucket_visible = dummy_visibility(dv.values.device)
     g.search_step = wp.vec3i(*(1 << max(n - 2, 0).bit_length() - 1 if n > 2 else 0 for n in volume.shape))
     return g
 

@@ -182,7 +182,9 @@ def render(scene: Scene, settings: RenderSettings | None = None, stats: dict | N
         frame.rgba = wp.empty((height, width, 4), dtype=wp.float32)
         # empty-space skipping: with physical compositing a sample of opacity 0 changes nothing
         if frame.skip_empty:
-            frame.cell_visible = dev.cell_visibility(dv, scene.transfer, frame.tf, precision, device)
+            frame.cell_visible, boxes = dev.cell_visibility(dv, scene.transfer, frame.tf, precision, device)
+            if boxes is not None:
+                frame.grid.bucket_visible = boxes
         else:
             frame.cell_visible = dev.dummy_visibility(device)
         _compile(frame)  # every kernel loaded before any worker thread launches one

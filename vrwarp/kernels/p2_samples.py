@@ -52,18 +52,34 @@ def sample_funcs(dtype, grid_kind: str = GRID_UNIFORM):
     search_axis = cell_search_func(dtype)  # the paper's search
 
     @wp.func
-    def table_axis(base_of: wp.array(dtype=wp.int32), split_of: wp.array(dtype=dtype), lo: dtype, inv_width: dtype,
-                   count: int, x: wp.array(dtype=dtype), v: dtype):
-        """O(1) lookup (device.BucketTable): the bucket's base, plus one if v is at or past its node."""
+    def bucket_of(lo: dtype, inv_width: dtype, count: int, v: dtype):
+        """v's bucket of a rectilinear axis (device.BucketTable: the host uses the same arithmetic)."""
         f = wp.clamp((v - lo) * inv_width, dtype(0.0), dtype(count - 1))
-        b = wp.max(wp.min(int(wp.floor(f)), count - 1), 0)
-        base = base_of[b]
-        i = base + wp.where(v >= split_of[b], 1, 0)
+        return wp.max(wp.min(int(wp.floor(f)), count - 1), 0)
+
+    @wp.func
+    def buckets_of(p: vec3, grid: T.GridArg):
+        return wp.vec3i(bucket_of(grid.lo[0], grid.bucket_inv_width[0], grid.bucket_count[0], p[0]),
+                        bucket_of(grid.lo[1], grid.bucket_inv_width[1], grid.bucket_count[1], p[1]),
+                        bucket_of(grid.lo[2], grid.bucket_inv_width[2], grid.bucket_count[2], p[2]))
+
+    @wp.func
+    def maybe_visible(b: wp.vec3i, grid: T.GridArg):
+        """Rectilinear empty-space pre-test on p's buckets b: False only if every cell their box touches is empty."""
+        return grid.bucket_visible[b[0] >> grid.bucket_shift[0], b[1] >> grid.bucket_shift[1],
+                                   b[2] >> grid.bucket_shift[2]] != wp.uint8(0)
+
+    @wp.func
+    def table_axis(buckets: wp.array(dtype=wp.types.vector(2, dtype)), b: int, x: wp.array(dtype=dtype), v: dtype):
+        """O(1) lookup (device.BucketTable): the bucket's base, plus one if v is at or past its node."""
+        rec = buckets[b]  # (split, base)
+        base = int(rec[1])
+        i = base + wp.where(v >= rec[0], 1, 0)
         if base < -1:  # a bucket with several nodes (past the table's size cap): walk them
             i = -2 - base - 1
-            while i < x.shape[0] - 1 and x[i + 1] <= v:
+            while i < x.shape[0] - 2 and x[i + 1] <= v:
                 i = i + 1
-        return wp.max(wp.min(i, x.shape[0] - 2), 0)
+        return wp.max(i, 0)
 
     @wp.func
     def fraction(cells: wp.array(dtype=wp.types.vector(2, dtype)), i: int, v: dtype):
@@ -71,19 +87,24 @@ def sample_funcs(dtype, grid_kind: str = GRID_UNIFORM):
         return wp.clamp((v - c[0]) * c[1], zero, one)
 
     @wp.func
-    def cell_search(p: vec3, grid: T.GridArg):
+    def cell_search_b(p: vec3, b: wp.vec3i, grid: T.GridArg):
+        """The paper's search (the buckets b are not used)."""
         return wp.vec3i(search_axis(grid.x, grid.search_step[0], p[0]), search_axis(grid.y, grid.search_step[1], p[1]),
                         search_axis(grid.z, grid.search_step[2], p[2]))
 
     @wp.func
+    def cell_table_b(p: vec3, b: wp.vec3i, grid: T.GridArg):
+        """The O(1) lookup from p's buckets b."""
+        return wp.vec3i(table_axis(grid.x_bucket, b[0], grid.x, p[0]), table_axis(grid.y_bucket, b[1], grid.y, p[1]),
+                        table_axis(grid.z_bucket, b[2], grid.z, p[2]))
+
+    @wp.func
+    def cell_search(p: vec3, grid: T.GridArg):
+        return cell_search_b(p, wp.vec3i(0, 0, 0), grid)
+
+    @wp.func
     def cell_table(p: vec3, grid: T.GridArg):
-        i = table_axis(grid.x_bucket_base, grid.x_bucket_split, grid.lo[0], grid.bucket_inv_width[0],
-                       grid.bucket_count[0], grid.x, p[0])
-        j = table_axis(grid.y_bucket_base, grid.y_bucket_split, grid.lo[1], grid.bucket_inv_width[1],
-                       grid.bucket_count[1], grid.y, p[1])
-        k = table_axis(grid.z_bucket_base, grid.z_bucket_split, grid.lo[2], grid.bucket_inv_width[2],
-                       grid.bucket_count[2], grid.z, p[2])
-        return wp.vec3i(i, j, k)
+        return cell_table_b(p, buckets_of(p, grid), grid)
 
     @wp.func
     def fraction_rectilinear(p: vec3, cell: wp.vec3i, grid: T.GridArg):
@@ -92,6 +113,7 @@ def sample_funcs(dtype, grid_kind: str = GRID_UNIFORM):
 
     cell_of = {GRID_UNIFORM: cell_uniform, GRID_RECTILINEAR_SEARCH: cell_search,
                GRID_RECTILINEAR_TABLE: cell_table}[grid_kind]
+    cell_of_buckets = cell_table_b if grid_kind == GRID_RECTILINEAR_TABLE else cell_search_b
     fraction_in = fraction_uniform if grid_kind == GRID_UNIFORM else fraction_rectilinear
 
     @wp.func
@@ -128,6 +150,7 @@ def sample_funcs(dtype, grid_kind: str = GRID_UNIFORM):
         return wp.vec3i(i, j, k)
 
     return SimpleNamespace(inside_domain=inside_domain, locate=locate, cell_of=cell_of, fraction_in=fraction_in,
+                           maybe_visible=maybe_visible, buckets_of=buckets_of, cell_of_buckets=cell_of_buckets,
                            trilinear=trilinear,
                            nearest_node=nearest_node)
 
@@ -183,6 +206,34 @@ def cell_visibility_kernel(dtype):
         visible_out[i, j, k] = visible
 
     return cell_visibility
+
+
+@functools.cache
+def bucket_visibility_kernel():
+    """Per bucket box: 1 if any cell it touches is visible (OR over the box's cell range)."""
+
+    @wp.kernel(enable_backward=False, module="unique")
+    def bucket_visibility(
+        cell_visible: wp.array3d(dtype=wp.uint8),
+        x_lo: wp.array(dtype=wp.int32),
+        y_lo: wp.array(dtype=wp.int32),
+        z_lo: wp.array(dtype=wp.int32),
+        x_hi: wp.array(dtype=wp.int32),
+        y_hi: wp.array(dtype=wp.int32),
+        z_hi: wp.array(dtype=wp.int32),
+        # outputs
+        visible_out: wp.array3d(dtype=wp.uint8),
+    ):
+        i, j, k = wp.tid()
+        visible = wp.uint8(0)
+        for a in range(x_lo[i], x_hi[i] + 1):
+            for b in range(y_lo[j], y_hi[j] + 1):
+                for c in range(z_lo[k], z_hi[k] + 1):
+                    if cell_visible[a, b, c] != wp.uint8(0):
+                        visible = wp.uint8(1)
+        visible_out[i, j, k] = visible
+
+    return bucket_visibility
 
 
 @functools.cache
@@ -300,10 +351,19 @@ def advance_func(dtype, grid_kind: str = GRID_UNIFORM, skip_empty: bool = True):
             lists.active[active_out + wp.atomic_add(lists.counts, plane, 1, 1)] = pixel
             p = rays.origin_grid[pixel] + t_plane * rays.step_grid[pixel]
             if f.inside_domain(p, grid):
-                cell = f.cell_of(p, grid)
-                if wp.static(skip_empty):
-                    if cell_visible[cell[0], cell[1], cell[2]] == wp.uint8(0):
+                cell = wp.vec3i(0, 0, 0)
+                if wp.static(skip_empty and grid_kind != GRID_UNIFORM):
+                    # rectilinear: the test on p's bucket box (as fine as the cells) spares empty samples
+                    # the exact lookup; a listed sample in an empty cell of a box only costs its shading
+                    b = f.buckets_of(p, grid)
+                    if not f.maybe_visible(b, grid):
                         continue
+                    cell = f.cell_of_buckets(p, b, grid)
+                else:
+                    cell = f.cell_of(p, grid)
+                    if wp.static(skip_empty):
+                        if cell_visible[cell[0], cell[1], cell[2]] == wp.uint8(0):
+                            continue
                 slot = wp.atomic_add(lists.counts, plane, 0, 1)
                 lists.live[slot] = pixel
                 lists.live_cell[slot] = cell

@@ -35,16 +35,18 @@ def types_for(dtype) -> SimpleNamespace:
         # rectilinear O(1) lookup (device.BucketTable): per axis, uniform buckets over [lo, hi]
         bucket_inv_width: vec3
         bucket_count: wp.vec3i
-        x_bucket_base: wp.array(dtype=wp.int32)  # nodes in earlier buckets - 1 (< -1: walk this bucket)
-        y_bucket_base: wp.array(dtype=wp.int32)
-        z_bucket_base: wp.array(dtype=wp.int32)
-        x_bucket_split: wp.array(dtype=dtype)  # the bucket's node, +inf if none
-        y_bucket_split: wp.array(dtype=dtype)
-        z_bucket_split: wp.array(dtype=dtype)
+        # per bucket (split, base): its node (+inf if none) and the nodes in earlier buckets - 1
+        # (base < -1: a bucket with several nodes, walked)
+        x_bucket: wp.array(dtype=wp.types.vector(2, dtype))
+        y_bucket: wp.array(dtype=wp.types.vector(2, dtype))
+        z_bucket: wp.array(dtype=wp.types.vector(2, dtype))
         x_cell: wp.array(dtype=wp.types.vector(2, dtype))  # (x[i], 1 / (x[i+1] - x[i])) per cell
         y_cell: wp.array(dtype=wp.types.vector(2, dtype))
         z_cell: wp.array(dtype=wp.types.vector(2, dtype))
         search_step: wp.vec3i  # rectilinear search: the largest power of two <= n - 2 per axis (0: n = 2)
+        # rectilinear empty-space pre-test: boxes of 2^shift buckets, 1 where a cell they touch is visible
+        bucket_shift: wp.vec3i
+        bucket_visible: wp.array3d(dtype=wp.uint8)
 
     @wp.struct
     class ViewArg:
