@@ -307,6 +307,11 @@ def dummy_visibility(device: str) -> wp.array:
 # ----------------------------------------------------------------------------- structs
 
 
+def search_step(n: int) -> int:
+    """First step of the binary search over n sorted coordinates: the largest power of two <= n - 2."""
+    return 1 << (n - 2).bit_length() - 1 if n > 2 else 0
+
+
 def grid_arg(volume: Volume, dv: DeviceVolume, precision: str):
     T = types_for(DTYPES[precision])
     lo, hi = volume.bounds()
@@ -323,7 +328,7 @@ def grid_arg(volume: Volume, dv: DeviceVolume, precision: str):
     g.bucket_count = wp.vec3i(*(b[0].shape[0] for b in dv.buckets))
     g.bucket_shift = wp.vec3i(*(dv.bucket_boxes[0] if dv.bucket_boxes is not None else (0, 0, 0)))
     g.bucket_visible = dummy_visibility(dv.values.device)
-    g.search_step = wp.vec3i(*(1 << max(n - 2, 0).bit_length() - 1 if n > 2 else 0 for n in volume.shape))
+    g.search_step = wp.vec3i(*(search_step(n) for n in volume.shape))
     return g
 
 
@@ -353,6 +358,7 @@ def _transfer_arg(tf: TransferFunction, precision: str, device: str):
     a.opacity_a = wp.array(tf.opacities.astype(dt), dtype=T.dtype, device=device)
     a.opacity_t = wp.array((1.0 - tf.opacities).astype(dt), dtype=T.dtype, device=device)
     a.constant = 1 if tf.interpolation == "constant" else 0
+    a.color_step, a.opacity_step = (search_step(x.size) for x in (tf.color_positions, tf.opacity_positions))
     a.log10 = 1 if tf.scale == "log10" else 0
     return a
 

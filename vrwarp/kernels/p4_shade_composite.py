@@ -46,10 +46,10 @@ def light_funcs(dtype, diffuse: bool, specular: bool):
             if wp.static(diffuse):
                 out = saturate(wp.min(shade.kd * kd_l, big) * ndl * c)
             if wp.static(specular):
-                r = two * ndl * n - to_light
-                spec = wp.min(wp.min(shade.ks * ks_l, big) * wp.pow(wp.max(wp.dot(r, view_dir), zero),
-                                                                     shade.shininess), big)
-                out = saturate(out + vec3(spec, spec, spec))
+                rv = wp.dot(two * ndl * n - to_light, view_dir)
+                if rv > zero or shade.shininess == zero:  # else max(R.V, 0)^n = 0: no pow call
+                    spec = wp.min(wp.min(shade.ks * ks_l, big) * wp.pow(wp.max(rv, zero), shade.shininess), big)
+                    out = saturate(out + vec3(spec, spec, spec))
             out = saturate(wp.cw_mul(out, e))
         return out
 

@@ -6,7 +6,7 @@ from typing import Any
 
 import warp as wp
 
-from .search import bisect_func
+from .search import cell_search_func
 from .types import finite_func, types_for
 
 
@@ -18,17 +18,7 @@ def transfer_funcs(dtype):
     below_all = dtype(-1e30 if dtype is wp.float32 else -1e300)  # log10 of a value <= 0
 
     finite = finite_func(dtype)
-    bisect_cell = bisect_func(dtype)
-
-    @wp.func
-    def knot_interval(x: wp.array(dtype=dtype), v: dtype):
-        """Index i with x[i] <= v < x[i+1]; -1 below the first knot, n-1 at/after the last."""
-        n = x.shape[0]
-        if v < x[0]:
-            return -1
-        if v >= x[n - 1]:
-            return n - 1
-        return bisect_cell(x, v)
+    search_cell = cell_search_func(dtype)
 
     @wp.func
     def lookup_position(tf: T.TransferArg, v: dtype):
@@ -40,33 +30,39 @@ def transfer_funcs(dtype):
         return v
 
     @wp.func
-    def piecewise(x: wp.array(dtype=dtype), y: wp.array(dtype=Any), constant: int, v: dtype):
-        """Knots (x, y) at v: linear or constant between knots, clamped outside (SPEC 4)."""
-        i = knot_interval(x, v)
-        if i < 0:
+    def piecewise(x: wp.array(dtype=dtype), y: wp.array(dtype=Any), constant: int, top_step: int, v: dtype):
+        """Knots (x, y) at v: linear or constant between knots, clamped outside (SPEC 4).
+
+        Branch-free in the common case: the interval is found by the grid's binary search
+        (top_step: the largest power of two <= n - 2) and the ends fall out of a clamped
+        weight (below the first knot w = 0, at or past the last w = 1), exactly.
+        """
+        n = x.shape[0]
+        if n == 1:
             return y[0]
-        if i >= x.shape[0] - 1 or constant != 0:
-            return y[i]
+        i = search_cell(x, top_step, v)
+        if constant != 0:
+            return y[i + wp.where(v >= x[i + 1], 1, 0)]
         num = v - x[i]
         den = x[i + 1] - x[i]
         if not (finite(num) and finite(den)):  # knots near the float maximum: a difference overflowed
             num = v * half - x[i] * half
             den = x[i + 1] * half - x[i] * half
-        w = num / den
+        w = wp.clamp(num / den, dtype(0.0), one)
         return y[i] * (one - w) + y[i + 1] * w
 
     @wp.func
     def transfer_opacity(tf: T.TransferArg, value: dtype):
-        return piecewise(tf.opacity_x, tf.opacity_a, tf.constant, lookup_position(tf, value))
+        return piecewise(tf.opacity_x, tf.opacity_a, tf.constant, tf.opacity_step, lookup_position(tf, value))
 
     @wp.func
     def transfer_transparency(tf: T.TransferArg, value: dtype):
         """1 - opacity from knots of 1 - a formed in float64: no cancellation near a = 1."""
-        return piecewise(tf.opacity_x, tf.opacity_t, tf.constant, lookup_position(tf, value))
+        return piecewise(tf.opacity_x, tf.opacity_t, tf.constant, tf.opacity_step, lookup_position(tf, value))
 
     @wp.func
     def transfer_color(tf: T.TransferArg, value: dtype):
-        return piecewise(tf.color_x, tf.color_rgb, tf.constant, lookup_position(tf, value))
+        return piecewise(tf.color_x, tf.color_rgb, tf.constant, tf.color_step, lookup_position(tf, value))
 
     @wp.func
     def max_opacity(tf: T.TransferArg, lo: dtype, hi: dtype):

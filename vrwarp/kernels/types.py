@@ -78,6 +78,8 @@ def types_for(dtype) -> SimpleNamespace:
         opacity_t: wp.array(dtype=dtype)  # 1 - opacity, formed in float64: full precision near a = 1
         constant: wp.int32  # 1: lower knot's value between knots
         log10: wp.int32  # 1: knots are looked up at log10(value)
+        color_step: wp.int32  # the knot search's first step: the largest power of two <= n - 2 (0: n <= 2)
+        opacity_step: wp.int32
 
     @wp.struct
     class LightsArg:
