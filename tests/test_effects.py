@@ -8,9 +8,9 @@ import pytest
 import vrwarp as vr
 from vrwarp.kernels import p1_ray_setup, p2_samples, p3_gradient, p4_shade_composite
 
-FACTORIES = [p1_ray_setup.ray_setup_kernels, p2_samples.entrant_kernels, p2_samples.advance_kernel,
+FACTORIES = [p1_ray_setup.ray_setup_kernel, p2_samples.entrant_kernels, p2_samples.advance_kernel,
              p2_samples.cell_visibility_kernel, p2_samples.cell_range_kernel, p3_gradient.node_gradient_kernel,
-             p4_shade_composite.shade_composite_kernel, p4_shade_composite.resolve_kernels]
+             p4_shade_composite.shade_composite_kernel, p4_shade_composite.resolve_kernel]
 
 
 def _scene(**kw):

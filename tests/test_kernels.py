@@ -12,7 +12,7 @@ import pytest
 import vrwarp as vr
 from vrwarp import device as dev
 from vrwarp.effects import EffectSet, active_lights
-from vrwarp.kernels.p1_ray_setup import ray_setup_kernels
+from vrwarp.kernels.p1_ray_setup import ray_setup_kernel
 from vrwarp.kernels.p2_samples import advance_kernel, entrant_kernels, interpolate_kernel
 from vrwarp.kernels.p4_shade_composite import light_terms_kernel
 from vrwarp.kernels.types import DTYPES, types_for
@@ -90,13 +90,13 @@ def _run_ray_setup(scene, w, h, precision):
     outs = [wp.empty(n, dtype=T.vec3) for _ in range(5)] + [wp.empty(n, dtype=dtype), wp.empty(n, dtype=wp.vec2i),
                                                            wp.empty(n, dtype=wp.vec3d), wp.empty(n, dtype=wp.float64)]
     whole_image = wp.vec4i(0, 1, 0, w)  # one tile: rows 0, 1, ..., all columns
-    identity = wp.array(np.arange(n, dtype=np.int32))  # slot i holds pixel i
-    ranges_kernel, setup_kernel = ray_setup_kernels(dtype)
-    ranges = wp.empty(n, dtype=wp.vec2i)
+    setup_kernel = ray_setup_kernel(dtype)
     # worker loops: one worker (the CPU's launch) and one worker per item (a GPU's) give the same result
-    wp.launch(ranges_kernel, dim=1, inputs=[view, grid, whole_image, n, 1], outputs=[ranges], device="cpu")
-    wp.launch(setup_kernel, dim=n, inputs=[view, grid, whole_image, identity, n, n], outputs=outs, device="cpu")
-    np.testing.assert_array_equal(ranges.numpy(), outs[6].numpy(), err_msg="both passes agree on plane ranges")
+    gpu_style = [wp.empty_like(o) for o in outs]
+    wp.launch(setup_kernel, dim=1, inputs=[view, grid, whole_image, n, 1], outputs=outs, device="cpu")
+    wp.launch(setup_kernel, dim=n, inputs=[view, grid, whole_image, n, n], outputs=gpu_style, device="cpu")
+    for a, b in zip(outs, gpu_style):
+        np.testing.assert_array_equal(a.numpy(), b.numpy(), err_msg="one worker or one per pixel: the same rays")
     return plan, [o.numpy().astype(np.float64) if o.dtype != wp.vec2i else o.numpy() for o in outs]
 
 
@@ -180,52 +180,51 @@ def test_compaction_lists_exactly_the_live_pixels():
     transmittance = rng.random(n_pix)
     eps_t = 0.3
 
-    # pixels into slots sorted by first plane, as the driver does with its entrant kernels
+    # the pixels listed by first plane, as the driver does with its entrant kernels
     count_entrants, scatter_entrants = entrant_kernels(wp.float64)
     per_plane = wp.zeros(plan.plane_count, dtype=wp.int32)
     wp.launch(count_entrants, dim=n_pix, inputs=[wp.array(prange, dtype=wp.vec2i)], outputs=[per_plane], device="cpu")
     starts = np.concatenate([[0], np.cumsum(per_plane.numpy())])
-    slot_pixel_wp = wp.empty(n_pix, dtype=wp.int32)
+    entrants = wp.empty(n_pix, dtype=wp.int32)
     wp.launch(scatter_entrants, dim=n_pix, inputs=[wp.array(prange, dtype=wp.vec2i),
                                                     wp.array(starts[:-1].astype(np.int32))],
-              outputs=[slot_pixel_wp], device="cpu")
-    n_slots = int(starts[-1])
-    slot_pixel = slot_pixel_wp.numpy()[:n_slots]
+              outputs=[entrants], device="cpu")
     nonempty = np.nonzero(prange[:, 0] <= prange[:, 1])[0]
-    np.testing.assert_array_equal(slot_pixel, nonempty[np.argsort(prange[nonempty, 0], kind="stable")],
-                                  err_msg="slots hold the pixels sorted by first plane")
-    o_g, step_g, transmittance = o_g[slot_pixel], step_g[slot_pixel], transmittance[slot_pixel]
+    np.testing.assert_array_equal(entrants.numpy()[:int(starts[-1])],
+                                  nonempty[np.argsort(prange[nonempty, 0], kind="stable")],
+                                  err_msg="entrants: the pixels sorted by first plane")
     T = types_for(wp.float64)
     rays = T.RayArg()
     rays.origin_grid = wp.array(o_g, dtype=wp.vec3d)
     rays.step_grid = wp.array(step_g, dtype=wp.vec3d)
-    rays.plane_range = wp.array(prange[slot_pixel], dtype=wp.vec2i)
+    rays.plane_range = wp.array(prange, dtype=wp.vec2i)
     rays.transmittance = wp.array(transmittance, dtype=wp.float64)
     lists = T.ListArg()
     lists.plane_depth = wp.array([plan.plane_depth(k) for k in range(plan.plane_count)], dtype=wp.float64)
+    lists.entrants = entrants
     lists.entrants_start = wp.array(starts.astype(np.int32))
-    lists.active = wp.empty(2 * n_slots, dtype=wp.int32)
+    lists.active = wp.empty(2 * n_pix, dtype=wp.int32)
     lists.counts = wp.zeros((plan.plane_count, 2), dtype=wp.int32)
-    lists.live_cell = wp.empty(n_slots, dtype=wp.vec3i)
-    lists.live_fraction = wp.empty(n_slots, dtype=wp.vec3d)
+    lists.live_cell = wp.empty(n_pix, dtype=wp.vec3i)
+    lists.live_fraction = wp.empty(n_pix, dtype=wp.vec3d)
     lo, hi = volume.bounds()
     x, y, z = volume.axes()
     checked = 0
     for k in range(plan.plane_count):
         t = plan.plane_depth(k)
-        lists.live = wp.full(n_slots, -1, dtype=wp.int32)
-        # a worker loop: one worker (the CPU's launch) on even planes, one per slot (a GPU's) on odd ones
-        stride = 1 if k % 2 == 0 else n_slots
+        lists.live = wp.full(n_pix, -1, dtype=wp.int32)
+        # a worker loop: one worker (the CPU's launch) on even planes, one per pixel (a GPU's) on odd ones
+        stride = 1 if k % 2 == 0 else n_pix
         wp.launch(advance_kernel(wp.float64, "uniform", skip_empty=False), dim=stride,
                   inputs=[k, stride, eps_t, grid, rays, dev.dummy_visibility("cpu")], outputs=[lists], device="cpu")
         n_live, n_active = (int(c) for c in lists.counts.numpy()[k])
         p = o_g + t * step_g
         expected = np.all((p >= lo) & (p <= hi), axis=1) & (transmittance >= eps_t)
-        in_range = (prange[slot_pixel, 0] <= k) & (k <= prange[slot_pixel, 1]) & (transmittance >= eps_t)
+        in_range = (prange[:, 0] <= k) & (k <= prange[:, 1]) & (transmittance >= eps_t)
         assert n_active == np.count_nonzero(in_range), f"active pixels after plane {k}"
         got = lists.live.numpy()
         np.testing.assert_array_equal(np.sort(got[:n_live]), np.nonzero(expected)[0], err_msg=f"live list of plane {k}")
-        assert np.all(np.diff(got[:n_live]) > 0), "on the CPU the live list comes out in slot order"
+        assert len(set(got[:n_live])) == n_live, "each pixel at most once a plane"
         assert np.all(got[n_live:] == -1), "nothing written past the count"
         q = p[got[:n_live]]
         for axis, coords in enumerate((x, y, z)):  # each live sample carries its SPEC 2 cell and fraction

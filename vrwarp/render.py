@@ -244,10 +244,10 @@ class Tile:
 
 def bytes_per_pixel(precision: str) -> int:
     """Per-pixel state of a tile: 5 vec3 and a scalar of ray data in ``precision``, the colour and
-    transmittance accumulators in float64, two plane ranges, a slot map, three list slots and the
+    transmittance accumulators in float64, a plane range, an entrant slot, three list slots and the
     live list's cell (3 int32) and fractions (a vec3)."""
     s = 4 if precision == "float32" else 8
-    return 16 * s + 24 + 8 + 2 * 8 + 4 + 3 * 4 + 12 + 3 * s
+    return 16 * s + 24 + 8 + 8 + 4 + 3 * 4 + 12 + 3 * s
 
 
 def resolve_threads(settings: RenderSettings, pixel_bytes: int | None = None) -> int:
@@ -317,24 +317,24 @@ def _fused_sweep(frame: _Frame) -> bool:
 
 
 def _kernels(frame: _Frame):
-    """(ray ranges, ray setup, count entrants, scatter entrants, sweep or (advance, shade), fill, resolve)."""
-    from .kernels.p1_ray_setup import ray_setup_kernels
+    """(ray setup, count entrants, scatter entrants, sweep or (advance, shade), resolve)."""
+    from .kernels.p1_ray_setup import ray_setup_kernel
     from .kernels.p2_samples import advance_kernel, entrant_kernels
-    from .kernels.p4_shade_composite import resolve_kernels, shade_composite_kernel
+    from .kernels.p4_shade_composite import resolve_kernel, shade_composite_kernel
     from .kernels.sweep import sweep_kernel
 
     if _fused_sweep(frame):
         planes = (sweep_kernel(frame.effects, frame.skip_empty),)
     else:
         planes = (advance_kernel(frame.dtype, frame.effects.grid, frame.skip_empty), shade_composite_kernel(frame.effects))
-    return (*ray_setup_kernels(frame.dtype), *entrant_kernels(frame.dtype), planes, *resolve_kernels(frame.dtype))
+    return ray_setup_kernel(frame.dtype), *entrant_kernels(frame.dtype), planes, resolve_kernel(frame.dtype)
 
 
 def _compile(frame: _Frame) -> None:
     import warp as wp
 
-    ranges_k, setup_k, count_k, scatter_k, plane_ks, fill_k, resolve_k = _kernels(frame)
-    for kernel in (ranges_k, setup_k, count_k, scatter_k, *plane_ks, fill_k, resolve_k):
+    setup_k, count_k, scatter_k, plane_ks, resolve_k = _kernels(frame)
+    for kernel in (setup_k, count_k, scatter_k, *plane_ks, resolve_k):
         wp.load_module(kernel.module, device=frame.device)
 
 
@@ -404,8 +404,7 @@ class _TileBuffers:
         self.live_cell = wp.empty(pixels, dtype=wp.vec3i, device=dev)  # each live sample's cell and fractions
         self.live_fraction = wp.empty(pixels, dtype=T.vec3, device=dev)
         self.active = wp.empty(2 * pixels, dtype=wp.int32, device=dev)  # two halves: even and odd planes
-        self.pixel_range = wp.empty(pixels, dtype=wp.vec2i, device=dev)  # in pixel order
-        self.slot_pixel = wp.empty(pixels, dtype=wp.int32, device=dev)  # pixels sorted by first plane
+        self.entrants = wp.empty(pixels, dtype=wp.int32, device=dev)  # pixels sorted by first plane
         self.clamp_flag = wp.zeros(1, dtype=wp.int32, device=dev)
         planes = frame.plan.plane_count
         self.per_plane = wp.empty(planes, dtype=wp.int32, device=dev)
@@ -420,8 +419,8 @@ class _TileBuffers:
                                                                     self.transmittance)
         self.lists = T.ListArg()
         lists = self.lists
-        lists.plane_depth, lists.entrants_start, lists.active, lists.counts = (self.plane_depth, self.entrants_start,
-                                                                               self.active, self.counts)
+        lists.plane_depth, lists.entrants, lists.entrants_start = self.plane_depth, self.entrants, self.entrants_start
+        lists.active, lists.counts = self.active, self.counts
         lists.live, lists.live_cell, lists.live_fraction = self.live, self.live_cell, self.live_fraction
         lists.clamp_flag = self.clamp_flag
 
@@ -430,7 +429,7 @@ def _render_tile(frame: _Frame, tile: Tile, b: _TileBuffers) -> tuple[int, bool]
     """Processes 1-4 for one tile; writes its pixels of ``frame.rgba``. Returns (samples taken, clamped)."""
     import warp as wp
 
-    ranges_k, setup_k, count_entrants, scatter_entrants, plane_ks, fill_k, resolve_k = _kernels(frame)
+    setup_k, count_entrants, scatter_entrants, plane_ks, resolve_k = _kernels(frame)
     dtype = frame.dtype
     n_pix = tile.pixel_count
     tile_vec = wp.vec4i(tile.row_start, tile.row_step, tile.col_start, tile.col_count)
@@ -440,27 +439,26 @@ def _render_tile(frame: _Frame, tile: Tile, b: _TileBuffers) -> tuple[int, bool]
         """Kernels are worker loops: one worker on the CPU (arguments read once per launch), n on a GPU."""
         return 1 if cpu else max(n, 1)
 
-    b.clamp_flag.zero_()
-    wp.launch(fill_k, dim=workers(n_pix), inputs=[tile_vec, dtype(frame.exposure), frame.background, n_pix,
-                                                  workers(n_pix)], outputs=[frame.rgba])
+    def resolve() -> None:
+        # process 5 (in memory): this tile's final pixels
+        wp.launch(resolve_k, dim=workers(n_pix), inputs=[tile_vec, dtype(frame.exposure), frame.background, b.color,
+                                                         b.transmittance, n_pix, workers(n_pix)], outputs=[frame.rgba])
 
-    # process 1: plane ranges in pixel order; pixels into slots sorted by first plane; each slot's ray
-    wp.launch(ranges_k, dim=workers(n_pix), inputs=[frame.view, frame.grid, tile_vec, n_pix, workers(n_pix)],
-              outputs=[b.pixel_range])
+    b.clamp_flag.zero_()
+    # process 1: every pixel's ray and plane range; the pixels listed by first plane (a counting sort)
+    wp.launch(setup_k, dim=workers(n_pix), inputs=[frame.view, frame.grid, tile_vec, n_pix, workers(n_pix)],
+              outputs=[*b.vec, b.segment_ratio, b.plane_range, b.color, b.transmittance])
     b.per_plane.zero_()
-    wp.launch(count_entrants, dim=n_pix, inputs=[b.pixel_range], outputs=[b.per_plane])
+    wp.launch(count_entrants, dim=n_pix, inputs=[b.plane_range], outputs=[b.per_plane])
     per_plane = b.per_plane.numpy()
     starts = np.zeros(per_plane.size + 1, dtype=np.int64)
     np.cumsum(per_plane, out=starts[1:])
-    n_slots = int(starts[-1])
-    if n_slots == 0:
+    if starts[-1] == 0:  # no ray meets the volume: background only
+        resolve()
         return 0, False
     b.entrants_start.assign(starts.astype(np.int32))
     wp.copy(b.cursor, b.entrants_start, count=per_plane.size)
-    wp.launch(scatter_entrants, dim=n_pix, inputs=[b.pixel_range, b.cursor], outputs=[b.slot_pixel])
-    wp.launch(setup_k, dim=workers(n_slots), inputs=[frame.view, frame.grid, tile_vec, b.slot_pixel, n_slots,
-                                                     workers(n_slots)],
-              outputs=[*b.vec, b.segment_ratio, b.plane_range, b.color, b.transmittance])
+    wp.launch(scatter_entrants, dim=n_pix, inputs=[b.plane_range, b.cursor], outputs=[b.entrants])
 
     # processes 2-4, plane by plane (the counts of each plane's lists stay on the device)
     b.counts.zero_()
@@ -472,7 +470,7 @@ def _render_tile(frame: _Frame, tile: Tile, b: _TileBuffers) -> tuple[int, bool]
                   outputs=[b.lists, b.rays])
     else:
         advance_k, shade_k = plane_ks
-        stride = workers(n_slots)
+        stride = workers(n_pix)
         advance = wp.launch(advance_k, dim=stride, inputs=[0, stride, eps_t, frame.grid, b.rays, frame.cell_visible],
                             outputs=[b.lists], record_cmd=True)
         shade = wp.launch(shade_k, dim=stride, inputs=[0, stride, frame.grid, frame.values, frame.nodes, frame.tf,
@@ -483,10 +481,7 @@ def _render_tile(frame: _Frame, tile: Tile, b: _TileBuffers) -> tuple[int, bool]
                 launch.set_param_at_index(0, k)
                 launch.launch()
 
-    # process 5 (in memory): this tile's final pixels
-    wp.launch(resolve_k, dim=workers(n_slots), inputs=[tile_vec, dtype(frame.exposure), frame.background,
-                                                       b.slot_pixel, b.color, b.transmittance, n_slots,
-                                                       workers(n_slots)], outputs=[frame.rgba])
+    resolve()
     taken = int(b.counts.numpy()[:, 0].sum())
     return taken, bool(b.clamp_flag.numpy()[0])
 

@@ -1,11 +1,11 @@
 """Process 1: per-pixel ray setup, vectorized over all pixels.
 
-For every pixel: its range of planes (first pass, pixel order; the driver then sorts
-the pixels into slots by their first plane), then per slot: the ray (SPEC 6), its sample position per unit depth in world
-and grid-local space (so the sample on plane k is ``origin + t_k * step``), the
-view vector, the opacity-correction exponent ``LEN / (s * L_ref)``, a
-conservative range of planes that can hold its samples, colour 0 and
-transmittance 1.
+For every pixel, in pixel order: the ray (SPEC 6), its sample position per unit
+depth in world and grid-local space (so the sample on plane k is
+``origin + t_k * step``), the view vector, the opacity-correction exponent
+``LEN / (s * L_ref)``, a conservative range of planes that can hold its samples,
+colour 0 and transmittance 1. The driver then lists the pixels by first plane
+(the entrants of each plane).
 """
 
 
@@ -17,7 +17,7 @@ from .types import types_for
 
 
 @functools.cache
-def ray_setup_kernels(dtype):
+def ray_setup_kernel(dtype):
     T = types_for(dtype)
     vec3 = T.vec3
     zero = dtype(0.0)
@@ -77,29 +77,12 @@ def ray_setup_kernels(dtype):
         return origin_world, step_world, origin_grid, step_grid, cos_fwd
 
     @wp.kernel(enable_backward=False, module="unique")
-    def ray_plane_ranges(
-        view: T.ViewArg,
-        grid: T.GridArg,
-        tile: wp.vec4i,
-        pixel_count: wp.int32,
-        stride: wp.int32,  # launch dim (worker loops: see p2_samples.advance_kernel)
-        # outputs
-        plane_range_out: wp.array(dtype=wp.vec2i),
-    ):
-        """The plane range of every tile pixel, in pixel order (used to sort pixels into slots)."""
-        for pixel in range(wp.tid(), pixel_count, stride):
-            origin, direction = pixel_ray(view, tile, pixel)
-            origin_world, step_world, origin_grid, step_grid, cos_fwd = steps(view, origin, direction)
-            plane_range_out[pixel] = plane_range(origin_grid, step_grid, grid, view)
-
-    @wp.kernel(enable_backward=False, module="unique")
     def setup_rays(
         view: T.ViewArg,
         grid: T.GridArg,
         tile: wp.vec4i,
-        slot_pixel: wp.array(dtype=wp.int32),  # the tile pixel held by each slot
-        slot_count: wp.int32,
-        stride: wp.int32,
+        pixel_count: wp.int32,
+        stride: wp.int32,  # launch dim (worker loops: see p2_samples.advance_func)
         # outputs
         origin_world_out: wp.array(dtype=vec3),
         step_world_out: wp.array(dtype=vec3),
@@ -111,20 +94,19 @@ def ray_setup_kernels(dtype):
         color_out: wp.array(dtype=wp.vec3d),
         transmittance_out: wp.array(dtype=wp.float64),
     ):
-        """Per-slot ray state. Slots hold pixels sorted by their first plane, so the active
-        list of every plane stays in slot order and its memory accesses stream."""
-        for slot in range(wp.tid(), slot_count, stride):
-            origin, direction = pixel_ray(view, tile, slot_pixel[slot])
+        """Per tile pixel, in pixel order: the ray's state and its range of planes."""
+        for pixel in range(wp.tid(), pixel_count, stride):
+            origin, direction = pixel_ray(view, tile, pixel)
             origin_world, step_world, origin_grid, step_grid, cos_fwd = steps(view, origin, direction)
-            origin_world_out[slot] = origin_world
-            step_world_out[slot] = step_world
-            origin_grid_out[slot] = origin_grid
-            step_grid_out[slot] = step_grid
-            view_dir_out[slot] = -direction
+            origin_world_out[pixel] = origin_world
+            step_world_out[pixel] = step_world
+            origin_grid_out[pixel] = origin_grid
+            step_grid_out[pixel] = step_grid
+            view_dir_out[pixel] = -direction
             # LEN = dt / cos_fwd (orthographic: cos_fwd = 1)
-            segment_ratio_out[slot] = view.dt / cos_fwd * view.inv_ref_length
-            plane_range_out[slot] = plane_range(origin_grid, step_grid, grid, view)
-            color_out[slot] = wp.vec3d(0.0, 0.0, 0.0)
-            transmittance_out[slot] = wp.float64(1.0)
+            segment_ratio_out[pixel] = view.dt / cos_fwd * view.inv_ref_length
+            plane_range_out[pixel] = plane_range(origin_grid, step_grid, grid, view)
+            color_out[pixel] = wp.vec3d(0.0, 0.0, 0.0)
+            transmittance_out[pixel] = wp.float64(1.0)
 
-    return ray_plane_ranges, setup_rays
+    return setup_rays

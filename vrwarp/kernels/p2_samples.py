@@ -317,8 +317,8 @@ def entrant_kernels(dtype):
 def advance_func(dtype, grid_kind: str = GRID_UNIFORM, skip_empty: bool = True):
     """Process 2 for plane k: keep the active pixels, list the live samples (atomic slots) and their cells.
 
-    Candidates are last plane's active slots plus the slots whose plane range starts at k
-    (slots are sorted by first plane, so the active list stays in slot order). A pixel
+    Candidates are last plane's active pixels plus the entrants whose plane range starts
+    at k (entrants are listed by first plane, pixel order within a plane). A pixel
     stays active while k is in its plane range and T >= eps_T; its sample is live when it
     lies in the closed domain and, with ``skip_empty``, in a cell the transfer function
     does not make fully transparent (such a sample changes neither C nor T). Each live
@@ -343,9 +343,11 @@ def advance_func(dtype, grid_kind: str = GRID_UNIFORM, skip_empty: bool = True):
         candidates = active_in_count + lists.entrants_start[plane + 1] - entrants_start
         t_plane = lists.plane_depth[plane]
         for c in range(worker, candidates, stride):
-            pixel = entrants_start + c - active_in_count  # a slot (pixels are stored sorted by first plane)
+            pixel = int(0)
             if c < active_in_count:
                 pixel = lists.active[active_in + c]
+            else:
+                pixel = lists.entrants[entrants_start + c - active_in_count]
             if plane > rays.plane_range[pixel][1] or rays.transmittance[pixel] < wp.float64(eps_t):
                 continue  # done for good: past its range, or opaque enough (early ray termination)
             lists.active[active_out + wp.atomic_add(lists.counts, plane, 1, 1)] = pixel

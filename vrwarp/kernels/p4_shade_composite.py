@@ -261,7 +261,7 @@ def shade_composite_kernel(effects: EffectSet):
 
 
 @functools.cache
-def resolve_kernels(dtype):
+def resolve_kernel(dtype):
     """Final pixels: linear RGB ``exposure * (C + T * background)``, alpha ``1 - T``, float32, row 0 on top."""
     T = types_for(dtype)
     vec3 = T.vec3
@@ -294,42 +294,27 @@ def resolve_kernels(dtype):
         rgba_out[row, col, 3] = wp.float32(alpha)
 
     @wp.kernel(enable_backward=False, module="unique")
-    def fill_background(
-        tile: wp.vec4i,
-        exposure: dtype,
-        background: vec3,
-        pixel_count: wp.int32,
-        stride: wp.int32,  # launch dim (worker loops: see p2_samples.advance_kernel)
-        # outputs
-        rgba_out: wp.array3d(dtype=wp.float32),
-    ):
-        """Every tile pixel as a ray that meets nothing: C = 0, T = 1."""
-        rgb = scaled(exposure, background)
-        for pixel in range(wp.tid(), pixel_count, stride):
-            store(rgba_out, tile, pixel, rgb, dtype(0.0))
-
-    @wp.kernel(enable_backward=False, module="unique")
     def resolve_pixels(
         tile: wp.vec4i,
         exposure: dtype,
         background: vec3,
-        slot_pixel: wp.array(dtype=wp.int32),
         color_in: wp.array(dtype=wp.vec3d),
         transmittance_in: wp.array(dtype=wp.float64),
-        slot_count: wp.int32,
-        stride: wp.int32,
+        pixel_count: wp.int32,
+        stride: wp.int32,  # launch dim (worker loops: see p2_samples.advance_func)
         # outputs
         rgba_out: wp.array3d(dtype=wp.float32),
     ):
+        """Every tile pixel; one that met nothing has C = 0 and T = 1 (the background)."""
         bg = wp.vec3d(wp.float64(background[0]), wp.float64(background[1]), wp.float64(background[2]))
         big = wp.float64(3.4028234663852886e38)
-        for slot in range(wp.tid(), slot_count, stride):
-            t = transmittance_in[slot]
-            c = color_in[slot] + t * bg  # float64; to dtype saturating (a float32 C may exceed FLT_MAX here)
+        for pixel in range(wp.tid(), pixel_count, stride):
+            t = transmittance_in[pixel]
+            c = color_in[pixel] + t * bg  # float64; to dtype saturating (a float32 C may exceed FLT_MAX here)
             rgb = vec3(dtype(wp.min(c[0], big)), dtype(wp.min(c[1], big)), dtype(wp.min(c[2], big)))
-            store(rgba_out, tile, slot_pixel[slot], scaled(exposure, rgb), dtype(wp.float64(1.0) - t))
+            store(rgba_out, tile, pixel, scaled(exposure, rgb), dtype(wp.float64(1.0) - t))
 
-    return fill_background, resolve_pixels
+    return resolve_pixels
 
 
 @functools.cache

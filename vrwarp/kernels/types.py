@@ -121,7 +121,7 @@ def types_for(dtype) -> SimpleNamespace:
 
     @wp.struct
     class RayArg:
-        """A tile's per-slot ray state (process 1); C and T are updated by process 4."""
+        """A tile's per-pixel ray state (process 1); C and T are updated by process 4."""
 
         origin_world: wp.array(dtype=vec3)  # sample at depth t: origin + t * step
         step_world: wp.array(dtype=vec3)
@@ -138,10 +138,11 @@ def types_for(dtype) -> SimpleNamespace:
         """A tile's per-plane lists (process 2). Counts stay on the device: no host read per plane."""
 
         plane_depth: wp.array(dtype=dtype)  # t_k, world units
-        entrants_start: wp.array(dtype=wp.int32)  # slots [start[k], start[k + 1]) enter at plane k
+        entrants: wp.array(dtype=wp.int32)  # the pixels with a plane range, sorted by first plane
+        entrants_start: wp.array(dtype=wp.int32)  # entrants [start[k], start[k + 1]) enter at plane k
         active: wp.array(dtype=wp.int32)  # two halves, used alternately by even and odd planes
         counts: wp.array2d(dtype=wp.int32)  # per plane: (live samples, active pixels after it)
-        live: wp.array(dtype=wp.int32)  # the live samples' slots,
+        live: wp.array(dtype=wp.int32)  # the live samples' pixels,
         live_cell: wp.array(dtype=wp.vec3i)  # their cells
         live_fraction: wp.array(dtype=vec3)  # and fractions (SPEC 2)
         clamp_flag: wp.array(dtype=wp.int32)  # paper compositing: set when T was clamped
