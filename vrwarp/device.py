@@ -348,6 +348,17 @@ def transfer_arg(tf: TransferFunction, precision: str, device: str):
         return per_tf[key]
 
 
+def _inverse_widths(x: np.ndarray, dt) -> np.ndarray:
+    """1 / (x[i+1] - x[i]) per knot interval, in float64 then rounded; 0 where it is not a finite normal
+    number in ``dt`` (the kernel then divides). One entry for a single knot."""
+    if x.size < 2:
+        return np.ones(1, dtype=dt)
+    with np.errstate(over="ignore", divide="ignore"):
+        inv = (1.0 / np.diff(x.astype(dt).astype(np.float64))).astype(dt)
+    inv[~(np.isfinite(inv) & (inv >= np.finfo(dt).tiny))] = 0
+    return inv
+
+
 def _transfer_arg(tf: TransferFunction, precision: str, device: str):
     T = types_for(DTYPES[precision])
     dt = np_dtype(precision)
@@ -359,6 +370,8 @@ def _transfer_arg(tf: TransferFunction, precision: str, device: str):
     a.opacity_t = wp.array((1.0 - tf.opacities).astype(dt), dtype=T.dtype, device=device)
     a.constant = 1 if tf.interpolation == "constant" else 0
     a.color_step, a.opacity_step = (search_step(x.size) for x in (tf.color_positions, tf.opacity_positions))
+    a.color_inv_width, a.opacity_inv_width = (
+        wp.array(_inverse_widths(x, dt), dtype=T.dtype, device=device) for x in (tf.color_positions, tf.opacity_positions))
     a.log10 = 1 if tf.scale == "log10" else 0
     return a
 

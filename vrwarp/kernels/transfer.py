@@ -30,7 +30,8 @@ def transfer_funcs(dtype):
         return v
 
     @wp.func
-    def piecewise(x: wp.array(dtype=dtype), y: wp.array(dtype=Any), constant: int, top_step: int, v: dtype):
+    def piecewise(x: wp.array(dtype=dtype), inv_width: wp.array(dtype=dtype), y: wp.array(dtype=Any), constant: int,
+                  top_step: int, v: dtype):
         """Knots (x, y) at v: linear or constant between knots, clamped outside (SPEC 4).
 
         Branch-free in the common case: the interval is found by the grid's binary search
@@ -44,25 +45,32 @@ def transfer_funcs(dtype):
         if constant != 0:
             return y[i + wp.where(v >= x[i + 1], 1, 0)]
         num = v - x[i]
-        den = x[i + 1] - x[i]
-        if not (finite(num) and finite(den)):  # knots near the float maximum: a difference overflowed
-            num = v * half - x[i] * half
-            den = x[i + 1] * half - x[i] * half
-        w = wp.clamp(num / den, dtype(0.0), one)
+        inv = inv_width[i]  # 1 / (x[i+1] - x[i]) formed in float64; 0 where not a normal float
+        w = num * inv
+        if inv == dtype(0.0) or not finite(num):  # knots near the float range's ends: divide, halved if need be
+            den = x[i + 1] - x[i]
+            if not (finite(num) and finite(den)):
+                num = v * half - x[i] * half
+                den = x[i + 1] * half - x[i] * half
+            w = num / den
+        w = wp.clamp(w, dtype(0.0), one)
         return y[i] * (one - w) + y[i + 1] * w
 
     @wp.func
     def transfer_opacity(tf: T.TransferArg, value: dtype):
-        return piecewise(tf.opacity_x, tf.opacity_a, tf.constant, tf.opacity_step, lookup_position(tf, value))
+        return piecewise(tf.opacity_x, tf.opacity_inv_width, tf.opacity_a, tf.constant, tf.opacity_step,
+                         lookup_position(tf, value))
 
     @wp.func
     def transfer_transparency(tf: T.TransferArg, value: dtype):
         """1 - opacity from knots of 1 - a formed in float64: no cancellation near a = 1."""
-        return piecewise(tf.opacity_x, tf.opacity_t, tf.constant, tf.opacity_step, lookup_position(tf, value))
+        return piecewise(tf.opacity_x, tf.opacity_inv_width, tf.opacity_t, tf.constant, tf.opacity_step,
+                         lookup_position(tf, value))
 
     @wp.func
     def transfer_color(tf: T.TransferArg, value: dtype):
-        return piecewise(tf.color_x, tf.color_rgb, tf.constant, tf.color_step, lookup_position(tf, value))
+        return piecewise(tf.color_x, tf.color_inv_width, tf.color_rgb, tf.constant, tf.color_step,
+                         lookup_position(tf, value))
 
     @wp.func
     def max_opacity(tf: T.TransferArg, lo: dtype, hi: dtype):

@@ -80,6 +80,8 @@ def types_for(dtype) -> SimpleNamespace:
         log10: wp.int32  # 1: knots are looked up at log10(value)
         color_step: wp.int32  # the knot search's first step: the largest power of two <= n - 2 (0: n <= 2)
         opacity_step: wp.int32
+        color_inv_width: wp.array(dtype=dtype)  # 1 / (x[i+1] - x[i]) per interval, formed in float64
+        opacity_inv_width: wp.array(dtype=dtype)
 
     @wp.struct
     class LightsArg:
