@@ -437,6 +437,8 @@ def shade_arg(material: Material, volume: Volume, g_eps: float, eps_t: float, pr
     T = types_for(DTYPES[precision])
     s = T.ShadeArg()
     s.ka, s.kd, s.ks, s.shininess = (T.dtype(v) for v in (material.ka, material.kd, material.ks, material.shininess))
+    n = material.shininess
+    s.shininess_int = int(n) if n == int(n) and 0 <= n <= 1024 else -1
     normal_from_grid = np.linalg.inv(volume.world_from_grid[:3, :3]).T
     s.normal_from_grid = T.mat33(*normal_from_grid.reshape(-1))
     s.g_eps = T.dtype(g_eps)

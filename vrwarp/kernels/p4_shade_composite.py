@@ -36,6 +36,21 @@ def light_funcs(dtype, diffuse: bool, specular: bool):
         return vec3(wp.min(v[0], big), wp.min(v[1], big), wp.min(v[2], big))
 
     @wp.func
+    def power(x: dtype, shade: T.ShadeArg):
+        """x^shininess: by repeated squaring for whole exponents up to 2^10 (no libm call), else wp.pow."""
+        if shade.shininess_int < 0:
+            return wp.pow(x, shade.shininess)
+        result = one
+        base = x
+        e = shade.shininess_int
+        while e > 0:
+            if e % 2 == 1:
+                result = result * base
+            base = base * base
+            e = e / 2
+        return result
+
+    @wp.func
     def phong(n: vec3, to_light: vec3, view_dir: vec3, c: vec3, e: vec3, kd_l: dtype, ks_l: dtype,
               shade: T.ShadeArg):
         """E * (kd kd_l c max(N.L, 0) + ks ks_l max(R.V, 0)^n [N.L > 0]); zero when N.L <= 0."""
@@ -48,7 +63,7 @@ def light_funcs(dtype, diffuse: bool, specular: bool):
             if wp.static(specular):
                 rv = wp.dot(two * ndl * n - to_light, view_dir)
                 if rv > zero or shade.shininess == zero:  # else max(R.V, 0)^n = 0: no pow call
-                    spec = wp.min(wp.min(shade.ks * ks_l, big) * wp.pow(wp.max(rv, zero), shade.shininess), big)
+                    spec = wp.min(wp.min(shade.ks * ks_l, big) * power(wp.max(rv, zero), shade), big)
                     out = saturate(out + vec3(spec, spec, spec))
             out = saturate(wp.cw_mul(out, e))
         return out

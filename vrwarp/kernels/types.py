@@ -117,6 +117,7 @@ def types_for(dtype) -> SimpleNamespace:
         kd: dtype
         ks: dtype
         shininess: dtype
+        shininess_int: wp.int32  # the shininess if a whole number in [0, 1024], else -1
         normal_from_grid: mat33  # inverse-transpose of world_from_grid's linear part
         g_eps: dtype  # no normal when |grid-local gradient| <= g_eps
         eps_t: dtype  # early ray termination threshold
