@@ -162,6 +162,8 @@ def render(scene: Scene, settings: RenderSettings | None = None, stats: dict | N
     dtype = DTYPES[precision]
     T = types_for(dtype)
 
+    if device.is_cpu and resolve_threads(settings, bytes_per_pixel(precision)) > 1:
+        _wake_workers()  # while this thread prepares the frame: a CPU idle since the last frame takes a while
     dv = dev.device_volume(scene.volume, precision, device, need_gradients=effects.normals)
     frame = _Frame(
         effects=effects, plan=plan, dtype=dtype, device=device,
@@ -211,8 +213,10 @@ def render(scene: Scene, settings: RenderSettings | None = None, stats: dict | N
                             tile = queue.pop()
                         done.append(_render_tile(frame, tile, buffers))
 
-            futures = [_executor(workers).submit(work) for _ in range(workers)]
-            results = [r for f in futures for r in f.result()]
+            # the calling thread works too: one thread fewer to wake (a woken thread can start late)
+            futures = [_executor(workers - 1).submit(work) for _ in range(workers - 1)]
+            results = work()
+            results += [r for f in futures for r in f.result()]
             _give_back(frame, max_pixels, held)
         samples_taken = sum(r[0] for r in results)
         image = frame.rgba.numpy()
@@ -272,7 +276,8 @@ def split_tiles(width: int, height: int, settings: RenderSettings, pixel_bytes: 
         return [Tile(y, 1, min(th, height - y), x, min(tw, width - x))
                 for y in range(0, height, th) for x in range(0, width, tw)]
     threads = resolve_threads(settings, pixel_bytes)
-    groups = min(height, threads)
+    # two row groups a thread: a thread that starts late (woken from idle) is made up for by the others
+    groups = min(height, threads if threads == 1 else 2 * threads)
     budget = getattr(settings, "max_memory", None)
     if budget is not None:
         # the budget is the total: every worker thread holds one tile's state at a time
@@ -353,6 +358,14 @@ def _executor(workers: int):
         if _pool_executor is None or _pool_executor._max_workers < workers:
             _pool_executor = ThreadPoolExecutor(max_workers=workers, thread_name_prefix="vrwarp-tile")
         return _pool_executor
+
+
+def _wake_workers() -> None:
+    """Give the (idle) tile threads something to do now, so they are running when the tiles come."""
+    executor = _pool_executor
+    if executor is not None:
+        for _ in range(executor._max_workers):
+            executor.submit(time.sleep, 0)
 
 
 def _pool_key(frame: _Frame, pixels: int) -> tuple:
