@@ -52,16 +52,14 @@ def sample_funcs(dtype, grid_kind: str = GRID_UNIFORM):
     search_axis = cell_search_func(dtype)  # the paper's search
 
     @wp.func
-    def bucket_of(lo: dtype, inv_width: dtype, count: int, v: dtype):
-        """v's bucket of a rectilinear axis (device.BucketTable: the host uses the same arithmetic)."""
-        f = wp.clamp((v - lo) * inv_width, dtype(0.0), dtype(count - 1))
-        return wp.max(wp.min(int(wp.floor(f)), count - 1), 0)
-
-    @wp.func
     def buckets_of(p: vec3, grid: T.GridArg):
-        return wp.vec3i(bucket_of(grid.lo[0], grid.bucket_inv_width[0], grid.bucket_count[0], p[0]),
-                        bucket_of(grid.lo[1], grid.bucket_inv_width[1], grid.bucket_count[1], p[1]),
-                        bucket_of(grid.lo[2], grid.bucket_inv_width[2], grid.bucket_count[2], p[2]))
+        """p's bucket on each rectilinear axis (device.BucketTable: the host uses the same arithmetic).
+
+        Written as the uniform cell lookup, so the compiler vectorizes it; for points in the domain."""
+        f = wp.cw_mul(p - grid.lo, grid.bucket_inv_width)
+        return wp.vec3i(wp.max(wp.min(int(wp.floor(f[0])), grid.bucket_count[0] - 1), 0),
+                        wp.max(wp.min(int(wp.floor(f[1])), grid.bucket_count[1] - 1), 0),
+                        wp.max(wp.min(int(wp.floor(f[2])), grid.bucket_count[2] - 1), 0))
 
     @wp.func
     def maybe_visible(b: wp.vec3i, grid: T.GridArg):
