@@ -16,8 +16,8 @@ import numpy as np
 from .scene import AmbientLight, DirectionalLight, PointLight, RenderSettings, Scene, SpotLight
 
 GRID_UNIFORM = "uniform"
-GRID_RECTILINEAR_SEARCH = "rectilinear-search"  # the paper's per-axis search (bisection)
-GRID_RECTILINEAR_TABLE = "rectilinear-table"  # O(1) bucket table + short exact walk
+GRID_RECTILINEAR_SEARCH = "rectilinear-search"  # the paper's per-axis binary search
+GRID_RECTILINEAR_TABLE = "rectilinear-table"  # O(1) exact bucket table (device.BucketTable)
 
 
 @dataclass(frozen=True)
