@@ -155,6 +155,18 @@ def test_trilinear_error_shrinks_four_times_per_halving():
     assert all(3.5 < r < 4.5 for r in ratios), (errors, ratios)  # measured: 3.73, 3.89
 
 
+def test_paper_benchmark_float32_within_2e3_of_float64():
+    """The paper's work unit (250 x 250, 72 samples per ray): the fast float32 path against the
+    float64 path, the accuracy the benchmark's speed is measured at (issue 7: <= 2e-3 max abs)."""
+    scene = silicon_scene()
+    st = vr.RenderSettings(width=250, height=250, samples_per_ray=72)
+    single = vr.render(scene, st).astype(np.float64)
+    double = vr.render(scene, vr.RenderSettings(width=250, height=250, samples_per_ray=72,
+                                                precision="float64")).astype(np.float64)
+    assert double[..., 3].max() > 0.5, "the volume is in view"
+    assert np.max(np.abs(single - double)) <= 2e-3
+
+
 def test_paper_compositing_does_not_converge_physical_does():
     """As the step shrinks, 'physical' compositing converges to the reference; 'paper' does not."""
     scene = silicon_scene()
