@@ -26,6 +26,7 @@ class EffectSet:
     grid: str = GRID_UNIFORM
     interpolation: str = "trilinear"
     compositing: str = "physical"
+    projection: str = "perspective"  # orthographic: every ray has the same direction, step and segment ratio
     gradient: str = "paper"  # paper | analytic | central (SPEC 3; only when normals are needed)
     shading: bool = True  # False: emission-absorption only (I = c)
     ambient: bool = False
@@ -51,7 +52,7 @@ class EffectSet:
             on.append("normals")
         gradient = f" gradient={self.gradient}" if self.normals else ""
         return (f"precision={self.precision} grid={self.grid} interpolation={self.interpolation} "
-                f"compositing={self.compositing}{gradient} effects=[{', '.join(on) or 'emission-absorption only'}] "
+                f"compositing={self.compositing} projection={self.projection}{gradient} effects=[{', '.join(on) or 'emission-absorption only'}] "
                 f"variant={self.variant_name()}")
 
     def variant_name(self) -> str:
@@ -60,7 +61,9 @@ class EffectSet:
                                                       self.point, self.directional, self.spot)) if on)
         grid = {GRID_UNIFORM: "u", GRID_RECTILINEAR_SEARCH: "rs", GRID_RECTILINEAR_TABLE: "rt"}[self.grid]
         gradient = f"-g{self.gradient[0]}" if self.normals and self.gradient != "paper" else ""
-        return f"{self.precision[-2:]}-{grid}-{self.interpolation[0]}-{self.compositing[:2]}-{bits or 'ea'}{gradient}"
+        ortho = "-o" if self.projection == "orthographic" else ""
+        return (f"{self.precision[-2:]}-{grid}-{self.interpolation[0]}-{self.compositing[:2]}-{bits or 'ea'}"
+                f"{gradient}{ortho}")
 
 
 def _nonzero(v) -> bool:
@@ -107,6 +110,7 @@ def effect_set(scene: Scene, settings: RenderSettings) -> EffectSet:
         grid=grid,
         interpolation=settings.interpolation,
         compositing=settings.compositing,
+        projection=scene.camera.projection,
         gradient=settings.gradient if (diffuse or specular) else "paper",
         shading=mat.shading,
         ambient=bool(lights["ambient"]),

@@ -114,7 +114,7 @@ def general_form(scene: Scene, settings: RenderSettings) -> tuple[Scene, EffectS
             "point": PointLight(intensity=0.0), "spot": SpotLight(intensity=0.0)}
     lights = {kind: ls if ls else [zero[kind]] for kind, ls in lights.items()}
     general = EffectSet(precision=effects.precision, grid=effects.grid, interpolation=effects.interpolation,
-                        compositing=effects.compositing, gradient=effects.gradient, shading=True, ambient=True,
+                        compositing=effects.compositing, projection=effects.projection, gradient=effects.gradient, shading=True, ambient=True,
                         diffuse=True, specular=True, directional=True, point=True, spot=True)
     return scene.replace(material=material), general, lights
 
@@ -331,7 +331,9 @@ def _kernels(frame: _Frame):
     if _fused_sweep(frame):
         planes = (sweep_kernel(frame.effects, frame.skip_empty),)
     else:
-        planes = (advance_kernel(frame.dtype, frame.effects.grid, frame.skip_empty), shade_composite_kernel(frame.effects))
+        ortho = frame.effects.projection == "orthographic"
+        planes = (advance_kernel(frame.dtype, frame.effects.grid, frame.skip_empty, ortho),
+                  shade_composite_kernel(frame.effects))
     return ray_setup_kernel(frame.dtype), *entrant_kernels(frame.dtype), planes, resolve_kernel(frame.dtype)
 
 

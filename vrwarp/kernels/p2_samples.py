@@ -312,7 +312,7 @@ def entrant_kernels(dtype):
 
 
 @functools.cache
-def advance_func(dtype, grid_kind: str = GRID_UNIFORM, skip_empty: bool = True):
+def advance_func(dtype, grid_kind: str = GRID_UNIFORM, skip_empty: bool = True, orthographic: bool = False):
     """Process 2 for plane k: keep the active pixels, list the live samples (atomic slots) and their cells.
 
     Candidates are last plane's active pixels plus the entrants whose plane range starts
@@ -324,6 +324,7 @@ def advance_func(dtype, grid_kind: str = GRID_UNIFORM, skip_empty: bool = True):
 
     A worker loop: worker w of ``stride`` takes candidates w, w + stride, ... (one worker
     on the CPU, where the arguments are then read once per launch; one per candidate on a GPU).
+    ``orthographic``: every ray has the same step (pixel 0's), read once.
     """
     T = types_for(dtype)
     f = sample_funcs(dtype, grid_kind)
@@ -340,6 +341,7 @@ def advance_func(dtype, grid_kind: str = GRID_UNIFORM, skip_empty: bool = True):
         entrants_start = lists.entrants_start[plane]
         candidates = active_in_count + lists.entrants_start[plane + 1] - entrants_start
         t_plane = lists.plane_depth[plane]
+        step_same = rays.step_grid[0]  # orthographic: every pixel's step
         for c in range(worker, candidates, stride):
             pixel = int(0)
             if c < active_in_count:
@@ -349,7 +351,10 @@ def advance_func(dtype, grid_kind: str = GRID_UNIFORM, skip_empty: bool = True):
             if plane > rays.plane_range[pixel][1] or rays.transmittance[pixel] < wp.float64(eps_t):
                 continue  # done for good: past its range, or opaque enough (early ray termination)
             lists.active[active_out + wp.atomic_add(lists.counts, plane, 1, 1)] = pixel
-            p = rays.origin_grid[pixel] + t_plane * rays.step_grid[pixel]
+            step = step_same
+            if wp.static(not orthographic):
+                step = rays.step_grid[pixel]
+            p = rays.origin_grid[pixel] + t_plane * step
             if f.inside_domain(p, grid):
                 cell = wp.vec3i(0, 0, 0)
                 if wp.static(skip_empty and grid_kind != GRID_UNIFORM):
@@ -373,10 +378,10 @@ def advance_func(dtype, grid_kind: str = GRID_UNIFORM, skip_empty: bool = True):
 
 
 @functools.cache
-def advance_kernel(dtype, grid_kind: str = GRID_UNIFORM, skip_empty: bool = True):
+def advance_kernel(dtype, grid_kind: str = GRID_UNIFORM, skip_empty: bool = True, orthographic: bool = False):
     """One plane of process 2 as its own launch (GPUs; the CPU runs the whole sweep in one, see sweep.py)."""
     T = types_for(dtype)
-    advance_plane = advance_func(dtype, grid_kind, skip_empty)
+    advance_plane = advance_func(dtype, grid_kind, skip_empty, orthographic)
 
     @wp.kernel(enable_backward=False, module="unique")
     def advance_samples(

@@ -180,6 +180,7 @@ def shade_func(effects: EffectSet):
     paper = effects.compositing == "paper"
     normals = effects.normals
     fused_nodes = normals and not nearest and effects.gradient == "paper"
+    ortho = effects.projection == "orthographic"
     single = dtype is wp.float32
 
     @wp.func
@@ -187,6 +188,11 @@ def shade_func(effects: EffectSet):
                     nodes: wp.array3d(dtype=T.vec4), tf: T.TransferArg, lights: T.LightsArg, shade: T.ShadeArg,
                     rays: T.RayArg, lists: T.ListArg):
         t_plane = lists.plane_depth[plane]
+        # orthographic: every ray has pixel 0's direction, step and segment ratio, read once
+        view_same = rays.view_dir[0]
+        ratio_same = rays.segment_ratio[0]
+        step_world_same = rays.step_world[0]
+        step_grid_same = rays.step_grid[0]
         for s in range(worker, lists.counts[plane, 0], stride):
             pixel = lists.live[s]
             cell = lists.live_cell[s]
@@ -207,10 +213,15 @@ def shade_func(effects: EffectSet):
             if a > dtype(0.5):
                 tr = wp.float64(TF.transfer_transparency(tf, value))
             t_old = rays.transmittance[pixel]  # float64 at both precisions
-            ratio = wp.float64(rays.segment_ratio[pixel])
+            segment_ratio = ratio_same
+            if wp.static(not ortho):
+                segment_ratio = rays.segment_ratio[pixel]
+            ratio = wp.float64(segment_ratio)
             if a > zero:
                 c = TF.transfer_color(tf, value)
-                view_dir = rays.view_dir[pixel]
+                view_dir = view_same
+                if wp.static(not ortho):
+                    view_dir = rays.view_dir[pixel]
                 n = vec3(zero, zero, zero)
                 if wp.static(normals):
                     g = vec3(q[0], q[1], q[2])
@@ -218,10 +229,16 @@ def shade_func(effects: EffectSet):
                         nq = nodes[node[0], node[1], node[2]]
                         g = vec3(nq[0], nq[1], nq[2])
                     elif wp.static(not fused_nodes):
-                        p_grid = rays.origin_grid[pixel] + t_plane * rays.step_grid[pixel]
+                        step_grid = step_grid_same
+                        if wp.static(not ortho):
+                            step_grid = rays.step_grid[pixel]
+                        p_grid = rays.origin_grid[pixel] + t_plane * step_grid
                         g = sample_gradient(values, nodes, grid, cell, u, p_grid)
                     n = shading_normal(g, view_dir, shade)
-                p_world = rays.origin_world[pixel] + t_plane * rays.step_world[pixel]
+                step_world = step_world_same
+                if wp.static(not ortho):
+                    step_world = rays.step_world[pixel]
+                p_world = rays.origin_world[pixel] + t_plane * step_world
                 intensity = shade_sample(c, p_world, n, view_dir, lights, shade)
                 i64 = wp.vec3d(wp.float64(intensity[0]), wp.float64(intensity[1]), wp.float64(intensity[2]))
                 if wp.static(paper):
@@ -231,7 +248,7 @@ def shade_func(effects: EffectSet):
                     if wp.static(single):
                         # float32 is exact enough unless 1 - a sits within a few ulps of 1 (faint media)
                         if a > dtype(1e-3):
-                            big_a = wp.float64(wp.pow(dtype(tr), rays.segment_ratio[pixel]))
+                            big_a = wp.float64(wp.pow(dtype(tr), segment_ratio))
                         else:
                             big_a = wp.pow(tr, ratio)
                     else:

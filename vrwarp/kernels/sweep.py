@@ -21,7 +21,7 @@ from .types import DTYPES, types_for
 def sweep_kernel(effects: EffectSet, skip_empty: bool):
     dtype = DTYPES[effects.precision]
     T = types_for(dtype)
-    advance_plane = advance_func(dtype, effects.grid, skip_empty)
+    advance_plane = advance_func(dtype, effects.grid, skip_empty, effects.projection == "orthographic")
     shade_plane = shade_func(effects)
 
     @wp.kernel(enable_backward=False, module="unique")
