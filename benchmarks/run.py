@@ -367,7 +367,10 @@ def run_scene(sid: int, args, log, tmp: Path) -> tuple[list[dict], dict]:
             if w.system != "numpy":
                 w.ask("frame")
         for rnd in range(frames):
-            for w in workers:
+            # the order rotates every round: no system always follows the same one (on this VM a core that
+            # idled through another system's single-threaded frame wakes slowly for the next frame)
+            k = rnd % len(workers)
+            for w in workers[k:] + workers[:k]:
                 if rnd < w.frames:
                     w.frame()
         extra["load_end"] = load_str()
