@@ -112,37 +112,40 @@ def test_gradient_modes_render(mode):
     assert vr.effect_set(_scene(), vr.RenderSettings(gradient=mode)).gradient == mode
 
 
-@pytest.mark.parametrize("precision", ["float32", "float64"])
-def test_empty_space_skipping_changes_nothing(precision):
-    """Samples in cells the TF makes fully transparent are dropped: bit-identical image."""
+def _render_without(lever: str, scene, settings):
+    """Render with one of the driver's benchmark levers switched off."""
     from vrwarp.render import LEVERS
 
+    LEVERS[lever] = False
+    try:
+        return vr.render(scene, settings)
+    finally:
+        LEVERS[lever] = True
+
+
+@pytest.mark.parametrize("grid", ["uniform", "table", "search"])
+@pytest.mark.parametrize("precision", ["float32", "float64"])
+def test_empty_space_skipping_changes_nothing(precision, grid):
+    """Samples in cells (rectilinear: in bucket boxes) the TF makes fully transparent are dropped:
+    bit-identical image."""
     rng = np.random.default_rng(3)
     values = rng.random((17, 13, 19)) ** 4  # mostly small: much empty space below the first opaque knot
-    scene = _scene(volume=vr.Volume(values, vr.UniformGrid(spacing=(0.12, 0.15, 0.1))),
+    uniform = vr.UniformGrid(spacing=(0.12, 0.15, 0.1))
+    if grid == "uniform":
+        g, lookup = uniform, "table"
+    else:  # stretched axes: cells of different widths
+        axes = [a[0] + (a - a[0]) * (1 + 0.5 * np.linspace(0, 1, a.size)) for a in uniform.axes(values.shape)]
+        g, lookup = vr.RectilinearGrid(*axes), grid
+    scene = _scene(volume=vr.Volume(values, g),
                    transfer=vr.TransferFunction([0.0, 1.0], [[1, 0.5, 0.2], [0.2, 0.5, 1.0]],
                                                 [0.0, 0.3, 0.31, 1.0], [0.0, 0.0, 0.4, 0.9]))
-    st = vr.RenderSettings(width=24, height=18, precision=precision)
-    skipped = vr.render(scene, st)
-    LEVERS["empty_space_skipping"] = False
-    try:
-        full = vr.render(scene, st)
-    finally:
-        LEVERS["empty_space_skipping"] = True
-    assert np.array_equal(skipped, full)
+    st = vr.RenderSettings(width=24, height=18, precision=precision, cell_lookup=lookup)
+    assert np.array_equal(vr.render(scene, st), _render_without("empty_space_skipping", scene, st))
 
 
 @pytest.mark.parametrize("compositing", ["physical", "paper"])
 def test_fused_cpu_sweep_equals_one_launch_per_plane(compositing):
     """The CPU's one-launch sweep and the per-plane launches (the GPU path) give the same image, bit for bit."""
-    from vrwarp.render import LEVERS
-
     scene = _scene()
     st = vr.RenderSettings(width=23, height=17, compositing=compositing, tile_size=(8, 8))
-    fused = vr.render(scene, st)
-    LEVERS["fused_sweep"] = False
-    try:
-        per_plane = vr.render(scene, st)
-    finally:
-        LEVERS["fused_sweep"] = True
-    assert np.array_equal(fused, per_plane)
+    assert np.array_equal(vr.render(scene, st), _render_without("fused_sweep", scene, st))
