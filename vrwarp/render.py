@@ -1,12 +1,14 @@
 """The render driver: scene -> device arguments -> the slab sweep -> an RGBA image.
 
-Launch order per frame (Takei's processes):
-  1. ``setup_rays``                     all pixels, once
+Launch order per tile (Takei's processes):
+  1. ``setup_rays``                     all pixels, once; ``count_entrants``, ``scatter_entrants``: the
+                                        pixels listed by first plane
   2. per plane k, front to back:
      ``advance_samples``                the active pixels whose plane range holds k -> live list of samples
                                         with their cells (atomic slots); samples in cells the TF makes
                                         fully transparent are left out
      ``shade_composite_samples``        the live list only: reconstruct, TF, gradient, light, composite
+     (on the CPU both run in one launch for all planes, ``sweep_planes``: see kernels/sweep.py)
   3. ``resolve_pixels``                 C, T -> linear RGBA
 """
 

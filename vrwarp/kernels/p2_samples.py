@@ -1,9 +1,11 @@
 """Process 2: the samples of one plane, the live list, and reconstruction at listed samples.
 
 Per plane, front to back: each pixel's sample point (depth t_k on its ray), the
-live test (inside the closed domain and transmittance >= eps_T), and atomic
-compaction of the live pixels into a list. Interpolation (trilinear or nearest,
-SPEC 2) then runs over the list only.
+live test (inside the closed domain, transmittance >= eps_T, and not in a cell the
+transfer function leaves empty), the cell lookup (uniform arithmetic, the paper's
+binary search or an O(1) bucket table; SPEC 2) and atomic compaction of the live
+samples, with their cells and fractions, into a list. Interpolation (trilinear or
+nearest) then runs over the list only.
 """
 
 
