@@ -100,16 +100,20 @@ def effect_scenes() -> dict:
 
 
 def suite_effects(frames: int) -> list[dict]:
-    """Specialized variant vs the general kernel (every term, zero inputs), interleaved per scene."""
-    settings = vs.RenderSettings(width=250, height=250, samples_per_ray=72)
+    """Specialized variant vs the general kernel (every term, zero inputs), interleaved per scene.
+
+    One thread: the comparison is about the kernels, and two threads on a VM add wake-up noise.
+    """
+    settings = vs.RenderSettings(width=250, height=250, samples_per_ray=72, threads=1)
     rows = []
     for name, scene in effect_scenes().items():
-        spec = time_frames(scene, settings, frames)
-        gen = time_frames(scene, settings, frames, general=True)
-        diff = float(np.max(np.abs(render(scene, settings) - render(scene, settings, general=True))))
-        rows.append({"scene": name, "variant": spec["variant"], "specialized_ms": spec["median_ms"],
-                     "general_ms": gen["median_ms"], "speedup": gen["median_ms"] / spec["median_ms"],
-                     "max_abs_diff": diff})
+        times = _interleaved({"specialized": lambda scene=scene: render(scene, settings),
+                              "general": lambda scene=scene: render(scene, settings, general=True)}, frames)
+        spec, gen = (statistics.median(times[k]) for k in ("specialized", "general"))
+        stats: dict = {}
+        diff = float(np.max(np.abs(render(scene, settings, stats=stats) - render(scene, settings, general=True))))
+        rows.append({"scene": name, "variant": stats["variant"], "specialized_ms": 1e3 * spec,
+                     "general_ms": 1e3 * gen, "speedup": gen / spec, "max_abs_diff": diff})
     return rows
 
 
