@@ -112,15 +112,16 @@ def test_gradient_modes_render(mode):
     assert vr.effect_set(_scene(), vr.RenderSettings(gradient=mode)).gradient == mode
 
 
-def _render_without(lever: str, scene, settings):
-    """Render with one of the driver's benchmark levers switched off."""
+def _render_without(lever: str, scene, settings, **more_levers):
+    """Render with one of the driver's benchmark levers switched off (and others set as given)."""
     from vrwarp.render import LEVERS
 
-    LEVERS[lever] = False
+    saved = dict(LEVERS)
+    LEVERS.update({lever: False, **more_levers})
     try:
         return vr.render(scene, settings)
     finally:
-        LEVERS[lever] = True
+        LEVERS.update(saved)
 
 
 @pytest.mark.parametrize("grid", ["uniform", "table", "search"])
@@ -149,3 +150,18 @@ def test_fused_cpu_sweep_equals_one_launch_per_plane(compositing):
     scene = _scene()
     st = vr.RenderSettings(width=23, height=17, compositing=compositing, tile_size=(8, 8))
     assert np.array_equal(vr.render(scene, st), _render_without("fused_sweep", scene, st))
+
+
+@pytest.mark.parametrize("grid", ["uniform", "table"])
+def test_gpu_style_launches_equal_the_cpu_sweep(grid):
+    """One launch per plane and kernel with one worker per item (the GPU path's launch shapes) gives
+    the CPU sweep's image, bit for bit: on the CPU the workers run in order, so even the lists agree."""
+    scene = _scene()
+    if grid == "table":
+        axes = [a[0] + (a - a[0]) * (1 + 0.3 * np.linspace(0, 1, a.size)) for a in
+                scene.volume.grid.axes(scene.volume.shape)]
+        scene = scene.replace(volume=vr.Volume(scene.volume.values, vr.RectilinearGrid(*axes)))
+    for compositing in ("physical", "paper"):
+        st = vr.RenderSettings(width=21, height=15, compositing=compositing, threads=2)
+        assert np.array_equal(vr.render(scene, st),
+                              _render_without("fused_sweep", scene, st, gpu_style_launches=True)), compositing

@@ -34,7 +34,8 @@ MAX_PLANES = 10_000_000  # a sampling distance this fine is a mistake, not a ren
 
 # Benchmark hooks: switch an optimisation off to measure what it buys (vrwarp.bench --suite levers).
 # None of them changes the image beyond rounding.
-LEVERS = {"empty_space_skipping": True, "fused_sweep": True}
+LEVERS = {"empty_space_skipping": True, "fused_sweep": True,
+          "gpu_style_launches": False}  # tests: one worker per item, as on a GPU (with fused_sweep off)
 
 
 class PaperClampWarning(UserWarning):
@@ -450,11 +451,11 @@ def _render_tile(frame: _Frame, tile: Tile, b: _TileBuffers) -> tuple[int, bool]
     dtype = frame.dtype
     n_pix = tile.pixel_count
     tile_vec = wp.vec4i(tile.row_start, tile.row_step, tile.col_start, tile.col_count)
-    cpu = frame.device.is_cpu
+    one_worker = frame.device.is_cpu and not LEVERS["gpu_style_launches"]
 
     def workers(n: int) -> int:
         """Kernels are worker loops: one worker on the CPU (arguments read once per launch), n on a GPU."""
-        return 1 if cpu else max(n, 1)
+        return 1 if one_worker else max(n, 1)
 
     def resolve() -> None:
         # process 5 (in memory): this tile's final pixels
