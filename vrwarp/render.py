@@ -184,7 +184,7 @@ def render(scene: Scene, settings: RenderSettings | None = None, stats: dict | N
     tiles = split_tiles(width, height, settings, bytes_per_pixel(precision))
     workers = min(resolve_threads(settings, bytes_per_pixel(precision)), len(tiles)) if device.is_cpu else 1
     with wp.ScopedDevice(device):
-        frame.rgba = wp.empty((height, width, 4), dtype=wp.float32)
+        frame.rgba = wp.empty((height, width), dtype=wp.vec4f)  # as NumPy: float32 (H, W, 4)
         # empty-space skipping: with physical compositing a sample of opacity 0 changes nothing
         if frame.skip_empty:
             frame.cell_visible, boxes = dev.cell_visibility(dv, scene.transfer, frame.tf, precision, device)

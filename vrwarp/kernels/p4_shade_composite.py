@@ -316,14 +316,12 @@ def resolve_kernel(dtype):
                     scaled_channel(exposure, rgb[2]))
 
     @wp.func
-    def store(rgba_out: wp.array3d(dtype=wp.float32), tile: wp.vec4i, pixel: int, rgb: vec3, alpha: dtype):
+    def store(rgba_out: wp.array2d(dtype=wp.vec4f), tile: wp.vec4i, pixel: int, rgb: vec3, alpha: dtype):
         """Write one pixel; radiance saturates at the float32 maximum instead of becoming inf."""
         col = tile[2] + pixel % tile[3]
         row = tile[0] + tile[1] * (pixel / tile[3])
-        rgba_out[row, col, 0] = wp.float32(wp.min(rgb[0], f32_max))
-        rgba_out[row, col, 1] = wp.float32(wp.min(rgb[1], f32_max))
-        rgba_out[row, col, 2] = wp.float32(wp.min(rgb[2], f32_max))
-        rgba_out[row, col, 3] = wp.float32(alpha)
+        rgba_out[row, col] = wp.vec4f(wp.float32(wp.min(rgb[0], f32_max)), wp.float32(wp.min(rgb[1], f32_max)),
+                                      wp.float32(wp.min(rgb[2], f32_max)), wp.float32(alpha))
 
     @wp.kernel(enable_backward=False, module="unique")
     def resolve_pixels(
@@ -335,7 +333,7 @@ def resolve_kernel(dtype):
         pixel_count: wp.int32,
         stride: wp.int32,  # launch dim (worker loops: see p2_samples.advance_func)
         # outputs
-        rgba_out: wp.array3d(dtype=wp.float32),
+        rgba_out: wp.array2d(dtype=wp.vec4f),  # (H, W) RGBA
     ):
         """Every tile pixel; one that met nothing has C = 0 and T = 1 (the background)."""
         bg = wp.vec3d(wp.float64(background[0]), wp.float64(background[1]), wp.float64(background[2]))
