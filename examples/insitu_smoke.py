@@ -25,6 +25,7 @@ import argparse
 import math
 import sys
 import time
+from typing import Any
 
 import vrwarp as vr
 from vrwarp.device import ensure_warp
@@ -47,19 +48,8 @@ def _corner(n: int, x: float):
 
 
 @wp.func
-def sample_scalar(f: wp.array3d(dtype=float), p: wp.vec3):
-    i, fx = _corner(f.shape[0], p[0])
-    j, fy = _corner(f.shape[1], p[1])
-    k, fz = _corner(f.shape[2], p[2])
-    c00 = wp.lerp(f[i, j, k], f[i + 1, j, k], fx)
-    c10 = wp.lerp(f[i, j + 1, k], f[i + 1, j + 1, k], fx)
-    c01 = wp.lerp(f[i, j, k + 1], f[i + 1, j, k + 1], fx)
-    c11 = wp.lerp(f[i, j + 1, k + 1], f[i + 1, j + 1, k + 1], fx)
-    return wp.lerp(wp.lerp(c00, c10, fy), wp.lerp(c01, c11, fy), fz)
-
-
-@wp.func
-def sample_vector(f: wp.array3d(dtype=wp.vec3), p: wp.vec3):
+def sample(f: wp.array3d(dtype=Any), p: wp.vec3):
+    """Trilinear sample of a scalar or vec3 grid at grid-index point p."""
     i, fx = _corner(f.shape[0], p[0])
     j, fy = _corner(f.shape[1], p[1])
     k, fz = _corner(f.shape[2], p[2])
@@ -102,7 +92,7 @@ def advect_vector(src: wp.array3d(dtype=wp.vec3), vel: wp.array3d(dtype=wp.vec3)
                   dt_over_h: float):
     i, j, k = wp.tid()
     p = wp.vec3(float(i), float(j), float(k)) - vel[i, j, k] * dt_over_h
-    dst[i, j, k] = sample_vector(src, p)
+    dst[i, j, k] = sample(src, p)
 
 
 @wp.kernel
@@ -110,7 +100,7 @@ def advect_scalar(src: wp.array3d(dtype=float), vel: wp.array3d(dtype=wp.vec3), 
                   dt_over_h: float, keep: float):
     i, j, k = wp.tid()
     p = wp.vec3(float(i), float(j), float(k)) - vel[i, j, k] * dt_over_h
-    dst[i, j, k] = keep * sample_scalar(src, p)
+    dst[i, j, k] = keep * sample(src, p)
 
 
 @wp.kernel

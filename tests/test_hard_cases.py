@@ -688,13 +688,17 @@ def _scaled(s, projection):
 @pytest.mark.parametrize("s", [1e6, 1e-6])
 def test_world_scale(s, projection, precision):
     """Scaling the world (volume, camera, lights; point intensities by s^2) leaves the image unchanged."""
+    _assert_scale_free(lambda f: _scaled(f, projection), s, precision, f"world scale {s:g}")
+
+
+def _assert_scale_free(scene_at, factor, precision, what):
+    """scene_at(factor) renders as scene_at(1), up to SCALED[precision] outside fragile pixels."""
     kw = dict(width=6, height=5, sampling_distance=0.04, precision=precision)
-    base = render(_scaled(1.0, projection), vr.RenderSettings(**kw))
-    scaled = render(_scaled(s, projection), vr.RenderSettings(**kw))
-    _, info = render_reference(_scaled(1.0, projection), vr.RenderSettings(**{**kw, "precision": "float64"}),
-                               return_info=True)
+    base = render(scene_at(1.0), vr.RenderSettings(**kw))
+    scaled = render(scene_at(factor), vr.RenderSettings(**kw))
+    _, info = render_reference(scene_at(1.0), vr.RenderSettings(**{**kw, "precision": "float64"}), return_info=True)
     assert_close(scaled, base, SCALED[precision], max(1.0, float(base.max())),
-                 fragile_pixels(info, FRAGILE[precision]), f"world scale {s:g}")
+                 fragile_pixels(info, FRAGILE[precision]), what)
 
 
 def _data_scaled(factor, shading, dtype=np.float64):
@@ -709,13 +713,7 @@ def _data_scaled(factor, shading, dtype=np.float64):
 def test_data_scale(factor, precision, shading):
     """Data and TF positions scaled by the same factor: the same image (normals are scale-free, g_eps relative;
     |g| must not overflow or underflow in g.g: |g| ~ 1e30 or 1e-30 in float32, 1e-309 in float64)."""
-    kw = dict(width=6, height=5, sampling_distance=0.04, precision=precision)
-    base = render(_data_scaled(1.0, shading), vr.RenderSettings(**kw))
-    scaled = render(_data_scaled(factor, shading), vr.RenderSettings(**kw))
-    _, info = render_reference(_data_scaled(1.0, shading), vr.RenderSettings(**{**kw, "precision": "float64"}),
-                               return_info=True)
-    assert_close(scaled, base, SCALED[precision], max(1.0, float(base.max())),
-                 fragile_pixels(info, FRAGILE[precision]), f"data x {factor:g}")
+    _assert_scale_free(lambda f: _data_scaled(f, shading), factor, precision, f"data x {factor:g}")
 
 
 @pytest.mark.parametrize("shading", [False, True], ids=["unshaded", "shaded"])

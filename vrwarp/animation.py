@@ -43,7 +43,7 @@ from typing import Callable, Iterable, NamedTuple
 
 import numpy as np
 
-from .errors import InputError, RenderError, VrwarpError
+from .errors import InputError, frame_failure
 from .scene import RenderSettings, Scene, UniformGrid, Volume, is_device_array
 
 __all__ = ["AnimationResult", "TimeSeries", "render_animation"]
@@ -290,12 +290,8 @@ def render_animation(scene_for_frame: Callable[[int], Scene], frames: Iterable[i
                                  f"expected a vrwarp.Scene")
             stats: dict = {}
             t1 = time.perf_counter()
-            try:
+            with frame_failure(f):
                 image = render_frame(scene, settings, stats=stats)
-            except VrwarpError:
-                raise
-            except Exception as exc:  # noqa: BLE001 - reported with the frame number
-                raise RenderError(f"frame {f}: {type(exc).__name__}: {exc}") from exc
             seconds = time.perf_counter() - t1
             meta = {"frame": f, "render_time": round(seconds, 6), "samples_taken": int(stats.get("samples_taken", 0)),
                     "variant": str(stats.get("variant", ""))}

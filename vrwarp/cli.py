@@ -17,7 +17,7 @@ import time
 import warnings
 from pathlib import Path
 
-from .errors import InputError, RenderError, VrwarpError
+from .errors import InputError, RenderError, VrwarpError, frame_failure
 
 PROG = "vrwarp"
 FORMAT_CHOICES = ("exr", "png", "jpeg", "jpg", "tiff", "tif")
@@ -297,12 +297,8 @@ def cmd_render(args, console: _Console) -> int:
                     pass
             stats: dict = {}
             t1 = time.perf_counter()
-            try:
+            with frame_failure(f):
                 image = render(scene, settings, stats=stats)
-            except VrwarpError:
-                raise
-            except Exception as exc:  # noqa: BLE001 - reported as a render failure, exit 1
-                raise RenderError(f"frame {f}: {type(exc).__name__}: {exc}") from exc
             seconds = time.perf_counter() - t1
             totals["render"] += seconds
             totals["taken"] += int(stats.get("samples_taken", 0))
@@ -607,24 +603,23 @@ def _parser() -> argparse.ArgumentParser:
     return p
 
 
-def _positive_int(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
-    if v < 1:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {v}")
-    return v
+def _int_at_least(minimum: int, what: str):
+    """An argparse type: an integer >= minimum, else an error saying ``expected <what>``."""
+
+    def parse(text: str) -> int:
+        try:
+            v = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected {what}, got {text!r}") from None
+        if v < minimum:
+            raise argparse.ArgumentTypeError(f"expected {what}, got {v}")
+        return v
+
+    return parse
 
 
-def _nonnegative_int(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text!r}") from None
-    if v < 0:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {v}")
-    return v
+_positive_int = _int_at_least(1, "a positive integer")
+_nonnegative_int = _int_at_least(0, "an integer >= 0")
 
 
 def _tile_size(text: str) -> tuple[int, int]:

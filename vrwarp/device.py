@@ -184,7 +184,7 @@ class DeviceVolume:
     visible: wp.array | None = None  # uint8 per cell, for the transfer function of visible_key
     visible_boxes: wp.array | None = None  # uint8 per bucket box (rectilinear), same key
     visible_key: tuple | None = None
-    bucket_boxes: tuple | None = None  # rectilinear: (shifts, per-axis first cells, last cells) of the boxes
+    bucket_boxes: tuple | None = None  # rectilinear: (shifts, device arrays: per-axis first cells, then last cells)
 
 
 _volume_cache: "weakref.WeakKeyDictionary[Volume, dict]" = weakref.WeakKeyDictionary()
@@ -243,7 +243,10 @@ def device_volume(volume: Volume, precision: str, device: str, need_gradients: b
                             for t in tables)
             cells = tuple(wp.array(np.stack([a[:-1], 1.0 / np.diff(a)], axis=1).astype(dt), dtype=vec2, device=device)
                           for a in volume.axes())
-            boxes = None if volume.grid.kind.value == "uniform" else bucket_boxes(tables, [n - 1 for n in volume.shape])
+            boxes = None
+            if volume.grid.kind.value != "uniform":
+                shifts, lo, hi = bucket_boxes(tables, [n - 1 for n in volume.shape])
+                boxes = (shifts, [wp.array(a, dtype=wp.int32, device=device) for a in lo + hi])
             dv = per_volume[key] = DeviceVolume(values=values, axes=axes, buckets=buckets, cells=cells,
                                                 bucket_boxes=boxes,
                                                 cell_min=cell_min, cell_max=cell_max, version=volume.version)
@@ -276,11 +279,10 @@ def cell_visibility(dv: DeviceVolume, tf: TransferFunction, tf_arg, precision: s
                       inputs=[tf_arg, dv.cell_min, dv.cell_max], outputs=[visible], device=device)
             boxes = None
             if dv.bucket_boxes is not None:
-                shifts, lo, hi = dv.bucket_boxes
-                boxes = wp.empty(tuple(a.shape[0] for a in lo), dtype=wp.uint8, device=device)
-                wp.launch(bucket_visibility_kernel(), dim=boxes.shape,
-                          inputs=[visible, *(wp.array(a, dtype=wp.int32, device=device) for a in lo + hi)],
-                          outputs=[boxes], device=device)
+                shifts, ranges = dv.bucket_boxes
+                boxes = wp.empty(tuple(a.shape[0] for a in ranges[:3]), dtype=wp.uint8, device=device)
+                wp.launch(bucket_visibility_kernel(), dim=boxes.shape, inputs=[visible, *ranges], outputs=[boxes],
+                          device=device)
             dv.visible, dv.visible_boxes, dv.visible_key = visible, boxes, key
         return dv.visible, dv.visible_boxes
 

@@ -4,6 +4,8 @@ Every message names what is wrong and where (argument, file, prim, attribute),
 so the CLI can print it as one line and exit 2.
 """
 
+from contextlib import contextmanager
+
 
 class VrwarpError(Exception):
     """Base of all vrwarp errors."""
@@ -19,3 +21,18 @@ class SceneFileError(InputError):
 
 class RenderError(VrwarpError, RuntimeError):
     """The render itself failed (not the user's input)."""
+
+
+@contextmanager
+def frame_failure(frame, keep_cause: bool = True):
+    """Inside: a VrwarpError passes through; any other exception becomes a RenderError naming the frame.
+
+    ``keep_cause=False`` drops the original exception (frames on a Dask farm: the client gets the
+    message, not a traceback that may not pickle).
+    """
+    try:
+        yield
+    except VrwarpError:
+        raise
+    except Exception as exc:  # noqa: BLE001 - reported with the frame number
+        raise RenderError(f"frame {frame}: {type(exc).__name__}: {exc}") from (exc if keep_cause else None)

@@ -46,7 +46,7 @@ import time
 import uuid
 import warnings
 
-from .errors import InputError, RenderError, VrwarpError
+from .errors import InputError, RenderError, VrwarpError, frame_failure
 
 INSTALL_HINT = "pip install 'vrwarp[distributed]'"
 # no dashboard, and its HTTP server (health checks) on a free port: a LocalCluster never
@@ -182,12 +182,8 @@ def render_frame(job: FrameJob, frame: int, path: str) -> dict:
 
             stats: dict = {}
             t1 = time.perf_counter()
-            try:
+            with frame_failure(frame, keep_cause=False):
                 image = render(scene, settings, stats=stats)
-            except VrwarpError:
-                raise
-            except Exception as exc:  # noqa: BLE001 - a render failure, exit 1 on the client
-                raise RenderError(f"frame {frame}: {type(exc).__name__}: {exc}") from None
             seconds = time.perf_counter() - t1
             t2 = time.perf_counter()
             meta = frame_metadata(job.scene, usd, frame, seconds, stats, settings)

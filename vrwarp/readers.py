@@ -177,6 +177,15 @@ class _Reader:
             f"{what}: {tok!r} is not a number", line=line_of(idx)))
 
 
+def _raise_first_unparsable(parsed: list[str], tokens: list[str], parse, bad) -> None:
+    """Raise bad(index, token) for the first of ``parsed`` that ``parse`` rejects (none: return)."""
+    for idx, t in enumerate(parsed):
+        try:
+            parse(t)
+        except ValueError:
+            raise bad(idx, tokens[idx]) from None
+
+
 def _to_array(tokens: list[str], dtype: np.dtype, bad) -> np.ndarray:
     """Tokens -> array of dtype; bad(index, token) makes the error for the first bad token."""
     if dtype.kind == "f":
@@ -188,20 +197,12 @@ def _to_array(tokens: list[str], dtype: np.dtype, bad) -> np.ndarray:
         try:
             return np.array(fixed, dtype=np.float64).astype(dtype, copy=False)
         except (ValueError, OverflowError):
-            for idx, t in enumerate(fixed):
-                try:
-                    float(t)
-                except ValueError:
-                    raise bad(idx, tokens[idx]) from None
+            _raise_first_unparsable(fixed, tokens, float, bad)
             raise
     try:
         arr = np.array(tokens, dtype=np.int64)
     except (ValueError, OverflowError):
-        for idx, t in enumerate(tokens):
-            try:
-                int(t)
-            except ValueError:
-                raise bad(idx, tokens[idx]) from None
+        _raise_first_unparsable(tokens, tokens, int, bad)
         raise
     info = np.iinfo(dtype)
     out = np.nonzero((arr < info.min) | (arr > info.max))[0]
