@@ -279,8 +279,9 @@ def split_tiles(width: int, height: int, settings: RenderSettings, pixel_bytes: 
         return [Tile(y, 1, min(th, height - y), x, min(tw, width - x))
                 for y in range(0, height, th) for x in range(0, width, tw)]
     threads = resolve_threads(settings, pixel_bytes)
-    # two row groups a thread: a thread that starts late (woken from idle) is made up for by the others
-    groups = min(height, threads if threads == 1 else 2 * threads)
+    # one row group a thread: per-tile work (setup, entrant sort, launches) is paid once per thread;
+    # interleaved rows already give the threads the same work (two a thread measured 0.9 ms slower)
+    groups = min(height, threads)
     budget = getattr(settings, "max_memory", None)
     if budget is not None:
         # the budget is the total: every worker thread holds one tile's state at a time

@@ -346,13 +346,14 @@ def advance_func(dtype, grid_kind: str = GRID_UNIFORM, skip_empty: bool = True, 
         step_same = rays.step_grid[0]  # orthographic: every pixel's step
         for c in range(worker, candidates, stride):
             pixel = int(0)
+            # max(., 0): indices the compiler can see are >= 0 need no negative-index wrapping
             if c < active_in_count:
-                pixel = lists.active[active_in + c]
+                pixel = wp.max(lists.active[wp.max(active_in + c, 0)], 0)
             else:
-                pixel = lists.entrants[entrants_start + c - active_in_count]
+                pixel = wp.max(lists.entrants[wp.max(entrants_start + c - active_in_count, 0)], 0)
             if plane > rays.plane_range[pixel][1] or rays.transmittance[pixel] < wp.float64(eps_t):
                 continue  # done for good: past its range, or opaque enough (early ray termination)
-            lists.active[active_out + wp.atomic_add(lists.counts, plane, 1, 1)] = pixel
+            lists.active[wp.max(active_out + wp.atomic_add(lists.counts, plane, 1, 1), 0)] = pixel
             step = step_same
             if wp.static(not orthographic):
                 step = rays.step_grid[pixel]
@@ -371,7 +372,7 @@ def advance_func(dtype, grid_kind: str = GRID_UNIFORM, skip_empty: bool = True, 
                     if wp.static(skip_empty):
                         if cell_visible[cell[0], cell[1], cell[2]] == wp.uint8(0):
                             continue
-                slot = wp.atomic_add(lists.counts, plane, 0, 1)
+                slot = wp.max(wp.atomic_add(lists.counts, plane, 0, 1), 0)
                 lists.live[slot] = pixel
                 lists.live_cell[slot] = cell
                 lists.live_fraction[slot] = f.fraction_in(p, cell, grid)  # only for samples that stay

@@ -193,9 +193,10 @@ def shade_func(effects: EffectSet):
         ratio_same = rays.segment_ratio[0]
         step_world_same = rays.step_world[0]
         step_grid_same = rays.step_grid[0]
-        for s in range(worker, lists.counts[plane, 0], stride):
-            pixel = lists.live[s]
-            cell = lists.live_cell[s]
+        for s in range(wp.max(worker, 0), lists.counts[plane, 0], stride):
+            pixel = wp.max(lists.live[s], 0)  # max: the compiler drops negative-index wrapping
+            c_in = lists.live_cell[s]
+            cell = wp.vec3i(wp.max(c_in[0], 0), wp.max(c_in[1], 0), wp.max(c_in[2], 0))  # as pixel above
             u = lists.live_fraction[s]
             node = wp.vec3i(0, 0, 0)
             q = T.vec4(zero, zero, zero, zero)

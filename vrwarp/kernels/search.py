@@ -10,7 +10,7 @@ def cell_search_func(dtype):
     @wp.func
     def at_or_below(x: wp.array(dtype=dtype), j: int, last: int, v: dtype):
         """1 if node j exists in [0, last] and x[j] <= v, else 0 (positions past last count as above v)."""
-        return wp.where(j <= last and x[wp.min(j, last)] <= v, 1, 0)
+        return wp.where(j <= last and x[wp.max(wp.min(j, last), 0)] <= v, 1, 0)  # max: no index wrapping
 
     @wp.func
     def search_cell(x: wp.array(dtype=dtype), top_step: int, v: dtype):
@@ -32,6 +32,6 @@ def cell_search_func(dtype):
             step = h / 2
         if step == 1:
             i = i + at_or_below(x, i + 1, last, v)
-        return i
+        return wp.max(i, 0)  # i >= 0 already; said so, the compiler drops negative-index wrapping
 
     return search_cell
