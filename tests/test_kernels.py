@@ -93,8 +93,9 @@ def _run_ray_setup(scene, w, h, precision):
     setup_kernel = ray_setup_kernel(dtype)
     # worker loops: one worker (the CPU's launch) and one worker per item (a GPU's) give the same result
     gpu_style = [wp.empty_like(o) for o in outs]
-    wp.launch(setup_kernel, dim=1, inputs=[view, grid, whole_image, n, 1], outputs=outs, device="cpu")
-    wp.launch(setup_kernel, dim=n, inputs=[view, grid, whole_image, n, n], outputs=gpu_style, device="cpu")
+    depths = wp.array([plan.plane_depth(k) for k in range(plan.plane_count)], dtype=dtype)
+    wp.launch(setup_kernel, dim=1, inputs=[view, grid, whole_image, n, 1, depths], outputs=outs, device="cpu")
+    wp.launch(setup_kernel, dim=n, inputs=[view, grid, whole_image, n, n, depths], outputs=gpu_style, device="cpu")
     for a, b in zip(outs, gpu_style):
         np.testing.assert_array_equal(a.numpy(), b.numpy(), err_msg="one worker or one per pixel: the same rays")
     return plan, [o.numpy().astype(np.float64) if o.dtype != wp.vec2i else o.numpy() for o in outs]
@@ -139,8 +140,10 @@ def test_ray_setup_matches_spec_rays(precision, projection):
 
 
 @pytest.mark.parametrize("projection", ["perspective", "orthographic"])
-def test_plane_range_covers_every_inside_sample(projection):
-    """No sample inside the domain may fall outside the pixel's plane range (the range is only a cull)."""
+@pytest.mark.parametrize("precision", ["float64", "float32"])
+def test_plane_range_is_exactly_the_inside_samples(projection, precision):
+    """A pixel's plane range holds exactly the planes whose sample lies in the closed domain
+    (process 2 no longer tests it): none inside is left out, none outside is let in."""
     volume = _anisotropic_volume()
     camera = vr.Camera.look_at((3.0, 4.0, 7.0), (0.0, 1.2, 3.0), projection=projection,
                                horizontal_aperture=40.0 if projection == "orthographic" else 30.0,
@@ -148,15 +151,19 @@ def test_plane_range_covers_every_inside_sample(projection):
     tf = vr.TransferFunction([0, 1], [[1, 1, 1]] * 2, [0, 1], [0, 0.5])
     scene = vr.Scene(volume=volume, transfer=tf, camera=camera)
     w, h = 31, 23
-    plan, (_, _, o_g, step_g, _, _, prange, _, _) = _run_ray_setup(scene, w, h, "float64")
-    lo, hi = volume.bounds()
+    plan, (_, _, o_g, step_g, _, _, prange, _, _) = _run_ray_setup(scene, w, h, precision)
+    f = np.float64 if precision == "float64" else np.float32
+    lo, hi = (b.astype(f) for b in volume.bounds())
     ks = np.arange(plan.plane_count)
-    t = plan.t_near + (ks + 0.5) * plan.dt
-    p = o_g[:, None, :] + t[None, :, None] * step_g[:, None, :]
+    t = (plan.t_near + (ks + 0.5) * plan.dt).astype(f)  # the kernels' t_k, rounded as theirs
+    o_g, step_g = o_g.astype(f), step_g.astype(f)  # (exact: the float32 outputs were widened)
+    # the sample as the kernels form it, operation by operation in the kernels' precision
+    p = o_g[:, None, :] + (t[None, :, None] * step_g[:, None, :]).astype(f)
     inside = np.all((p >= lo) & (p <= hi), axis=2)
     in_range = (ks[None, :] >= prange[:, 0:1]) & (ks[None, :] <= prange[:, 1:2])
     assert inside.sum() > 100, "the test camera must see the volume"
     assert not np.any(inside & ~in_range), "an inside sample lies outside its pixel's plane range"
+    assert not np.any(in_range & ~inside), "a plane range holds a sample outside the domain"
 
 
 # ----------------------------------------------------------------------------- process 2

@@ -465,7 +465,8 @@ def _render_tile(frame: _Frame, tile: Tile, b: _TileBuffers) -> tuple[int, bool]
 
     b.clamp_flag.zero_()
     # process 1: every pixel's ray and plane range; the pixels listed by first plane (a counting sort)
-    wp.launch(setup_k, dim=workers(n_pix), inputs=[frame.view, frame.grid, tile_vec, n_pix, workers(n_pix)],
+    wp.launch(setup_k, dim=workers(n_pix), inputs=[frame.view, frame.grid, tile_vec, n_pix, workers(n_pix),
+                                                   b.plane_depth],
               outputs=[*b.vec, b.segment_ratio, b.plane_range, b.color, b.transmittance])
     b.per_plane.zero_()
     wp.launch(count_entrants, dim=n_pix, inputs=[b.plane_range], outputs=[b.per_plane])

@@ -3,8 +3,9 @@
 For every pixel, in pixel order: the ray (SPEC 6), its sample position per unit
 depth in world and grid-local space (so the sample on plane k is
 ``origin + t_k * step``), the view vector, the opacity-correction exponent
-``LEN / (s * L_ref)``, a conservative range of planes that can hold its samples,
-colour 0 and transmittance 1. The driver then lists the pixels by first plane
+``LEN / (s * L_ref)``, the range of planes whose samples lie in the closed domain
+(exactly: the sample points are formed as process 2 forms them and tested at the
+range's ends), colour 0 and transmittance 1. The driver then lists the pixels by first plane
 (the entrants of each plane).
 """
 
@@ -13,12 +14,14 @@ import functools
 
 import warp as wp
 
+from .p2_samples import sample_funcs
 from .types import types_for
 
 
 @functools.cache
 def ray_setup_kernel(dtype):
     T = types_for(dtype)
+    S = sample_funcs(dtype)
     vec3 = T.vec3
     zero = dtype(0.0)
     one = dtype(1.0)
@@ -46,6 +49,25 @@ def ray_setup_kernel(dtype):
         f_out = wp.clamp((t_out - view.t_near) * inv_dt - half, dtype(-4.0), dtype(view.plane_count + 4))
         k_first = wp.max(int(wp.ceil(f_in)) - 1, 0)
         k_last = wp.min(int(wp.floor(f_out)) + 1, view.plane_count - 1)
+        return wp.vec2i(k_first, k_last)
+
+    @wp.func
+    def exact_plane_range(origin_grid: vec3, step_grid: vec3, grid: T.GridArg, view: T.ViewArg,
+                          plane_depth: wp.array(dtype=dtype)):
+        """plane_range narrowed to the planes whose sample (as process 2 forms it) is in the closed domain.
+
+        Each coordinate of origin + t * step is monotonic in t even after rounding (a rounded
+        product and sum are monotonic in their inputs), so the planes inside the box form one
+        run: testing from both ends of the conservative range finds it."""
+        r = plane_range(origin_grid, step_grid, grid, view)
+        k_first = r[0]
+        k_last = r[1]
+        while k_first <= k_last and not S.inside_domain(
+                S.sample_point(origin_grid, plane_depth[wp.max(k_first, 0)], step_grid), grid):
+            k_first = k_first + 1
+        while k_last >= k_first and not S.inside_domain(
+                S.sample_point(origin_grid, plane_depth[wp.max(k_last, 0)], step_grid), grid):
+            k_last = k_last - 1
         return wp.vec2i(k_first, k_last)
 
     @wp.func
@@ -83,6 +105,7 @@ def ray_setup_kernel(dtype):
         tile: wp.vec4i,
         pixel_count: wp.int32,
         stride: wp.int32,  # launch dim (worker loops: see p2_samples.advance_func)
+        plane_depth: wp.array(dtype=dtype),  # t_k of every plane
         # outputs
         origin_world_out: wp.array(dtype=vec3),
         step_world_out: wp.array(dtype=vec3),
@@ -105,7 +128,7 @@ def ray_setup_kernel(dtype):
             view_dir_out[pixel] = -direction
             # LEN = dt / cos_fwd (orthographic: cos_fwd = 1)
             segment_ratio_out[pixel] = view.dt / cos_fwd * view.inv_ref_length
-            plane_range_out[pixel] = plane_range(origin_grid, step_grid, grid, view)
+            plane_range_out[pixel] = exact_plane_range(origin_grid, step_grid, grid, view, plane_depth)
             color_out[pixel] = wp.vec3d(0.0, 0.0, 0.0)
             transmittance_out[pixel] = wp.float64(1.0)
 

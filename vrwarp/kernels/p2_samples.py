@@ -30,6 +30,11 @@ def sample_funcs(dtype, grid_kind: str = GRID_UNIFORM):
     half = dtype(0.5)
 
     @wp.func
+    def sample_point(origin: vec3, t: dtype, step: vec3):
+        """A ray's sample at depth t; processes 1 and 2 both form it here, so they agree bit for bit."""
+        return origin + t * step
+
+    @wp.func
     def inside_domain(p: vec3, grid: T.GridArg):
         return (p[0] >= grid.lo[0] and p[0] <= grid.hi[0] and p[1] >= grid.lo[1] and p[1] <= grid.hi[1]
                 and p[2] >= grid.lo[2] and p[2] <= grid.hi[2])
@@ -149,7 +154,7 @@ def sample_funcs(dtype, grid_kind: str = GRID_UNIFORM):
             k = k + 1
         return wp.vec3i(i, j, k)
 
-    return SimpleNamespace(inside_domain=inside_domain, locate=locate, cell_of=cell_of, fraction_in=fraction_in,
+    return SimpleNamespace(sample_point=sample_point, inside_domain=inside_domain, locate=locate, cell_of=cell_of, fraction_in=fraction_in,
                            maybe_visible=maybe_visible, buckets_of=buckets_of, cell_of_buckets=cell_of_buckets,
                            trilinear=trilinear,
                            nearest_node=nearest_node)
@@ -319,9 +324,10 @@ def advance_func(dtype, grid_kind: str = GRID_UNIFORM, skip_empty: bool = True, 
 
     Candidates are last plane's active pixels plus the entrants whose plane range starts
     at k (entrants are listed by first plane, pixel order within a plane). A pixel
-    stays active while k is in its plane range and T >= eps_T; its sample is live when it
-    lies in the closed domain and, with ``skip_empty``, in a cell the transfer function
-    does not make fully transparent (such a sample changes neither C nor T). Each live
+    stays active while k is in its plane range and T >= eps_T; its sample is live when,
+    with ``skip_empty``, it lies in a cell the transfer function does not make fully
+    transparent (such a sample changes neither C nor T). Process 1 made the plane range
+    exactly the planes whose sample lies in the closed domain, so none is tested here. Each live
     sample's cell and fractions (SPEC 2) go into the list beside it.
 
     A worker loop: worker w of ``stride`` takes candidates w, w + stride, ... (one worker
@@ -357,25 +363,25 @@ def advance_func(dtype, grid_kind: str = GRID_UNIFORM, skip_empty: bool = True, 
             step = step_same
             if wp.static(not orthographic):
                 step = rays.step_grid[pixel]
-            p = rays.origin_grid[pixel] + t_plane * step
-            if f.inside_domain(p, grid):
-                cell = wp.vec3i(0, 0, 0)
-                if wp.static(skip_empty and grid_kind != GRID_UNIFORM):
-                    # rectilinear: the test on p's bucket box (as fine as the cells) spares empty samples
-                    # the exact lookup; a listed sample in an empty cell of a box only costs its shading
-                    b = f.buckets_of(p, grid)
-                    if not f.maybe_visible(b, grid):
+            # the plane range holds exactly the planes whose sample is in the domain (process 1)
+            p = f.sample_point(rays.origin_grid[pixel], t_plane, step)
+            cell = wp.vec3i(0, 0, 0)
+            if wp.static(skip_empty and grid_kind != GRID_UNIFORM):
+                # rectilinear: the test on p's bucket box (as fine as the cells) spares empty samples
+                # the exact lookup; a listed sample in an empty cell of a box only costs its shading
+                b = f.buckets_of(p, grid)
+                if not f.maybe_visible(b, grid):
+                    continue
+                cell = f.cell_of_buckets(p, b, grid)
+            else:
+                cell = f.cell_of(p, grid)
+                if wp.static(skip_empty):
+                    if cell_visible[cell[0], cell[1], cell[2]] == wp.uint8(0):
                         continue
-                    cell = f.cell_of_buckets(p, b, grid)
-                else:
-                    cell = f.cell_of(p, grid)
-                    if wp.static(skip_empty):
-                        if cell_visible[cell[0], cell[1], cell[2]] == wp.uint8(0):
-                            continue
-                slot = wp.max(wp.atomic_add(lists.counts, plane, 0, 1), 0)
-                lists.live[slot] = pixel
-                lists.live_cell[slot] = cell
-                lists.live_fraction[slot] = f.fraction_in(p, cell, grid)  # only for samples that stay
+            slot = wp.max(wp.atomic_add(lists.counts, plane, 0, 1), 0)
+            lists.live[slot] = pixel
+            lists.live_cell[slot] = cell
+            lists.live_fraction[slot] = f.fraction_in(p, cell, grid)  # only for samples that stay
 
     return advance_plane
 
