@@ -8,17 +8,19 @@ Launch order per tile (Takei's processes):
                                         with their cells (atomic slots); samples in cells the TF makes
                                         fully transparent are left out
      ``shade_composite_samples``        the live list only: reconstruct, TF, gradient, light, composite
-     (on the CPU both run in one launch for all planes, ``sweep_planes``: see kernels/sweep.py)
-  3. ``resolve_pixels``                 C, T -> linear RGBA
+  3. ``resolve_pixels_kernel``          C, T -> linear RGBA
+On the CPU all of it runs in one launch per tile, ``render_tile`` (kernels/sweep.py).
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
 import threading
 import time
 import warnings
+import weakref
 from dataclasses import dataclass
 
 import numpy as np
@@ -137,62 +139,24 @@ def render(scene: Scene, settings: RenderSettings | None = None, stats: dict | N
     if not isinstance(settings, RenderSettings):
         raise InputError(f"render: expected vrwarp.RenderSettings, got {type(settings).__name__}")
     start = time.perf_counter()
-    if general:
-        scene, effects, lights = general_form(scene, settings)
-    else:
-        effects, lights = effect_set(scene, settings), active_lights(scene)
-    check_precision(scene, settings.precision)
-    width, height = settings.width, settings.height
-    plan = plan_slabs(scene, settings)
-    exposure = scene.camera.exposure_scale
+    if settings.threads != 1 and _pool_executor is not None:
+        _wake_workers()  # while this thread prepares the frame: a CPU idle since the last frame takes a while
+    prep = _prepared(scene, settings, general)
+    effects, plan, width, height = prep.effects, prep.plan, settings.width, settings.height
     if plan is None:
         image = np.zeros((height, width, 4), dtype=np.float32)
         # saturate at the float32 maximum rather than overflow to inf
-        image[..., :3] = np.minimum(exposure * np.asarray(settings.background, dtype=np.float64),
+        image[..., :3] = np.minimum(prep.exposure * np.asarray(settings.background, dtype=np.float64),
                                     float(np.finfo(np.float32).max))
         _fill_stats(stats, 0, 0, 0, start, effects)
         return image
 
-    from . import device as dev
-
-    dev.ensure_warp()
     import warp as wp
 
-    from .kernels.types import DTYPES, types_for
-
-    device = _device(settings.device)
-    precision = settings.precision
-    dtype = DTYPES[precision]
-    T = types_for(dtype)
-
-    if device.is_cpu and resolve_threads(settings, bytes_per_pixel(precision)) > 1:
-        _wake_workers()  # while this thread prepares the frame: a CPU idle since the last frame takes a while
-    dv = dev.device_volume(scene.volume, precision, device, need_gradients=effects.normals)
-    frame = _Frame(
-        effects=effects, plan=plan, dtype=dtype, device=device,
-        grid=dev.grid_arg(scene.volume, dv, precision),
-        view=dev.view_arg(scene.camera, scene.volume, width, height, plan.t_near, plan.dt, plan.plane_count,
-                          plan.ref_length_world, precision),
-        tf=dev.transfer_arg(scene.transfer, precision, device),
-        lights=dev.lights_arg(lights, precision, device),
-        shade=dev.shade_arg(scene.material, scene.volume, dv.g_eps, settings.early_termination, precision),
-        values=dv.values,
-        nodes=dv.nodes if effects.node_gradients else dev.dummy_nodes(precision, device),
-        eps_t=settings.early_termination, exposure=exposure, background=T.vec3(*settings.background),
-        skip_empty=settings.compositing == "physical" and LEVERS["empty_space_skipping"],
-    )
-    tiles = split_tiles(width, height, settings, bytes_per_pixel(precision))
-    workers = min(resolve_threads(settings, bytes_per_pixel(precision)), len(tiles)) if device.is_cpu else 1
+    frame, tiles, workers = dataclasses.replace(prep.frame), prep.tiles, prep.workers
+    device = frame.device
     with wp.ScopedDevice(device):
-        frame.rgba = wp.empty((height, width), dtype=wp.vec4f)  # as NumPy: float32 (H, W, 4)
-        # empty-space skipping: with physical compositing a sample of opacity 0 changes nothing
-        if frame.skip_empty:
-            frame.cell_visible, boxes = dev.cell_visibility(dv, scene.transfer, frame.tf, precision, device)
-            if boxes is not None:
-                frame.grid.bucket_visible = boxes
-        else:
-            frame.cell_visible = dev.dummy_visibility(device)
-        _compile(frame)  # every kernel loaded before any worker thread launches one
+        frame.rgba = wp.empty((height, width), dtype=wp.vec4f)  # as NumPy: float32 (H, W, 4); a new one a frame
         max_pixels = max(t.pixel_count for t in tiles)
         if workers <= 1:
             buffers = _take_buffers(frame, max_pixels)
@@ -229,6 +193,96 @@ def render(scene: Scene, settings: RenderSettings | None = None, stats: dict | N
     npix = width * height
     _fill_stats(stats, plan.plane_count, npix * plan.plane_count, samples_taken, start, effects)
     return image
+
+
+@dataclass
+class _Prepared:
+    """What a frame of one (scene, settings) needs before its tiles: the same for every frame of them."""
+
+    effects: EffectSet
+    plan: SlabPlan | None
+    exposure: float
+    frame: "_Frame | None" = None
+    tiles: list | None = None
+    workers: int = 1
+
+
+# Scenes are frozen values (their volume's data changes only with Volume.updated(), which bumps its
+# version), so a scene rendered again with the same settings reuses its device arguments, checks and
+# plan: a repeated frame starts its tiles at once.
+_prepared_cache: "weakref.WeakKeyDictionary[Scene, dict]" = weakref.WeakKeyDictionary()
+_PREPARED_PER_SCENE = 4
+
+
+def _prepared(scene: Scene, settings: RenderSettings, general: bool) -> _Prepared:
+    key = (settings, general, scene.volume.version, tuple(sorted(LEVERS.items())))
+    try:
+        hash(key)
+    except TypeError:  # settings holding an unhashable value: prepared afresh
+        return _prepare(scene, settings, general)
+    with _pool_lock:
+        per_scene = _prepared_cache.get(scene)
+        prep = per_scene.get(key) if per_scene is not None else None
+    if prep is None:
+        prep = _prepare(scene, settings, general)
+        with _pool_lock:
+            per_scene = _prepared_cache.setdefault(scene, {})
+            if len(per_scene) >= _PREPARED_PER_SCENE:
+                per_scene.pop(next(iter(per_scene)))
+            per_scene[key] = prep
+    return prep
+
+
+def _prepare(scene: Scene, settings: RenderSettings, general: bool) -> _Prepared:
+    if general:
+        scene, effects, lights = general_form(scene, settings)
+    else:
+        effects, lights = effect_set(scene, settings), active_lights(scene)
+    check_precision(scene, settings.precision)
+    width, height = settings.width, settings.height
+    plan = plan_slabs(scene, settings)
+    exposure = scene.camera.exposure_scale
+    if plan is None:
+        return _Prepared(effects=effects, plan=None, exposure=exposure)
+
+    from . import device as dev
+
+    dev.ensure_warp()
+    import warp as wp
+
+    from .kernels.types import DTYPES, types_for
+
+    device = _device(settings.device)
+    precision = settings.precision
+    dtype = DTYPES[precision]
+    T = types_for(dtype)
+
+    dv = dev.device_volume(scene.volume, precision, device, need_gradients=effects.normals)
+    frame = _Frame(
+        effects=effects, plan=plan, dtype=dtype, device=device,
+        grid=dev.grid_arg(scene.volume, dv, precision),
+        view=dev.view_arg(scene.camera, scene.volume, width, height, plan.t_near, plan.dt, plan.plane_count,
+                          plan.ref_length_world, precision),
+        tf=dev.transfer_arg(scene.transfer, precision, device),
+        lights=dev.lights_arg(lights, precision, device),
+        shade=dev.shade_arg(scene.material, scene.volume, dv.g_eps, settings.early_termination, precision),
+        values=dv.values,
+        nodes=dv.nodes if effects.node_gradients else dev.dummy_nodes(precision, device),
+        eps_t=settings.early_termination, exposure=exposure, background=T.vec3(*settings.background),
+        skip_empty=settings.compositing == "physical" and LEVERS["empty_space_skipping"],
+    )
+    tiles = split_tiles(width, height, settings, bytes_per_pixel(precision))
+    workers = min(resolve_threads(settings, bytes_per_pixel(precision)), len(tiles)) if device.is_cpu else 1
+    with wp.ScopedDevice(device):
+        # empty-space skipping: with physical compositing a sample of opacity 0 changes nothing
+        if frame.skip_empty:
+            frame.cell_visible, boxes = dev.cell_visibility(dv, scene.transfer, frame.tf, precision, device)
+            if boxes is not None:
+                frame.grid.bucket_visible = boxes  # this frame's own GridArg (grid_arg builds a new one)
+        else:
+            frame.cell_visible = dev.dummy_visibility(device)
+        _compile(frame)  # every kernel loaded before any worker thread launches one
+    return _Prepared(effects=effects, plan=plan, exposure=exposure, frame=frame, tiles=tiles, workers=workers)
 
 
 # ----------------------------------------------------------------------------- tiles
@@ -321,31 +375,30 @@ class _Frame:
 
 
 def _fused_sweep(frame: _Frame) -> bool:
-    """CPU: all planes in one launch (sweep.py); GPU: one launch per plane and kernel."""
+    """CPU: a whole tile in one launch (sweep.py); GPU: one launch per process and plane."""
     return frame.device.is_cpu and LEVERS["fused_sweep"]
 
 
-def _kernels(frame: _Frame):
-    """(ray setup, count entrants, scatter entrants, sweep or (advance, shade), resolve)."""
+def _kernels(frame: _Frame) -> tuple:
+    """(render_tile,) for the CPU's one launch per tile, else
+    (ray setup, count entrants, scatter entrants, advance, shade, resolve)."""
     from .kernels.p1_ray_setup import ray_setup_kernel
     from .kernels.p2_samples import advance_kernel, entrant_kernels
     from .kernels.p4_shade_composite import resolve_kernel, shade_composite_kernel
-    from .kernels.sweep import sweep_kernel
+    from .kernels.sweep import tile_kernel
 
     if _fused_sweep(frame):
-        planes = (sweep_kernel(frame.effects, frame.skip_empty),)
-    else:
-        ortho = frame.effects.projection == "orthographic"
-        planes = (advance_kernel(frame.dtype, frame.effects.grid, frame.skip_empty, ortho),
-                  shade_composite_kernel(frame.effects))
-    return ray_setup_kernel(frame.dtype), *entrant_kernels(frame.dtype), planes, resolve_kernel(frame.dtype)
+        return (tile_kernel(frame.effects, frame.skip_empty),)
+    ortho = frame.effects.projection == "orthographic"
+    return (ray_setup_kernel(frame.dtype), *entrant_kernels(frame.dtype),
+            advance_kernel(frame.dtype, frame.effects.grid, frame.skip_empty, ortho),
+            shade_composite_kernel(frame.effects), resolve_kernel(frame.dtype))
 
 
 def _compile(frame: _Frame) -> None:
     import warp as wp
 
-    setup_k, count_k, scatter_k, plane_ks, resolve_k = _kernels(frame)
-    for kernel in (setup_k, count_k, scatter_k, *plane_ks, resolve_k):
+    for kernel in _kernels(frame):
         wp.load_module(kernel.module, device=frame.device)
 
 
@@ -385,7 +438,9 @@ def _take_buffers(frame: _Frame, pixels: int) -> "_TileBuffers":
         buffers = free.pop() if free else None
     if buffers is None:
         return _TileBuffers(frame, pixels)
-    buffers.plane_depth.assign(_plane_depths(frame.plan))
+    if buffers.plan != frame.plan:
+        buffers.plane_depth.assign(_plane_depths(frame.plan))
+        buffers.plan = frame.plan
     return buffers
 
 
@@ -430,6 +485,7 @@ class _TileBuffers:
         self.cursor = wp.empty(planes, dtype=wp.int32, device=dev)
         self.entrants_start = wp.empty(planes + 1, dtype=wp.int32, device=dev)
         self.plane_depth = wp.array(_plane_depths(frame.plan), dtype=frame.dtype, device=dev)
+        self.plan = frame.plan  # the plan plane_depth holds
         self.counts = wp.empty((planes, 2), dtype=wp.int32, device=dev)  # per plane: live samples, active pixels
         self.rays = T.RayArg()
         r = self.rays
@@ -448,20 +504,34 @@ def _render_tile(frame: _Frame, tile: Tile, b: _TileBuffers) -> tuple[int, bool]
     """Processes 1-4 for one tile; writes its pixels of ``frame.rgba``. Returns (samples taken, clamped)."""
     import warp as wp
 
-    setup_k, count_entrants, scatter_entrants, plane_ks, resolve_k = _kernels(frame)
+    kernels = _kernels(frame)
     dtype = frame.dtype
     n_pix = tile.pixel_count
     tile_vec = wp.vec4i(tile.row_start, tile.row_step, tile.col_start, tile.col_count)
+    eps_t = dtype(frame.eps_t)
+    planes = frame.plan.plane_count
+    if len(kernels) == 1:  # the CPU: the whole tile in one launch
+        wp.launch(kernels[0], dim=1, inputs=[frame.view, tile_vec, n_pix, planes, eps_t, frame.grid,
+                                             frame.cell_visible, frame.values, frame.nodes, frame.tf, frame.lights,
+                                             frame.shade, dtype(frame.exposure), frame.background, b.cursor],
+                  outputs=[b.lists, b.rays, frame.rgba])
+    else:
+        _launch_tile_processes(frame, tile_vec, n_pix, b, kernels)
+    taken = int(b.counts.numpy()[:, 0].sum())
+    return taken, bool(b.clamp_flag.numpy()[0])
+
+
+def _launch_tile_processes(frame: _Frame, tile_vec, n_pix: int, b: _TileBuffers, kernels: tuple) -> None:
+    """One launch per process (and per plane for processes 2-4), with worker loops of one worker per item."""
+    import warp as wp
+
+    setup_k, count_entrants, scatter_entrants, advance_k, shade_k, resolve_k = kernels
+    dtype = frame.dtype
     one_worker = frame.device.is_cpu and not LEVERS["gpu_style_launches"]
 
     def workers(n: int) -> int:
         """Kernels are worker loops: one worker on the CPU (arguments read once per launch), n on a GPU."""
         return 1 if one_worker else max(n, 1)
-
-    def resolve() -> None:
-        # process 5 (in memory): this tile's final pixels
-        wp.launch(resolve_k, dim=workers(n_pix), inputs=[tile_vec, dtype(frame.exposure), frame.background, b.color,
-                                                         b.transmittance, n_pix, workers(n_pix)], outputs=[frame.rgba])
 
     b.clamp_flag.zero_()
     # process 1: every pixel's ray and plane range; the pixels listed by first plane (a counting sort)
@@ -473,37 +543,28 @@ def _render_tile(frame: _Frame, tile: Tile, b: _TileBuffers) -> tuple[int, bool]
     per_plane = b.per_plane.numpy()
     starts = np.zeros(per_plane.size + 1, dtype=np.int64)
     np.cumsum(per_plane, out=starts[1:])
-    if starts[-1] == 0:  # no ray meets the volume: background only
-        resolve()
-        return 0, False
     b.entrants_start.assign(starts.astype(np.int32))
     wp.copy(b.cursor, b.entrants_start, count=per_plane.size)
     wp.launch(scatter_entrants, dim=n_pix, inputs=[b.plane_range, b.cursor], outputs=[b.entrants])
 
     # processes 2-4, plane by plane (the counts of each plane's lists stay on the device)
     b.counts.zero_()
-    eps_t = dtype(frame.eps_t)
-    planes = frame.plan.plane_count
-    if len(plane_ks) == 1:  # the CPU: the whole sweep in one launch
-        wp.launch(plane_ks[0], dim=1, inputs=[planes, eps_t, frame.grid, frame.cell_visible, frame.values,
-                                              frame.nodes, frame.tf, frame.lights, frame.shade],
-                  outputs=[b.lists, b.rays])
-    else:
-        advance_k, shade_k = plane_ks
+    if starts[-1] > 0:  # else no ray meets the volume: background only
+        eps_t = dtype(frame.eps_t)
         stride = workers(n_pix)
         advance = wp.launch(advance_k, dim=stride, inputs=[0, stride, eps_t, frame.grid, b.rays, frame.cell_visible],
                             outputs=[b.lists], record_cmd=True)
         shade = wp.launch(shade_k, dim=stride, inputs=[0, stride, frame.grid, frame.values, frame.nodes, frame.tf,
                                                        frame.lights, frame.shade, b.lists],
                           outputs=[b.rays], record_cmd=True)
-        for k in range(planes):
+        for k in range(frame.plan.plane_count):
             for launch in (advance, shade):
                 launch.set_param_at_index(0, k)
                 launch.launch()
 
-    resolve()
-    taken = int(b.counts.numpy()[:, 0].sum())
-    return taken, bool(b.clamp_flag.numpy()[0])
+    # process 5 (in memory): this tile's final pixels
+    wp.launch(resolve_k, dim=workers(n_pix), inputs=[tile_vec, dtype(frame.exposure), frame.background, b.color,
+                                                     b.transmittance, n_pix, workers(n_pix)], outputs=[frame.rgba])
 
 
 def _fill_stats(stats, planes, nominal, taken, start, effects: EffectSet) -> None:

@@ -19,7 +19,8 @@ from .types import types_for
 
 
 @functools.cache
-def ray_setup_kernel(dtype):
+def ray_setup_func(dtype):
+    """Process 1 for a range of tile pixels, as a @wp.func (the GPU kernel and the CPU tile launch call it)."""
     T = types_for(dtype)
     S = sample_funcs(dtype)
     vec3 = T.vec3
@@ -98,6 +99,38 @@ def ray_setup_kernel(dtype):
         step_grid = view.grid_from_world * step_world
         return origin_world, step_world, origin_grid, step_grid, cos_fwd
 
+    @wp.func
+    def setup_pixels(view: T.ViewArg, grid: T.GridArg, tile: wp.vec4i, pixel_count: int, worker: int, stride: int,
+                     plane_depth: wp.array(dtype=dtype), origin_world_out: wp.array(dtype=vec3),
+                     step_world_out: wp.array(dtype=vec3), origin_grid_out: wp.array(dtype=vec3),
+                     step_grid_out: wp.array(dtype=vec3), view_dir_out: wp.array(dtype=vec3),
+                     segment_ratio_out: wp.array(dtype=dtype), plane_range_out: wp.array(dtype=wp.vec2i),
+                     color_out: wp.array(dtype=wp.vec3d), transmittance_out: wp.array(dtype=wp.float64)):
+        """Per tile pixel, in pixel order: the ray's state and its range of planes (a worker loop)."""
+        for pixel in range(wp.max(worker, 0), pixel_count, stride):
+            origin, direction = pixel_ray(view, tile, pixel)
+            origin_world, step_world, origin_grid, step_grid, cos_fwd = steps(view, origin, direction)
+            origin_world_out[pixel] = origin_world
+            step_world_out[pixel] = step_world
+            origin_grid_out[pixel] = origin_grid
+            step_grid_out[pixel] = step_grid
+            view_dir_out[pixel] = -direction
+            # LEN = dt / cos_fwd (orthographic: cos_fwd = 1)
+            segment_ratio_out[pixel] = view.dt / cos_fwd * view.inv_ref_length
+            plane_range_out[pixel] = exact_plane_range(origin_grid, step_grid, grid, view, plane_depth)
+            color_out[pixel] = wp.vec3d(0.0, 0.0, 0.0)
+            transmittance_out[pixel] = wp.float64(1.0)
+
+    return setup_pixels
+
+
+@functools.cache
+def ray_setup_kernel(dtype):
+    """Process 1 as its own launch (GPUs; the CPU runs a whole tile in one launch, see sweep.py)."""
+    T = types_for(dtype)
+    vec3 = T.vec3
+    setup_pixels = ray_setup_func(dtype)
+
     @wp.kernel(enable_backward=False, module="unique")
     def setup_rays(
         view: T.ViewArg,
@@ -117,19 +150,8 @@ def ray_setup_kernel(dtype):
         color_out: wp.array(dtype=wp.vec3d),
         transmittance_out: wp.array(dtype=wp.float64),
     ):
-        """Per tile pixel, in pixel order: the ray's state and its range of planes."""
-        for pixel in range(wp.tid(), pixel_count, stride):
-            origin, direction = pixel_ray(view, tile, pixel)
-            origin_world, step_world, origin_grid, step_grid, cos_fwd = steps(view, origin, direction)
-            origin_world_out[pixel] = origin_world
-            step_world_out[pixel] = step_world
-            origin_grid_out[pixel] = origin_grid
-            step_grid_out[pixel] = step_grid
-            view_dir_out[pixel] = -direction
-            # LEN = dt / cos_fwd (orthographic: cos_fwd = 1)
-            segment_ratio_out[pixel] = view.dt / cos_fwd * view.inv_ref_length
-            plane_range_out[pixel] = exact_plane_range(origin_grid, step_grid, grid, view, plane_depth)
-            color_out[pixel] = wp.vec3d(0.0, 0.0, 0.0)
-            transmittance_out[pixel] = wp.float64(1.0)
+        setup_pixels(view, grid, tile, pixel_count, wp.tid(), stride, plane_depth, origin_world_out, step_world_out,
+                     origin_grid_out, step_grid_out, view_dir_out, segment_ratio_out, plane_range_out, color_out,
+                     transmittance_out)
 
     return setup_rays

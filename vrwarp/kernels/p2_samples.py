@@ -287,6 +287,32 @@ def locate_kernel(dtype, grid_kind: str):
     return locate_points
 
 
+@wp.func
+def sort_entrants(plane_range: wp.array(dtype=wp.vec2i), pixel_count: int, plane_count: int,
+                  cursor: wp.array(dtype=wp.int32), entrants_start: wp.array(dtype=wp.int32),
+                  entrants: wp.array(dtype=wp.int32)):
+    """entrant_kernels' counting sort by one worker (the CPU tile launch): counts, prefix sums, scatter."""
+    for k in range(plane_count):
+        cursor[k] = 0
+    for pixel in range(pixel_count):
+        r = plane_range[pixel]
+        if r[0] <= r[1]:
+            cursor[wp.max(r[0], 0)] = cursor[wp.max(r[0], 0)] + 1
+    total = int(0)
+    for k in range(plane_count):
+        n = cursor[k]
+        entrants_start[k] = total
+        cursor[k] = total
+        total = total + n
+    entrants_start[plane_count] = total
+    for pixel in range(pixel_count):
+        r = plane_range[pixel]
+        if r[0] <= r[1]:
+            slot = cursor[wp.max(r[0], 0)]
+            cursor[wp.max(r[0], 0)] = slot + 1
+            entrants[wp.max(slot, 0)] = pixel
+
+
 @functools.cache
 def entrant_kernels(dtype):
     """Bucket pixels by the first plane of their range (a counting sort in two launches)."""

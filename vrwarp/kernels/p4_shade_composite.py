@@ -294,7 +294,7 @@ def shade_composite_kernel(effects: EffectSet):
 
 
 @functools.cache
-def resolve_kernel(dtype):
+def resolve_func(dtype):
     """Final pixels: linear RGB ``exposure * (C + T * background)``, alpha ``1 - T``, float32, row 0 on top."""
     T = types_for(dtype)
     vec3 = T.vec3
@@ -324,11 +324,33 @@ def resolve_kernel(dtype):
         rgba_out[row, col] = wp.vec4f(wp.float32(wp.min(rgb[0], f32_max)), wp.float32(wp.min(rgb[1], f32_max)),
                                       wp.float32(wp.min(rgb[2], f32_max)), wp.float32(alpha))
 
+    @wp.func
+    def resolve_pixels(tile: wp.vec4i, exposure: dtype, background: vec3, color_in: wp.array(dtype=wp.vec3d),
+                       transmittance_in: wp.array(dtype=wp.float64), pixel_count: int, worker: int, stride: int,
+                       rgba_out: wp.array2d(dtype=wp.vec4f)):
+        """Every tile pixel (a worker loop); one that met nothing has C = 0 and T = 1 (the background)."""
+        bg = wp.vec3d(wp.float64(background[0]), wp.float64(background[1]), wp.float64(background[2]))
+        big = wp.float64(3.4028234663852886e38)
+        for pixel in range(wp.max(worker, 0), pixel_count, stride):
+            t = transmittance_in[pixel]
+            c = color_in[pixel] + t * bg  # float64; to dtype saturating (a float32 C may exceed FLT_MAX here)
+            rgb = vec3(dtype(wp.min(c[0], big)), dtype(wp.min(c[1], big)), dtype(wp.min(c[2], big)))
+            store(rgba_out, tile, pixel, scaled(exposure, rgb), dtype(wp.float64(1.0) - t))
+
+    return resolve_pixels
+
+
+@functools.cache
+def resolve_kernel(dtype):
+    """Process 5 (in memory) as its own launch (GPUs; the CPU runs a whole tile in one, see sweep.py)."""
+    T = types_for(dtype)
+    resolve_pixels = resolve_func(dtype)
+
     @wp.kernel(enable_backward=False, module="unique")
-    def resolve_pixels(
+    def resolve_pixels_kernel(
         tile: wp.vec4i,
         exposure: dtype,
-        background: vec3,
+        background: T.vec3,
         color_in: wp.array(dtype=wp.vec3d),
         transmittance_in: wp.array(dtype=wp.float64),
         pixel_count: wp.int32,
@@ -336,16 +358,10 @@ def resolve_kernel(dtype):
         # outputs
         rgba_out: wp.array2d(dtype=wp.vec4f),  # (H, W) RGBA
     ):
-        """Every tile pixel; one that met nothing has C = 0 and T = 1 (the background)."""
-        bg = wp.vec3d(wp.float64(background[0]), wp.float64(background[1]), wp.float64(background[2]))
-        big = wp.float64(3.4028234663852886e38)
-        for pixel in range(wp.tid(), pixel_count, stride):
-            t = transmittance_in[pixel]
-            c = color_in[pixel] + t * bg  # float64; to dtype saturating (a float32 C may exceed FLT_MAX here)
-            rgb = vec3(dtype(wp.min(c[0], big)), dtype(wp.min(c[1], big)), dtype(wp.min(c[2], big)))
-            store(rgba_out, tile, pixel, scaled(exposure, rgb), dtype(wp.float64(1.0) - t))
+        resolve_pixels(tile, exposure, background, color_in, transmittance_in, pixel_count, wp.tid(), stride,
+                       rgba_out)
 
-    return resolve_pixels
+    return resolve_pixels_kernel
 
 
 @functools.cache
