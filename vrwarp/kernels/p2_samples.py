@@ -345,7 +345,8 @@ def entrant_kernels(dtype):
 
 
 @functools.cache
-def advance_func(dtype, grid_kind: str = GRID_UNIFORM, skip_empty: bool = True, orthographic: bool = False):
+def advance_func(dtype, grid_kind: str = GRID_UNIFORM, skip_empty: bool = True, orthographic: bool = False,
+                 serial: bool = False):
     """Process 2 for plane k: keep the active pixels, list the live samples (atomic slots) and their cells.
 
     Candidates are last plane's active pixels plus the entrants whose plane range starts
@@ -359,6 +360,9 @@ def advance_func(dtype, grid_kind: str = GRID_UNIFORM, skip_empty: bool = True, 
     A worker loop: worker w of ``stride`` takes candidates w, w + stride, ... (one worker
     on the CPU, where the arguments are then read once per launch; one per candidate on a GPU).
     ``orthographic``: every ray has the same step (pixel 0's), read once.
+    ``serial``: the only worker (the CPU tile launch) counts in registers and stores the counts
+    once a plane; an atomic add on the counts in memory would chain every candidate to the last
+    through a store and a load.
     """
     T = types_for(dtype)
     f = sample_funcs(dtype, grid_kind)
@@ -376,6 +380,8 @@ def advance_func(dtype, grid_kind: str = GRID_UNIFORM, skip_empty: bool = True, 
         candidates = active_in_count + lists.entrants_start[plane + 1] - entrants_start
         t_plane = lists.plane_depth[plane]
         step_same = rays.step_grid[0]  # orthographic: every pixel's step
+        n_active = int(0)  # serial: the plane's counts, kept in registers
+        n_live = int(0)
         for c in range(worker, candidates, stride):
             pixel = int(0)
             # max(., 0): indices the compiler can see are >= 0 need no negative-index wrapping
@@ -385,7 +391,11 @@ def advance_func(dtype, grid_kind: str = GRID_UNIFORM, skip_empty: bool = True, 
                 pixel = wp.max(lists.entrants[wp.max(entrants_start + c - active_in_count, 0)], 0)
             if plane > rays.plane_range[pixel][1] or rays.transmittance[pixel] < wp.float64(eps_t):
                 continue  # done for good: past its range, or opaque enough (early ray termination)
-            lists.active[wp.max(active_out + wp.atomic_add(lists.counts, plane, 1, 1), 0)] = pixel
+            if wp.static(serial):
+                lists.active[wp.max(active_out + n_active, 0)] = pixel
+                n_active = n_active + 1
+            else:
+                lists.active[wp.max(active_out + wp.atomic_add(lists.counts, plane, 1, 1), 0)] = pixel
             step = step_same
             if wp.static(not orthographic):
                 step = rays.step_grid[pixel]
@@ -404,10 +414,18 @@ def advance_func(dtype, grid_kind: str = GRID_UNIFORM, skip_empty: bool = True, 
                 if wp.static(skip_empty):
                     if cell_visible[cell[0], cell[1], cell[2]] == wp.uint8(0):
                         continue
-            slot = wp.max(wp.atomic_add(lists.counts, plane, 0, 1), 0)
+            slot = int(0)
+            if wp.static(serial):
+                slot = n_live
+                n_live = n_live + 1
+            else:
+                slot = wp.max(wp.atomic_add(lists.counts, plane, 0, 1), 0)
             lists.live[slot] = pixel
             lists.live_cell[slot] = cell
             lists.live_fraction[slot] = f.fraction_in(p, cell, grid)  # only for samples that stay
+        if wp.static(serial):
+            lists.counts[plane, 0] = n_live
+            lists.counts[plane, 1] = n_active
 
     return advance_plane
 

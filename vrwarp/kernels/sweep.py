@@ -23,7 +23,7 @@ def tile_kernel(effects: EffectSet, skip_empty: bool):
     dtype = DTYPES[effects.precision]
     T = types_for(dtype)
     setup_pixels = ray_setup_func(dtype)
-    advance_plane = advance_func(dtype, effects.grid, skip_empty, effects.projection == "orthographic")
+    advance_plane = advance_func(dtype, effects.grid, skip_empty, effects.projection == "orthographic", serial=True)
     shade_plane = shade_func(effects)
     resolve_pixels = resolve_func(dtype)
 
