@@ -93,6 +93,40 @@ def test_threaded_tiles_match_serial_over_several_runs(silicon, silicon_referenc
             np.testing.assert_array_equal(image, silicon_reference, err_msg=f"run {run}: {threads} threads, {tile}")
 
 
+def _fresh(scene, settings):
+    """The image with no tile state kept from earlier frames (every ray set up anew)."""
+    import importlib
+
+    importlib.import_module("vrwarp.render")._pool.clear()
+    return vr.render(scene, settings)
+
+
+@pytest.mark.parametrize("threads", [1, 2])
+def test_rays_kept_between_frames_only_for_the_same_view(silicon, threads):
+    """Frames that keep the camera, volume geometry, size and planes reuse the last frame's rays
+    (process 1 is skipped); any of them changed sets the rays up anew. Either way, the image is the
+    one a fresh start renders, bit for bit."""
+    base = _silicon_settings(threads=threads)
+    vr.render(silicon, base)  # rays for this view are now held
+    tf = silicon.transfer
+    changes = [
+        silicon,  # the same scene again
+        silicon.replace(transfer=vr.TransferFunction(tf.color_positions, tf.colors[::-1], tf.opacity_positions,
+                                                     tf.opacities * 0.5)),  # same view, other TF
+        silicon.replace(lights=[vr.AmbientLight(intensity=0.5)]),  # same view, other lights
+        silicon.replace(camera=vr.Camera.look_at((60.0, -40.0, 90.0), (23.5, 23.5, 23.5),
+                                                 projection="perspective")),  # another view
+        silicon.replace(volume=vr.Volume(np.asarray(silicon.volume.values) * 1.5,
+                                         vr.UniformGrid(spacing=(1.0, 1.2, 0.9)))),  # another geometry
+        silicon,  # back to the first view
+    ]
+    for i, scene in enumerate(changes):
+        for settings in (base, dataclasses.replace(base, height=28), base):
+            kept = vr.render(scene, settings)
+            np.testing.assert_array_equal(kept, _fresh(scene, settings), err_msg=f"change {i}, {settings.height} rows")
+            vr.render(scene, settings)  # hold this view's rays for the next render
+
+
 def test_budget_too_small_for_one_pixel_api(silicon):
     with pytest.raises(InputError, match=rf"RenderSettings.max_memory: {BPP - 1} bytes cannot hold one pixel's state "
                                          rf"\({BPP} bytes\)"):

@@ -159,7 +159,7 @@ def render(scene: Scene, settings: RenderSettings | None = None, stats: dict | N
         frame.rgba = wp.empty((height, width), dtype=wp.vec4f)  # as NumPy: float32 (H, W, 4); a new one a frame
         max_pixels = max(t.pixel_count for t in tiles)
         if workers <= 1:
-            buffers = _take_buffers(frame, max_pixels)
+            buffers = _take_buffers(frame, max_pixels, tiles[0] if len(tiles) == 1 else None)
             results = [_render_tile(frame, tile, buffers) for tile in tiles]
             _give_back(frame, max_pixels, [buffers])
         else:
@@ -168,11 +168,15 @@ def render(scene: Scene, settings: RenderSettings | None = None, stats: dict | N
             lock = threading.Lock()
             held = []
 
-            def work():
-                buffers = _take_buffers(frame, max_pixels)
+            def work(own: Tile | None = None):
+                """``own``: this worker's one tile (as many tiles as workers: each keeps its tile, and the
+                buffers holding its rays), else tiles from the queue."""
+                buffers = _take_buffers(frame, max_pixels, own)
                 held.append(buffers)
-                done = []
                 with wp.ScopedDevice(device):
+                    if own is not None:
+                        return [_render_tile(frame, own, buffers)]
+                    done = []
                     while True:
                         with lock:
                             if not queue:
@@ -180,9 +184,10 @@ def render(scene: Scene, settings: RenderSettings | None = None, stats: dict | N
                             tile = queue.pop()
                         done.append(_render_tile(frame, tile, buffers))
 
+            own = tiles if len(tiles) == workers else [None] * workers
             # the calling thread works too: one thread fewer to wake (a woken thread can start late)
-            futures = [_executor(workers - 1).submit(work) for _ in range(workers - 1)]
-            results = work()
+            futures = [_executor(workers - 1).submit(work, own[i]) for i in range(1, workers)]
+            results = work(own[0])
             results += [r for f in futures for r in f.result()]
             _give_back(frame, max_pixels, held)
         samples_taken = sum(r[0] for r in results)
@@ -270,6 +275,8 @@ def _prepare(scene: Scene, settings: RenderSettings, general: bool) -> _Prepared
         nodes=dv.nodes if effects.node_gradients else dev.dummy_nodes(precision, device),
         eps_t=settings.early_termination, exposure=exposure, background=T.vec3(*settings.background),
         skip_empty=settings.compositing == "physical" and LEVERS["empty_space_skipping"],
+        ray_inputs=(weakref.ref(scene.camera), weakref.ref(scene.volume), width, height, plan, str(device),
+                    precision),
     )
     tiles = split_tiles(width, height, settings, bytes_per_pixel(precision))
     workers = min(resolve_threads(settings, bytes_per_pixel(precision)), len(tiles)) if device.is_cpu else 1
@@ -372,6 +379,8 @@ class _Frame:
     skip_empty: bool
     rgba: object = None
     cell_visible: object = None
+    # what process 1 depends on: (camera, volume) weak references, image size, plan, device, precision
+    ray_inputs: tuple | None = None
 
 
 def _fused_sweep(frame: _Frame) -> bool:
@@ -431,11 +440,15 @@ def _pool_key(frame: _Frame, pixels: int) -> tuple:
     return frame.dtype, str(frame.device), pixels, frame.plan.plane_count
 
 
-def _take_buffers(frame: _Frame, pixels: int) -> "_TileBuffers":
-    """A worker's tile state: reused from the last frame of the same shape, else new."""
+def _take_buffers(frame: _Frame, pixels: int, tile: Tile | None = None) -> "_TileBuffers":
+    """A worker's tile state: reused from the last frame of the same shape (the one holding ``tile``'s
+    rays if there is one), else new."""
     with _pool_lock:
         free = _pool.get(_pool_key(frame, pixels))
-        buffers = free.pop() if free else None
+        buffers = None
+        if free:
+            held = [i for i, b in enumerate(free) if tile is not None and _rays_ready(b, frame, tile)]
+            buffers = free.pop(held[0] if held else -1)
     if buffers is None:
         return _TileBuffers(frame, pixels)
     if buffers.plan != frame.plan:
@@ -486,6 +499,7 @@ class _TileBuffers:
         self.entrants_start = wp.empty(planes + 1, dtype=wp.int32, device=dev)
         self.plane_depth = wp.array(_plane_depths(frame.plan), dtype=frame.dtype, device=dev)
         self.plan = frame.plan  # the plan plane_depth holds
+        self.rays_of = None  # (frame.ray_inputs, tile) whose rays the buffers hold (CPU tile launch)
         self.counts = wp.empty((planes, 2), dtype=wp.int32, device=dev)  # per plane: live samples, active pixels
         self.rays = T.RayArg()
         r = self.rays
@@ -511,14 +525,32 @@ def _render_tile(frame: _Frame, tile: Tile, b: _TileBuffers) -> tuple[int, bool]
     eps_t = dtype(frame.eps_t)
     planes = frame.plan.plane_count
     if len(kernels) == 1:  # the CPU: the whole tile in one launch
+        ready = _rays_ready(b, frame, tile)
+        b.rays_of = None  # until the launch has written them
         wp.launch(kernels[0], dim=1, inputs=[frame.view, tile_vec, n_pix, planes, eps_t, frame.grid,
                                              frame.cell_visible, frame.values, frame.nodes, frame.tf, frame.lights,
-                                             frame.shade, dtype(frame.exposure), frame.background, b.cursor],
+                                             frame.shade, dtype(frame.exposure), frame.background, b.cursor,
+                                             int(ready)],
                   outputs=[b.lists, b.rays, frame.rgba])
+        b.rays_of = (frame.ray_inputs, tile)
     else:
+        b.rays_of = None
         _launch_tile_processes(frame, tile_vec, n_pix, b, kernels)
     taken = int(b.counts.numpy()[:, 0].sum())
     return taken, bool(b.clamp_flag.numpy()[0])
+
+
+def _rays_ready(b: _TileBuffers, frame: _Frame, tile: Tile) -> bool:
+    """True when ``b`` holds this tile's rays, plane ranges and entrants for this frame's view already.
+
+    Process 1 depends only on the camera, the volume's geometry, the image size and the planes, so
+    frames that change only the data, the transfer function, lights or material skip it."""
+    if b.rays_of is None or frame.ray_inputs is None:
+        return False
+    (camera, volume, *rest), held_tile = b.rays_of
+    want_camera, want_volume, *want_rest = frame.ray_inputs
+    return (held_tile == tile and camera() is not None and camera() is want_camera()
+            and volume() is not None and volume() is want_volume() and rest == want_rest)
 
 
 def _launch_tile_processes(frame: _Frame, tile_vec, n_pix: int, b: _TileBuffers, kernels: tuple) -> None:

@@ -44,16 +44,22 @@ def tile_kernel(effects: EffectSet, skip_empty: bool):
         exposure: dtype,
         background: T.vec3,
         cursor: wp.array(dtype=wp.int32),  # per plane: scratch of the entrant sort
+        rays_ready: wp.int32,  # 1: rays, plane ranges and entrants are this tile's already (same view)
         # outputs
         lists: T.ListArg,
         rays: T.RayArg,
         rgba_out: wp.array2d(dtype=wp.vec4f),
     ):
-        # process 1, and the pixels listed by first plane
-        setup_pixels(view, grid, tile, pixel_count, 0, 1, lists.plane_depth, rays.origin_world, rays.step_world,
-                     rays.origin_grid, rays.step_grid, rays.view_dir, rays.segment_ratio, rays.plane_range,
-                     rays.color, rays.transmittance)
-        sort_entrants(rays.plane_range, pixel_count, plane_count, cursor, lists.entrants_start, lists.entrants)
+        if rays_ready != 0:
+            for pixel in range(pixel_count):
+                rays.color[pixel] = wp.vec3d(0.0, 0.0, 0.0)
+                rays.transmittance[pixel] = wp.float64(1.0)
+        else:
+            # process 1, and the pixels listed by first plane
+            setup_pixels(view, grid, tile, pixel_count, 0, 1, lists.plane_depth, rays.origin_world,
+                         rays.step_world, rays.origin_grid, rays.step_grid, rays.view_dir, rays.segment_ratio,
+                         rays.plane_range, rays.color, rays.transmittance)
+            sort_entrants(rays.plane_range, pixel_count, plane_count, cursor, lists.entrants_start, lists.entrants)
         for plane in range(plane_count):
             lists.counts[plane, 0] = 0
             lists.counts[plane, 1] = 0
