@@ -107,7 +107,8 @@ def ray_setup_func(dtype):
                      segment_ratio_out: wp.array(dtype=dtype), plane_range_out: wp.array(dtype=wp.vec2i),
                      color_out: wp.array(dtype=wp.vec3d), transmittance_out: wp.array(dtype=wp.float64)):
         """Per tile pixel, in pixel order: the ray's state and its range of planes (a worker loop)."""
-        for pixel in range(wp.max(worker, 0), pixel_count, stride):
+        for item in range(wp.max(worker, 0), pixel_count, stride):
+            pixel = wp.max(item, 0)  # no negative-index wrapping (stride's sign is unknown to the compiler)
             origin, direction = pixel_ray(view, tile, pixel)
             origin_world, step_world, origin_grid, step_grid, cos_fwd = steps(view, origin, direction)
             origin_world_out[pixel] = origin_world

@@ -80,7 +80,8 @@ def light_funcs(dtype, diffuse: bool, specular: bool):
     @wp.func
     def directional_lights(lights: T.LightsArg, n: vec3, view_dir: vec3, c: vec3, shade: T.ShadeArg):
         out = vec3(zero, zero, zero)
-        for l in range(lights.dir_count):
+        for light in range(lights.dir_count):
+            l = wp.max(light, 0)  # an index the compiler sees is >= 0: no negative-index wrapping
             out = out + phong(n, lights.dir_to_light[l], view_dir, c, lights.dir_e[l], lights.dir_kd[l],
                               lights.dir_ks[l], shade)
         return out
@@ -88,7 +89,8 @@ def light_funcs(dtype, diffuse: bool, specular: bool):
     @wp.func
     def point_lights(lights: T.LightsArg, p: vec3, n: vec3, view_dir: vec3, c: vec3, shade: T.ShadeArg):
         out = vec3(zero, zero, zero)
-        for l in range(lights.point_count):
+        for light in range(lights.point_count):
+            l = wp.max(light, 0)
             d = lights.point_pos[l] - p
             r = wp.length(d)
             to_light = vec3(zero, zero, zero)
@@ -113,7 +115,8 @@ def light_funcs(dtype, diffuse: bool, specular: bool):
     @wp.func
     def spot_lights(lights: T.LightsArg, p: vec3, n: vec3, view_dir: vec3, c: vec3, shade: T.ShadeArg):
         out = vec3(zero, zero, zero)
-        for l in range(lights.spot_count):
+        for light in range(lights.spot_count):
+            l = wp.max(light, 0)
             d = lights.spot_pos[l] - p
             r = wp.length(d)
             if r > zero:  # r == 0: L = 0, so no diffuse or specular (SPEC 5)
@@ -193,8 +196,9 @@ def shade_func(effects: EffectSet):
         ratio_same = rays.segment_ratio[0]
         step_world_same = rays.step_world[0]
         step_grid_same = rays.step_grid[0]
-        for s in range(wp.max(worker, 0), lists.counts[plane, 0], stride):
-            pixel = wp.max(lists.live[s], 0)  # max: the compiler drops negative-index wrapping
+        for entry in range(wp.max(worker, 0), lists.counts[plane, 0], stride):
+            s = wp.max(entry, 0)  # max: the compiler drops negative-index wrapping (stride's sign is unknown)
+            pixel = wp.max(lists.live[s], 0)
             c_in = lists.live_cell[s]
             cell = wp.vec3i(wp.max(c_in[0], 0), wp.max(c_in[1], 0), wp.max(c_in[2], 0))  # as pixel above
             u = lists.live_fraction[s]
@@ -331,7 +335,8 @@ def resolve_func(dtype):
         """Every tile pixel (a worker loop); one that met nothing has C = 0 and T = 1 (the background)."""
         bg = wp.vec3d(wp.float64(background[0]), wp.float64(background[1]), wp.float64(background[2]))
         big = wp.float64(3.4028234663852886e38)
-        for pixel in range(wp.max(worker, 0), pixel_count, stride):
+        for item in range(wp.max(worker, 0), pixel_count, stride):
+            pixel = wp.max(item, 0)  # no negative-index wrapping
             t = transmittance_in[pixel]
             c = color_in[pixel] + t * bg  # float64; to dtype saturating (a float32 C may exceed FLT_MAX here)
             rgb = vec3(dtype(wp.min(c[0], big)), dtype(wp.min(c[1], big)), dtype(wp.min(c[2], big)))
