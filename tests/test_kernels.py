@@ -171,7 +171,8 @@ def test_plane_range_is_exactly_the_inside_samples(projection, precision):
 
 def test_compaction_lists_exactly_the_live_pixels():
     """Plane by plane, the live list holds exactly the pixels whose sample is inside the domain
-    and whose T >= eps_T; the active list keeps the pixels not yet past their range or opaque."""
+    and not past their last plane; the active list keeps the pixels not yet past it. (Process 4
+    moves a pixel's last plane up where its T falls below eps_T: here some pixels end early.)"""
     wp = pytest.importorskip("warp")
     volume = _anisotropic_volume(values=np.random.default_rng(9).random((13, 11, 15)))
     camera = vr.Camera.look_at((3.0, 4.0, 7.0), (0.0, 1.2, 3.0), projection="perspective",
@@ -184,8 +185,11 @@ def test_compaction_lists_exactly_the_live_pixels():
     dv = dev.device_volume(volume, "float64", "cpu", need_gradients=False)
     grid = dev.grid_arg(volume, dv, "float64")
     rng = np.random.default_rng(3)
-    transmittance = rng.random(n_pix)
-    eps_t = 0.3
+    # as if process 4 had ended some rays early: their last plane is a random one of their range
+    ends_early = rng.random(n_pix) < 0.3
+    last = prange[:, 1].copy()
+    early = ends_early & (prange[:, 0] <= prange[:, 1])
+    last[early] = rng.integers(prange[early, 0], prange[early, 1] + 1)
 
     # the pixels listed by first plane, as the driver does with its entrant kernels
     count_entrants, scatter_entrants = entrant_kernels(wp.float64)
@@ -205,7 +209,7 @@ def test_compaction_lists_exactly_the_live_pixels():
     rays.origin_grid = wp.array(o_g, dtype=wp.vec3d)
     rays.step_grid = wp.array(step_g, dtype=wp.vec3d)
     rays.plane_range = wp.array(prange, dtype=wp.vec2i)
-    rays.transmittance = wp.array(transmittance, dtype=wp.float64)
+    rays.last_plane = wp.empty(n_pix, dtype=wp.int32)  # set from the range as each pixel enters
     lists = T.ListArg()
     lists.plane_depth = wp.array([plan.plane_depth(k) for k in range(plan.plane_count)], dtype=wp.float64)
     lists.entrants = entrants
@@ -223,11 +227,16 @@ def test_compaction_lists_exactly_the_live_pixels():
         # a worker loop: one worker (the CPU's launch) on even planes, one per pixel (a GPU's) on odd ones
         stride = 1 if k % 2 == 0 else n_pix
         wp.launch(advance_kernel(wp.float64, "uniform", skip_empty=False), dim=stride,
-                  inputs=[k, stride, eps_t, grid, rays, dev.dummy_visibility("cpu")], outputs=[lists], device="cpu")
+                  inputs=[k, stride, grid, rays, dev.dummy_visibility("cpu")], outputs=[lists], device="cpu")
+        if k < plan.plane_count - 1:  # process 4's early ends, set after the pixels entered
+            entered = prange[:, 0] <= k
+            lp = rays.last_plane.numpy()
+            lp[entered] = last[entered]
+            rays.last_plane.assign(lp)
         n_live, n_active = (int(c) for c in lists.counts.numpy()[k])
         p = o_g + t * step_g
-        expected = np.all((p >= lo) & (p <= hi), axis=1) & (transmittance >= eps_t)
-        in_range = (prange[:, 0] <= k) & (k <= prange[:, 1]) & (transmittance >= eps_t)
+        in_range = (prange[:, 0] <= k) & (k <= np.where(prange[:, 0] < k, last, prange[:, 1]))
+        expected = np.all((p >= lo) & (p <= hi), axis=1) & in_range
         assert n_active == np.count_nonzero(in_range), f"active pixels after plane {k}"
         got = lists.live.numpy()
         np.testing.assert_array_equal(np.sort(got[:n_live]), np.nonzero(expected)[0], err_msg=f"live list of plane {k}")

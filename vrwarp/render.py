@@ -485,6 +485,7 @@ class _TileBuffers:
         self.vec = [wp.empty(pixels, dtype=T.vec3, device=dev) for _ in range(5)]  # o_w, step_w, o_g, step_g, view
         self.segment_ratio = wp.empty(pixels, dtype=frame.dtype, device=dev)
         self.plane_range = wp.empty(pixels, dtype=wp.vec2i, device=dev)
+        self.last_plane = wp.empty(pixels, dtype=wp.int32, device=dev)
         self.color = wp.empty(pixels, dtype=wp.vec3d, device=dev)  # accumulators: float64 at both precisions
         self.transmittance = wp.empty(pixels, dtype=wp.float64, device=dev)
         self.live = wp.empty(pixels, dtype=wp.int32, device=dev)
@@ -506,6 +507,7 @@ class _TileBuffers:
         r.origin_world, r.step_world, r.origin_grid, r.step_grid, r.view_dir = self.vec
         r.segment_ratio, r.plane_range, r.color, r.transmittance = (self.segment_ratio, self.plane_range, self.color,
                                                                     self.transmittance)
+        r.last_plane = self.last_plane
         self.lists = T.ListArg()
         lists = self.lists
         lists.plane_depth, lists.entrants, lists.entrants_start = self.plane_depth, self.entrants, self.entrants_start
@@ -522,12 +524,11 @@ def _render_tile(frame: _Frame, tile: Tile, b: _TileBuffers) -> tuple[int, bool]
     dtype = frame.dtype
     n_pix = tile.pixel_count
     tile_vec = wp.vec4i(tile.row_start, tile.row_step, tile.col_start, tile.col_count)
-    eps_t = dtype(frame.eps_t)
     planes = frame.plan.plane_count
     if len(kernels) == 1:  # the CPU: the whole tile in one launch
         ready = _rays_ready(b, frame, tile)
         b.rays_of = None  # until the launch has written them
-        wp.launch(kernels[0], dim=1, inputs=[frame.view, tile_vec, n_pix, planes, eps_t, frame.grid,
+        wp.launch(kernels[0], dim=1, inputs=[frame.view, tile_vec, n_pix, planes, frame.grid,
                                              frame.cell_visible, frame.values, frame.nodes, frame.tf, frame.lights,
                                              frame.shade, dtype(frame.exposure), frame.background, b.cursor,
                                              int(ready)],
@@ -582,9 +583,8 @@ def _launch_tile_processes(frame: _Frame, tile_vec, n_pix: int, b: _TileBuffers,
     # processes 2-4, plane by plane (the counts of each plane's lists stay on the device)
     b.counts.zero_()
     if starts[-1] > 0:  # else no ray meets the volume: background only
-        eps_t = dtype(frame.eps_t)
         stride = workers(n_pix)
-        advance = wp.launch(advance_k, dim=stride, inputs=[0, stride, eps_t, frame.grid, b.rays, frame.cell_visible],
+        advance = wp.launch(advance_k, dim=stride, inputs=[0, stride, frame.grid, b.rays, frame.cell_visible],
                             outputs=[b.lists], record_cmd=True)
         shade = wp.launch(shade_k, dim=stride, inputs=[0, stride, frame.grid, frame.values, frame.nodes, frame.tf,
                                                        frame.lights, frame.shade, b.lists],

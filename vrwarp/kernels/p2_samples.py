@@ -351,7 +351,8 @@ def advance_func(dtype, grid_kind: str = GRID_UNIFORM, skip_empty: bool = True, 
 
     Candidates are last plane's active pixels plus the entrants whose plane range starts
     at k (entrants are listed by first plane, pixel order within a plane). A pixel
-    stays active while k is in its plane range and T >= eps_T; its sample is live when,
+    stays active while k is in its plane range and T >= eps_T (process 4 moves the pixel's last
+    plane up to where T fell below eps_T, so T is not read here); its sample is live when,
     with ``skip_empty``, it lies in a cell the transfer function does not make fully
     transparent (such a sample changes neither C nor T). Process 1 made the plane range
     exactly the planes whose sample lies in the closed domain, so none is tested here. Each live
@@ -368,7 +369,7 @@ def advance_func(dtype, grid_kind: str = GRID_UNIFORM, skip_empty: bool = True, 
     f = sample_funcs(dtype, grid_kind)
 
     @wp.func
-    def advance_plane(plane: int, worker: int, stride: int, eps_t: dtype, grid: T.GridArg, rays: T.RayArg,
+    def advance_plane(plane: int, worker: int, stride: int, grid: T.GridArg, rays: T.RayArg,
                       cell_visible: wp.array3d(dtype=wp.uint8), lists: T.ListArg):
         half = lists.live.shape[0]  # the active list's two halves: even planes read the first
         active_in = (plane % 2) * half
@@ -382,15 +383,24 @@ def advance_func(dtype, grid_kind: str = GRID_UNIFORM, skip_empty: bool = True, 
         step_same = rays.step_grid[0]  # orthographic: every pixel's step
         n_active = int(0)  # serial: the plane's counts, kept in registers
         n_live = int(0)
+        if wp.static(serial):
+            # the entrants join the end of last plane's active list: one list, no choice per candidate
+            for e in range(candidates - active_in_count):
+                pixel = wp.max(lists.entrants[wp.max(entrants_start + e, 0)], 0)
+                lists.active[wp.max(active_in + active_in_count + e, 0)] = pixel
+                rays.last_plane[pixel] = rays.plane_range[pixel][1]
         for c in range(worker, candidates, stride):
             pixel = int(0)
             # max(., 0): indices the compiler can see are >= 0 need no negative-index wrapping
-            if c < active_in_count:
+            if wp.static(serial):
+                pixel = wp.max(lists.active[wp.max(active_in + c, 0)], 0)
+            elif c < active_in_count:
                 pixel = wp.max(lists.active[wp.max(active_in + c, 0)], 0)
             else:
                 pixel = wp.max(lists.entrants[wp.max(entrants_start + c - active_in_count, 0)], 0)
-            if plane > rays.plane_range[pixel][1] or rays.transmittance[pixel] < wp.float64(eps_t):
-                continue  # done for good: past its range, or opaque enough (early ray termination)
+                rays.last_plane[pixel] = rays.plane_range[pixel][1]  # entering: its range's end
+            if plane > rays.last_plane[pixel]:
+                continue  # done for good: past its range, or its T fell below eps_T (process 4)
             if wp.static(serial):
                 lists.active[wp.max(active_out + n_active, 0)] = pixel
                 n_active = n_active + 1
@@ -440,13 +450,12 @@ def advance_kernel(dtype, grid_kind: str = GRID_UNIFORM, skip_empty: bool = True
     def advance_samples(
         plane: wp.int32,
         stride: wp.int32,  # the launch dim
-        eps_t: dtype,
         grid: T.GridArg,
         rays: T.RayArg,
         cell_visible: wp.array3d(dtype=wp.uint8),  # read only with skip_empty
         # outputs
         lists: T.ListArg,
     ):
-        advance_plane(plane, wp.tid(), stride, eps_t, grid, rays, cell_visible, lists)
+        advance_plane(plane, wp.tid(), stride, grid, rays, cell_visible, lists)
 
     return advance_samples

@@ -187,10 +187,17 @@ def shade_func(effects: EffectSet):
     single = dtype is wp.float32
 
     @wp.func
+    def end_ray(rays: T.RayArg, pixel: int, plane: int):
+        """Early ray termination (T < eps_T): the pixel's last plane is this one, so process 2 drops
+        it from the next plane on without reading T (the plane range itself stays as process 1 set it)."""
+        rays.last_plane[pixel] = plane
+
+    @wp.func
     def shade_plane(plane: int, worker: int, stride: int, grid: T.GridArg, values: wp.array3d(dtype=dtype),
                     nodes: wp.array3d(dtype=T.vec4), tf: T.TransferArg, lights: T.LightsArg, shade: T.ShadeArg,
                     rays: T.RayArg, lists: T.ListArg):
         t_plane = lists.plane_depth[plane]
+        eps_t = wp.float64(shade.eps_t)
         # orthographic: every ray has pixel 0's direction, step and segment ratio, read once
         view_same = rays.view_dir[0]
         ratio_same = rays.segment_ratio[0]
@@ -259,7 +266,10 @@ def shade_func(effects: EffectSet):
                     else:
                         big_a = wp.pow(tr, ratio)
                     rays.color[pixel] = rays.color[pixel] + i64 * ((wp.float64(1.0) - big_a) * t_old)
-                    rays.transmittance[pixel] = t_old * big_a
+                    t_new = t_old * big_a
+                    rays.transmittance[pixel] = t_new
+                    if t_new < eps_t:
+                        end_ray(rays, pixel, plane)
             if wp.static(paper):
                 # the seed's T <- T * A * LEN / L_ref, for every live sample; never allowed to grow
                 t_new = t_old * tr * ratio
@@ -267,6 +277,8 @@ def shade_func(effects: EffectSet):
                     t_new = t_old
                     lists.clamp_flag[0] = 1
                 rays.transmittance[pixel] = t_new
+                if t_new < eps_t:
+                    end_ray(rays, pixel, plane)
 
     return shade_plane
 
@@ -321,12 +333,15 @@ def resolve_func(dtype):
                     scaled_channel(exposure, rgb[2]))
 
     @wp.func
-    def store(rgba_out: wp.array2d(dtype=wp.vec4f), tile: wp.vec4i, pixel: int, rgb: vec3, alpha: dtype):
-        """Write one pixel; radiance saturates at the float32 maximum instead of becoming inf."""
-        col = tile[2] + pixel % tile[3]
-        row = tile[0] + tile[1] * (pixel / tile[3])
-        rgba_out[row, col] = wp.vec4f(wp.float32(wp.min(rgb[0], f32_max)), wp.float32(wp.min(rgb[1], f32_max)),
-                                      wp.float32(wp.min(rgb[2], f32_max)), wp.float32(alpha))
+    def resolved(exposure: dtype, bg: wp.vec3d, color_in: wp.array(dtype=wp.vec3d),
+                 transmittance_in: wp.array(dtype=wp.float64), pixel: int):
+        """One pixel's RGBA; radiance saturates at the float32 maximum instead of becoming inf."""
+        big = wp.float64(3.4028234663852886e38)
+        t = transmittance_in[pixel]
+        c = color_in[pixel] + t * bg  # float64; to dtype saturating (a float32 C may exceed FLT_MAX here)
+        rgb = scaled(exposure, vec3(dtype(wp.min(c[0], big)), dtype(wp.min(c[1], big)), dtype(wp.min(c[2], big))))
+        return wp.vec4f(wp.float32(wp.min(rgb[0], f32_max)), wp.float32(wp.min(rgb[1], f32_max)),
+                        wp.float32(wp.min(rgb[2], f32_max)), wp.float32(dtype(wp.float64(1.0) - t)))
 
     @wp.func
     def resolve_pixels(tile: wp.vec4i, exposure: dtype, background: vec3, color_in: wp.array(dtype=wp.vec3d),
@@ -334,13 +349,19 @@ def resolve_func(dtype):
                        rgba_out: wp.array2d(dtype=wp.vec4f)):
         """Every tile pixel (a worker loop); one that met nothing has C = 0 and T = 1 (the background)."""
         bg = wp.vec3d(wp.float64(background[0]), wp.float64(background[1]), wp.float64(background[2]))
-        big = wp.float64(3.4028234663852886e38)
-        for item in range(wp.max(worker, 0), pixel_count, stride):
-            pixel = wp.max(item, 0)  # no negative-index wrapping
-            t = transmittance_in[pixel]
-            c = color_in[pixel] + t * bg  # float64; to dtype saturating (a float32 C may exceed FLT_MAX here)
-            rgb = vec3(dtype(wp.min(c[0], big)), dtype(wp.min(c[1], big)), dtype(wp.min(c[2], big)))
-            store(rgba_out, tile, pixel, scaled(exposure, rgb), dtype(wp.float64(1.0) - t))
+        cols = wp.max(tile[3], 1)
+        if stride == 1 and worker == 0:
+            # one worker: row by row (no integer division a pixel)
+            for r in range(pixel_count / cols):
+                row = tile[0] + tile[1] * r
+                for c in range(cols):
+                    rgba_out[row, tile[2] + c] = resolved(exposure, bg, color_in, transmittance_in,
+                                                          wp.max(r * cols + c, 0))
+        else:
+            for item in range(wp.max(worker, 0), pixel_count, stride):
+                pixel = wp.max(item, 0)  # no negative-index wrapping
+                rgba_out[tile[0] + tile[1] * (pixel / cols), tile[2] + pixel % cols] = resolved(
+                    exposure, bg, color_in, transmittance_in, pixel)
 
     return resolve_pixels
 

@@ -33,7 +33,6 @@ def tile_kernel(effects: EffectSet, skip_empty: bool):
         tile: wp.vec4i,
         pixel_count: wp.int32,
         plane_count: wp.int32,
-        eps_t: dtype,
         grid: T.GridArg,
         cell_visible: wp.array3d(dtype=wp.uint8),
         values: wp.array3d(dtype=dtype),
@@ -66,7 +65,7 @@ def tile_kernel(effects: EffectSet, skip_empty: bool):
         lists.clamp_flag[0] = 0
         # processes 2-4, plane by plane
         for plane in range(plane_count):
-            advance_plane(plane, 0, 1, eps_t, grid, rays, cell_visible, lists)
+            advance_plane(plane, 0, 1, grid, rays, cell_visible, lists)
             shade_plane(plane, 0, 1, grid, values, nodes, tf, lights, shade, rays, lists)
         # the tile's final pixels
         resolve_pixels(tile, exposure, background, rays.color, rays.transmittance, pixel_count, 0, 1, rgba_out)

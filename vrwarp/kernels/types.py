@@ -133,6 +133,7 @@ def types_for(dtype) -> SimpleNamespace:
         view_dir: wp.array(dtype=vec3)
         segment_ratio: wp.array(dtype=dtype)  # LEN / (s * L_ref)
         plane_range: wp.array(dtype=wp.vec2i)
+        last_plane: wp.array(dtype=wp.int32)  # the range's end, moved up by early ray termination
         color: wp.array(dtype=wp.vec3d)  # float64 accumulators at both precisions
         transmittance: wp.array(dtype=wp.float64)
 
