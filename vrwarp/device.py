@@ -444,6 +444,7 @@ def shade_arg(material: Material, volume: Volume, g_eps: float, eps_t: float, pr
     normal_from_grid = np.linalg.inv(volume.world_from_grid[:3, :3]).T
     s.normal_from_grid = T.mat33(*normal_from_grid.reshape(-1))
     s.g_eps = T.dtype(g_eps)
+    s.g_eps_sq = T.dtype(g_eps * g_eps)
     s.eps_t = T.dtype(eps_t)
     return s
 

@@ -105,15 +105,14 @@ def normal_funcs(dtype):
         l2 = wp.dot(g_grid, g_grid)
         if l2 > tiny and l2 < huge:
             # common case: no overflow or underflow anywhere, one reciprocal instead of six divisions
-            if wp.sqrt(l2) <= shade.g_eps:
+            if l2 <= shade.g_eps_sq:  # |g| <= g_eps, without a square root
                 return vec3(zero, zero, zero)
             gw = shade.normal_from_grid * g_grid
             l2w = wp.dot(gw, gw)
             if l2w > tiny and l2w < huge:
-                nw = gw * (-one / wp.sqrt(l2w))
-                if wp.dot(nw, view_dir) < zero:
-                    nw = -nw
-                return nw
+                # n = -gw / |gw|, facing the viewer: the side is chosen on gw, beside the square root
+                towards = wp.where(wp.dot(gw, view_dir) > zero, one, -one)
+                return gw * (towards / wp.sqrt(l2w))
         length_grid = safe_length(g_grid)
         if length_grid == zero or length_grid <= shade.g_eps:
             return vec3(zero, zero, zero)

@@ -17,7 +17,7 @@ from ..effects import EffectSet
 from .p2_samples import sample_funcs
 from .p3_gradient import normal_funcs, sample_gradient_func
 from .transfer import transfer_funcs
-from .types import DTYPES, types_for
+from .types import DTYPES, finite_func, types_for
 
 
 @functools.cache
@@ -316,11 +316,12 @@ def resolve_func(dtype):
     vec3 = T.vec3
 
     f32_max = dtype(3.4028234663852886e38)
+    finite = finite_func(dtype)
 
     @wp.func
     def scaled_channel(exposure: dtype, x: dtype):
         y = exposure * x
-        if wp.isfinite(y):
+        if finite(y):
             return y
         if exposure == dtype(0.0) or x == dtype(0.0):
             return dtype(0.0)

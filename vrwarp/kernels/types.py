@@ -120,6 +120,7 @@ def types_for(dtype) -> SimpleNamespace:
         shininess_int: wp.int32  # the shininess if a whole number in [0, 1024], else -1
         normal_from_grid: mat33  # inverse-transpose of world_from_grid's linear part
         g_eps: dtype  # no normal when |grid-local gradient| <= g_eps
+        g_eps_sq: dtype  # g_eps^2: the test |g| <= g_eps without a square root (the same up to rounding)
         eps_t: dtype  # early ray termination threshold
 
     @wp.struct
