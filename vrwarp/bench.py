@@ -117,6 +117,22 @@ def suite_effects(frames: int) -> list[dict]:
     return rows
 
 
+def _in_blocks(configs: dict, frames: int, block: int = 5) -> dict:
+    """Median seconds per config, taken in blocks of ``block`` frames (A A A B B B ... A A A ...), the
+    first frame of each block untimed: steady frames as in an animation, with the configs still
+    alternating against drift. (Frame by frame, a two-thread frame after a one-thread one pays for
+    waking the idle core on this VM.)"""
+    times = {name: [] for name in configs}
+    while min(len(t) for t in times.values()) < frames:
+        for name, run in configs.items():
+            for i in range(block + 1):
+                t0 = time.perf_counter()
+                run()
+                if i:
+                    times[name].append(time.perf_counter() - t0)
+    return times
+
+
 def _interleaved(configs: dict, frames: int) -> dict:
     """Median seconds per config, frames taken in rounds (A B C A B C ...) after one warm-up round."""
     times = {name: [] for name in configs}
@@ -150,19 +166,21 @@ def suite_rectilinear(frames: int) -> list[dict]:
 
 
 def suite_levers(frames: int) -> list[dict]:
-    """The paper's work unit with each optimisation switched off in turn, frames interleaved."""
+    """The paper's work unit with each optimisation switched off in turn, in alternating blocks of frames."""
     import dataclasses
 
     from .render import LEVERS
 
     scene = silicon_scene()
-    full = vs.RenderSettings(width=250, height=250, samples_per_ray=72)
+    # one thread for the levers (the second core of this VM adds noise that hides a few percent)
+    full = vs.RenderSettings(width=250, height=250, samples_per_ray=72, threads=1)
     configs = {
-        "all levers (2 threads)": (full, {}),
-        "1 thread": (dataclasses.replace(full, threads=1), {}),
+        "all levers (1 thread)": (full, {}),
+        "both cores (2 threads)": (dataclasses.replace(full, threads=2), {}),
         "no early ray termination": (dataclasses.replace(full, early_termination=0.0), {}),
         "no empty-space skipping": (full, {"empty_space_skipping": False}),
-        "one launch per plane and kernel (no fused CPU sweep)": (full, {"fused_sweep": False}),
+        "rays set up every frame (none kept from the last)": (full, {"keep_rays": False}),
+        "one launch per process and plane (no tile launch)": (full, {"fused_sweep": False}),
     }
     def runner(settings, levers):
         def run():
@@ -174,8 +192,8 @@ def suite_levers(frames: int) -> list[dict]:
                 LEVERS.update(saved)
         return run
 
-    times = _interleaved({name: runner(*cfg) for name, cfg in configs.items()}, frames)
-    base = statistics.median(times["all levers (2 threads)"])
+    times = _in_blocks({name: runner(*cfg) for name, cfg in configs.items()}, frames)
+    base = statistics.median(times["all levers (1 thread)"])
     return [{"configuration": name, "median_ms": 1e3 * statistics.median(t), "min_ms": 1e3 * min(t),
              "vs_all_levers": statistics.median(t) / base} for name, t in times.items()]
 

@@ -36,7 +36,7 @@ MAX_PLANES = 10_000_000  # a sampling distance this fine is a mistake, not a ren
 
 # Benchmark hooks: switch an optimisation off to measure what it buys (vrwarp.bench --suite levers).
 # None of them changes the image beyond rounding.
-LEVERS = {"empty_space_skipping": True, "fused_sweep": True,
+LEVERS = {"empty_space_skipping": True, "fused_sweep": True, "keep_rays": True,
           "gpu_style_launches": False}  # tests: one worker per item, as on a GPU (with fused_sweep off)
 
 
@@ -411,8 +411,8 @@ def _compile(frame: _Frame) -> None:
         wp.load_module(kernel.module, device=frame.device)
 
 
-_POOL_BYTES_MAX = 64 * 2**20  # tile state kept for the next frame (most renders); bigger states are freed
-_pool: dict = {}  # (dtype, device, pixels, planes) -> free _TileBuffers of the latest frame shape
+_POOL_BYTES_MAX = 64 * 2**20  # tile state kept for later frames, all shapes together; the oldest shapes go first
+_pool: dict = {}  # (dtype, device, pixels, planes) -> free _TileBuffers, the latest frame shape last
 _pool_lock = threading.Lock()
 _pool_executor = None
 
@@ -458,13 +458,19 @@ def _take_buffers(frame: _Frame, pixels: int, tile: Tile | None = None) -> "_Til
 
 
 def _give_back(frame: _Frame, pixels: int, used: list) -> None:
-    if pixels * bytes_per_pixel(frame.effects.precision) > _POOL_BYTES_MAX:
+    """Keep the buffers for later frames: frames of a few shapes in turn (a benchmark, an
+    interactive session with two views) each keep theirs, up to _POOL_BYTES_MAX in all."""
+    size = pixels * bytes_per_pixel(frame.effects.precision)
+    if size * len(used) > _POOL_BYTES_MAX:
         return
     key = _pool_key(frame, pixels)
     with _pool_lock:
-        for other in [k for k in _pool if k != key]:  # only the latest frame shape is kept
-            del _pool[other]
-        _pool.setdefault(key, []).extend(used)
+        free = _pool.pop(key, [])
+        free.extend(used)
+        _pool[key] = free  # the most recent shape last
+        total = sum(b.nbytes for free in _pool.values() for b in free)
+        while total > _POOL_BYTES_MAX and len(_pool) > 1:
+            total -= sum(b.nbytes for b in _pool.pop(next(iter(_pool))))
 
 
 def _plane_depths(plan: SlabPlan) -> np.ndarray:
@@ -482,6 +488,7 @@ class _TileBuffers:
 
         T = types_for(frame.dtype)
         dev = frame.device
+        self.nbytes = pixels * bytes_per_pixel(frame.effects.precision)
         self.vec = [wp.empty(pixels, dtype=T.vec3, device=dev) for _ in range(5)]  # o_w, step_w, o_g, step_g, view
         self.segment_ratio = wp.empty(pixels, dtype=frame.dtype, device=dev)
         self.plane_range = wp.empty(pixels, dtype=wp.vec2i, device=dev)
@@ -546,7 +553,7 @@ def _rays_ready(b: _TileBuffers, frame: _Frame, tile: Tile) -> bool:
 
     Process 1 depends only on the camera, the volume's geometry, the image size and the planes, so
     frames that change only the data, the transfer function, lights or material skip it."""
-    if b.rays_of is None or frame.ray_inputs is None:
+    if b.rays_of is None or frame.ray_inputs is None or not LEVERS["keep_rays"]:
         return False
     (camera, volume, *rest), held_tile = b.rays_of
     want_camera, want_volume, *want_rest = frame.ray_inputs
