@@ -310,8 +310,11 @@ def shade_composite_kernel(effects: EffectSet):
 
 
 @functools.cache
-def resolve_func(dtype):
-    """Final pixels: linear RGB ``exposure * (C + T * background)``, alpha ``1 - T``, float32, row 0 on top."""
+def resolve_func(dtype, reset: bool = False):
+    """Final pixels: linear RGB ``exposure * (C + T * background)``, alpha ``1 - T``, float32, row 0 on top.
+
+    ``reset``: the one-worker pass also sets C = 0 and T = 1 again, for a next frame that keeps
+    these rays (the CPU tile launch), while the pixel is at hand."""
     T = types_for(dtype)
     vec3 = T.vec3
 
@@ -356,8 +359,11 @@ def resolve_func(dtype):
             for r in range(pixel_count / cols):
                 row = tile[0] + tile[1] * r
                 for c in range(cols):
-                    rgba_out[row, tile[2] + c] = resolved(exposure, bg, color_in, transmittance_in,
-                                                          wp.max(r * cols + c, 0))
+                    pixel = wp.max(r * cols + c, 0)
+                    rgba_out[row, tile[2] + c] = resolved(exposure, bg, color_in, transmittance_in, pixel)
+                    if wp.static(reset):
+                        color_in[pixel] = wp.vec3d(0.0, 0.0, 0.0)
+                        transmittance_in[pixel] = wp.float64(1.0)
         else:
             for item in range(wp.max(worker, 0), pixel_count, stride):
                 pixel = wp.max(item, 0)  # no negative-index wrapping

@@ -25,7 +25,7 @@ def tile_kernel(effects: EffectSet, skip_empty: bool):
     setup_pixels = ray_setup_func(dtype)
     advance_plane = advance_func(dtype, effects.grid, skip_empty, effects.projection == "orthographic", serial=True)
     shade_plane = shade_func(effects)
-    resolve_pixels = resolve_func(dtype)
+    resolve_pixels = resolve_func(dtype, reset=True)  # and C = 0, T = 1 for the next frame that keeps the rays
 
     @wp.kernel(enable_backward=False, module="unique")
     def render_tile(
@@ -49,12 +49,9 @@ def tile_kernel(effects: EffectSet, skip_empty: bool):
         rays: T.RayArg,
         rgba_out: wp.array2d(dtype=wp.vec4f),
     ):
-        if rays_ready != 0:
-            for pixel in range(pixel_count):
-                rays.color[pixel] = wp.vec3d(0.0, 0.0, 0.0)
-                rays.transmittance[pixel] = wp.float64(1.0)
-        else:
-            # process 1, and the pixels listed by first plane
+        if rays_ready == 0:
+            # process 1, and the pixels listed by first plane (kept rays: C = 0 and T = 1 since the last
+            # frame's resolve)
             setup_pixels(view, grid, tile, pixel_count, 0, 1, lists.plane_depth, rays.origin_world,
                          rays.step_world, rays.origin_grid, rays.step_grid, rays.view_dir, rays.segment_ratio,
                          rays.plane_range, rays.color, rays.transmittance)
