@@ -443,6 +443,8 @@ def shade_arg(material: Material, volume: Volume, g_eps: float, eps_t: float, pr
     s.shininess_int = int(n) if n == int(n) and 0 <= n <= 1024 else -1
     normal_from_grid = np.linalg.inv(volume.world_from_grid[:3, :3]).T
     s.normal_from_grid = T.mat33(*normal_from_grid.reshape(-1))
+    c = normal_from_grid[0, 0]
+    s.normal_map_scalar = 1 if c > 0 and np.array_equal(normal_from_grid, c * np.eye(3)) else 0
     s.g_eps = T.dtype(g_eps)
     s.g_eps_sq = T.dtype(g_eps * g_eps)
     s.eps_t = T.dtype(eps_t)

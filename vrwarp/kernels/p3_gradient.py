@@ -107,6 +107,9 @@ def normal_funcs(dtype):
             # common case: no overflow or underflow anywhere, one reciprocal instead of six divisions
             if l2 <= shade.g_eps_sq:  # |g| <= g_eps, without a square root
                 return vec3(zero, zero, zero)
+            if shade.normal_map_scalar != 0:
+                # g_w = c g with c > 0 (identity or uniformly scaled transforms): N = -g / |g|, no matrix
+                return g_grid * (wp.where(wp.dot(g_grid, view_dir) > zero, one, -one) / wp.sqrt(l2))
             gw = shade.normal_from_grid * g_grid
             l2w = wp.dot(gw, gw)
             if l2w > tiny and l2w < huge:

@@ -119,6 +119,7 @@ def types_for(dtype) -> SimpleNamespace:
         shininess: dtype
         shininess_int: wp.int32  # the shininess if a whole number in [0, 1024], else -1
         normal_from_grid: mat33  # inverse-transpose of world_from_grid's linear part
+        normal_map_scalar: wp.int32  # 1: normal_from_grid is c * identity with c > 0 (the normal needs no matrix)
         g_eps: dtype  # no normal when |grid-local gradient| <= g_eps
         g_eps_sq: dtype  # g_eps^2: the test |g| <= g_eps without a square root (the same up to rounding)
         eps_t: dtype  # early ray termination threshold
