@@ -495,3 +495,21 @@ def test_analytic_gradient_is_the_derivative_of_the_trilinear_interpolant():
     # away from cell faces the interpolant is smooth; a few points straddle a face: compare the rest
     ok = np.all(np.abs(got - fd) < 1e-5, axis=1)
     assert ok.mean() > 0.95
+
+
+@pytest.mark.parametrize("interpolation", ["linear", "constant"])
+def test_merged_knots_give_both_transfer_functions(interpolation):
+    """One search on the merged knots (colour and opacity knots together) gives the colour, the opacity
+    and 1 - opacity of their own knots: each function is linear (or constant) between merged knots."""
+    tf = vr.TransferFunction([0.0, 0.3, 0.35, 1.0], [[1, 0, 0], [0, 1, 0], [0, 0, 1], [1, 1, 1]],
+                             [-0.2, 0.1, 0.35, 0.9, 1.4], [0.0, 0.4, 0.1, 0.95, 0.5], interpolation=interpolation)
+    x, rgb, a, t = dev._merged_knots(tf, np.float64)
+    assert np.array_equal(x, np.union1d(tf.color_positions, tf.opacity_positions)), "every knot of either list"
+    v = np.concatenate([np.linspace(-0.5, 1.6, 2001), x])  # between, at and outside the knots
+    merged = lambda y: ref.tf_eval(x, y, v, interpolation)  # noqa: E731
+    # float64 throughout: the merged values differ from the originals' by rounding only
+    np.testing.assert_allclose(merged(rgb), ref.tf_eval(tf.color_positions, tf.colors, v, interpolation), atol=1e-12)
+    np.testing.assert_allclose(merged(a), ref.tf_eval(tf.opacity_positions, tf.opacities, v, interpolation),
+                               atol=1e-12)
+    np.testing.assert_allclose(merged(t), 1 - ref.tf_eval(tf.opacity_positions, tf.opacities, v, interpolation),
+                               atol=1e-12)

@@ -365,17 +365,47 @@ def _transfer_arg(tf: TransferFunction, precision: str, device: str):
     T = types_for(DTYPES[precision])
     dt = np_dtype(precision)
     a = T.TransferArg()
-    a.color_x = wp.array(tf.color_positions.astype(dt), dtype=T.dtype, device=device)
-    a.color_rgb = wp.array(tf.colors.astype(dt), dtype=T.vec3, device=device)
     a.opacity_x = wp.array(tf.opacity_positions.astype(dt), dtype=T.dtype, device=device)
     a.opacity_a = wp.array(tf.opacities.astype(dt), dtype=T.dtype, device=device)
-    a.opacity_t = wp.array((1.0 - tf.opacities).astype(dt), dtype=T.dtype, device=device)
     a.constant = 1 if tf.interpolation == "constant" else 0
-    a.color_step, a.opacity_step = (search_step(x.size) for x in (tf.color_positions, tf.opacity_positions))
-    a.color_inv_width, a.opacity_inv_width = (
-        wp.array(_inverse_widths(x, dt), dtype=T.dtype, device=device) for x in (tf.color_positions, tf.opacity_positions))
+    a.opacity_step = search_step(tf.opacity_positions.size)
+    a.opacity_inv_width = wp.array(_inverse_widths(tf.opacity_positions, dt), dtype=T.dtype, device=device)
     a.log10 = 1 if tf.scale == "log10" else 0
+    x, rgb, opacity, transparency = _merged_knots(tf, dt)
+    a.merged_x = wp.array(x, dtype=T.dtype, device=device)
+    a.merged_inv_width = wp.array(_inverse_widths(x, dt), dtype=T.dtype, device=device)
+    a.merged_rgb = wp.array(rgb, dtype=T.vec3, device=device)
+    a.merged_a = wp.array(opacity, dtype=T.dtype, device=device)
+    a.merged_t = wp.array(transparency, dtype=T.dtype, device=device)
+    a.merged_step = search_step(x.size)
     return a
+
+
+def _merged_knots(tf: TransferFunction, dt) -> tuple:
+    """The colour and opacity knots merged: (positions, colours, opacities, 1 - opacities) at every knot
+    of either list, positions rounded to ``dt`` as the kernel's, values formed in float64 on those
+    rounded knots and then rounded. Between merged knots each function is linear (or constant)."""
+    cx = tf.color_positions.astype(dt).astype(np.float64)
+    ox = tf.opacity_positions.astype(dt).astype(np.float64)
+    x = np.unique(np.concatenate([cx, ox]).astype(dt)).astype(np.float64)
+
+    def at(knots, values):
+        if tf.interpolation == "constant" or knots.size == 1:
+            return values[np.clip(np.searchsorted(knots, x, side="right") - 1, 0, knots.size - 1)]
+        i = np.clip(np.searchsorted(knots, x, side="right") - 1, 0, knots.size - 2)
+        num, den = x - knots[i], knots[i + 1] - knots[i]
+        wide = ~(np.isfinite(num) & np.isfinite(den))  # knots near the float range's ends: halved first
+        num[wide] = x[wide] * 0.5 - knots[i][wide] * 0.5
+        den[wide] = knots[i + 1][wide] * 0.5 - knots[i][wide] * 0.5
+        w = np.clip(num / den, 0.0, 1.0)  # (np.interp's slope form overflows for subnormal knot gaps)
+        if values.ndim > 1:
+            w = w[:, None]
+        return values[i] * (1.0 - w) + values[i + 1] * w
+
+    opacities = np.asarray(tf.opacities, dtype=np.float64)
+    with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+        out = (x, at(cx, np.asarray(tf.colors, dtype=np.float64)), at(ox, opacities), at(ox, 1.0 - opacities))
+    return tuple(np.ascontiguousarray(v.astype(dt)) for v in out)
 
 
 def _arr(values, n_cols: int, dtype, vec, device):

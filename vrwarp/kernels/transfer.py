@@ -57,19 +57,36 @@ def transfer_funcs(dtype):
         return y[i] * (one - w) + y[i + 1] * w
 
     @wp.func
+    def merged_interval(tf: T.TransferArg, value: dtype):
+        """(i, w): the merged knots' interval at the value and the weight in it (constant: w = 0), so
+        that each function is y[i] (1 - w) + y[i + 1] w (``merged_at``)."""
+        v = lookup_position(tf, value)
+        x = tf.merged_x
+        n = x.shape[0]
+        if n == 1:
+            return 0, dtype(0.0)
+        i = search_cell(x, tf.merged_step, v)
+        if tf.constant != 0:
+            return i + wp.where(v >= x[i + 1], 1, 0), dtype(0.0)
+        num = v - x[i]
+        inv = tf.merged_inv_width[i]  # 1 / (x[i+1] - x[i]) formed in float64; 0 where not a normal float
+        w = num * inv
+        if inv == dtype(0.0) or not finite(num):  # knots near the float range's ends: divide, halved if need be
+            den = x[i + 1] - x[i]
+            if not (finite(num) and finite(den)):
+                num = v * half - x[i] * half
+                den = x[i + 1] * half - x[i] * half
+            w = num / den
+        return i, wp.clamp(w, dtype(0.0), one)
+
+    @wp.func
+    def merged_at(y: wp.array(dtype=Any), i: int, w: dtype):
+        j = wp.max(i, 0)
+        return y[j] * (one - w) + y[wp.min(j + 1, y.shape[0] - 1)] * w
+
+    @wp.func
     def transfer_opacity(tf: T.TransferArg, value: dtype):
         return piecewise(tf.opacity_x, tf.opacity_inv_width, tf.opacity_a, tf.constant, tf.opacity_step,
-                         lookup_position(tf, value))
-
-    @wp.func
-    def transfer_transparency(tf: T.TransferArg, value: dtype):
-        """1 - opacity from knots of 1 - a formed in float64: no cancellation near a = 1."""
-        return piecewise(tf.opacity_x, tf.opacity_inv_width, tf.opacity_t, tf.constant, tf.opacity_step,
-                         lookup_position(tf, value))
-
-    @wp.func
-    def transfer_color(tf: T.TransferArg, value: dtype):
-        return piecewise(tf.color_x, tf.color_inv_width, tf.color_rgb, tf.constant, tf.color_step,
                          lookup_position(tf, value))
 
     @wp.func
@@ -83,5 +100,5 @@ def transfer_funcs(dtype):
                 m = wp.max(m, tf.opacity_a[i])
         return m
 
-    return SimpleNamespace(transfer_opacity=transfer_opacity, transfer_transparency=transfer_transparency,
-                           transfer_color=transfer_color, max_opacity=max_opacity)
+    return SimpleNamespace(transfer_opacity=transfer_opacity, max_opacity=max_opacity,
+                           merged_interval=merged_interval, merged_at=merged_at)

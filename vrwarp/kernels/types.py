@@ -71,17 +71,21 @@ def types_for(dtype) -> SimpleNamespace:
 
     @wp.struct
     class TransferArg:
-        color_x: wp.array(dtype=dtype)
-        color_rgb: wp.array(dtype=vec3)
-        opacity_x: wp.array(dtype=dtype)
+        opacity_x: wp.array(dtype=dtype)  # the opacity knots (empty-space skipping: max opacity on a range)
         opacity_a: wp.array(dtype=dtype)
-        opacity_t: wp.array(dtype=dtype)  # 1 - opacity, formed in float64: full precision near a = 1
         constant: wp.int32  # 1: lower knot's value between knots
         log10: wp.int32  # 1: knots are looked up at log10(value)
-        color_step: wp.int32  # the knot search's first step: the largest power of two <= n - 2 (0: n <= 2)
-        opacity_step: wp.int32
-        color_inv_width: wp.array(dtype=dtype)  # 1 / (x[i+1] - x[i]) per interval, formed in float64
-        opacity_inv_width: wp.array(dtype=dtype)
+        opacity_step: wp.int32  # the knot search's first step: the largest power of two <= n - 2 (0: n <= 2)
+        opacity_inv_width: wp.array(dtype=dtype)  # 1 / (x[i+1] - x[i]) per interval, formed in float64
+        # both knot lists merged: colour, opacity and 1 - opacity (formed in float64: full precision
+        # near a = 1) at every knot of either; each is linear between merged knots, so one search
+        # finds the interval of all three
+        merged_x: wp.array(dtype=dtype)
+        merged_inv_width: wp.array(dtype=dtype)
+        merged_rgb: wp.array(dtype=vec3)
+        merged_a: wp.array(dtype=dtype)
+        merged_t: wp.array(dtype=dtype)
+        merged_step: wp.int32
 
     @wp.struct
     class LightsArg:
