@@ -414,11 +414,13 @@ def advance_func(dtype, grid_kind: str = GRID_UNIFORM, skip_empty: bool = True, 
             cell = wp.vec3i(0, 0, 0)
             if wp.static(skip_empty and grid_kind != GRID_UNIFORM):
                 # rectilinear: the test on p's bucket box (as fine as the cells) spares empty samples
-                # the exact lookup; a listed sample in an empty cell of a box only costs its shading
+                # the exact lookup; then the cell's own test, as on uniform grids
                 b = f.buckets_of(p, grid)
                 if not f.maybe_visible(b, grid):
                     continue
                 cell = f.cell_of_buckets(p, b, grid)
+                if cell_visible[cell[0], cell[1], cell[2]] == wp.uint8(0):
+                    continue
             else:
                 cell = f.cell_of(p, grid)
                 if wp.static(skip_empty):
