@@ -127,6 +127,21 @@ def test_rays_kept_between_frames_only_for_the_same_view(silicon, threads):
             vr.render(scene, settings)  # hold this view's rays for the next render
 
 
+def test_big_frames_in_bands_match_one_tile(silicon):
+    """A frame whose row groups would each hold over 16 MB of state is cut into bands of adjacent rows
+    (each keeping its own buffers and rays between frames): the image of one tile, bit for bit."""
+    w, h = 400, 300
+    settings = vr.RenderSettings(width=w, height=h, samples_per_ray=24, threads=1)
+    bands = split_tiles(w, h, settings, BPP)
+    assert len(bands) == 4 and all(t.row_step == 1 for t in bands), "bands of adjacent rows, 4.5 MB each"
+    assert sum(t.pixel_count for t in bands) == w * h
+    want = vr.render(silicon, dataclasses.replace(settings, tile_size=(w, h)))
+    for threads in (1, 2, 1):
+        for frame in range(2):  # the second frame keeps each band's rays
+            got = vr.render(silicon, dataclasses.replace(settings, threads=threads))
+            np.testing.assert_array_equal(got, want, err_msg=f"{threads} threads, frame {frame}")
+
+
 def test_budget_too_small_for_one_pixel_api(silicon):
     with pytest.raises(InputError, match=rf"RenderSettings.max_memory: {BPP - 1} bytes cannot hold one pixel's state "
                                          rf"\({BPP} bytes\)"):

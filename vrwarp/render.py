@@ -158,30 +158,47 @@ def render(scene: Scene, settings: RenderSettings | None = None, stats: dict | N
     with wp.ScopedDevice(device):
         frame.rgba = wp.empty((height, width), dtype=wp.vec4f)  # as NumPy: float32 (H, W, 4); a new one a frame
         max_pixels = max(t.pixel_count for t in tiles)
+        # the automatic bands (no tile size, no budget) each keep buffers of their own while that is
+        # no more than a frame's state (then a band keeps its rays for the next frame); else each
+        # worker reuses one set for its tiles
+        per_tile = (len(tiles) > workers and settings.tile_size is None and settings.max_memory is None
+                    and len(tiles) * max_pixels * bytes_per_pixel(settings.precision) <= _POOL_LATEST_MAX)
+        held = []
+        lock = threading.Lock()
+
+        def buffers_for(tile: Tile | None, current):
+            if current is not None and not per_tile:
+                return current
+            b = _take_buffers(frame, max_pixels, tile)
+            with lock:
+                held.append(b)
+            return b
+
         if workers <= 1:
-            buffers = _take_buffers(frame, max_pixels, tiles[0] if len(tiles) == 1 else None)
-            results = [_render_tile(frame, tile, buffers) for tile in tiles]
-            _give_back(frame, max_pixels, [buffers])
+            buffers = None
+            results = []
+            for tile in tiles:
+                buffers = buffers_for(tile if per_tile or len(tiles) == 1 else None, buffers)
+                results.append(_render_tile(frame, tile, buffers))
+            _give_back(frame, max_pixels, held)
         else:
             # each worker owns its buffers and counters: CPU atomics are plain read-modify-writes
             queue = list(reversed(tiles))
-            lock = threading.Lock()
-            held = []
 
             def work(own: Tile | None = None):
                 """``own``: this worker's one tile (as many tiles as workers: each keeps its tile, and the
                 buffers holding its rays), else tiles from the queue."""
-                buffers = _take_buffers(frame, max_pixels, own)
-                held.append(buffers)
                 with wp.ScopedDevice(device):
                     if own is not None:
-                        return [_render_tile(frame, own, buffers)]
+                        return [_render_tile(frame, own, buffers_for(own, None))]
                     done = []
+                    buffers = None
                     while True:
                         with lock:
                             if not queue:
                                 return done
                             tile = queue.pop()
+                        buffers = buffers_for(tile, buffers)
                         done.append(_render_tile(frame, tile, buffers))
 
             own = tiles if len(tiles) == workers else [None] * workers
@@ -328,11 +345,17 @@ def resolve_threads(settings: RenderSettings, pixel_bytes: int | None = None) ->
     return threads
 
 
+_BANDS_FROM_BYTES = 16 * 2**20  # a thread's row group above this: bands instead
+_BAND_BYTES = 9 * 2**19  # 4.5 MB of per-pixel state a band
+
+
 def split_tiles(width: int, height: int, settings: RenderSettings, pixel_bytes: int) -> list[Tile]:
     """The screen split of the paper: by explicit tile size, else interleaved row groups.
 
     Interleaved rows (group g takes rows g, g + G, ...) balance work between threads
     without extra tiles; G grows until the tiles the threads hold at once fit ``max_memory``.
+    Without a budget, a frame whose row groups would hold over 16 MB of state each is cut into
+    bands of adjacent rows (about 4.5 MB each) instead.
     """
     tile_size = getattr(settings, "tile_size", None)
     if tile_size is not None:
@@ -344,6 +367,11 @@ def split_tiles(width: int, height: int, settings: RenderSettings, pixel_bytes: 
     # interleaved rows already give the threads the same work (two a thread measured 0.9 ms slower)
     groups = min(height, threads)
     budget = getattr(settings, "max_memory", None)
+    if budget is None and width * -(-height // groups) * pixel_bytes > _BANDS_FROM_BYTES:
+        # a big frame: bands of adjacent rows whose state stays in cache, taken from a queue
+        # (1024x1024 at 256 samples a ray: 12 % faster than two row groups)
+        rows = max(1, _BAND_BYTES // (width * pixel_bytes))
+        return [Tile(y, 1, min(rows, height - y), 0, width) for y in range(0, height, rows)]
     if budget is not None:
         # the budget is the total: every worker thread holds one tile's state at a time
         max_pixels = budget // (pixel_bytes * threads)
@@ -411,7 +439,8 @@ def _compile(frame: _Frame) -> None:
         wp.load_module(kernel.module, device=frame.device)
 
 
-_POOL_BYTES_MAX = 64 * 2**20  # tile state kept for later frames, all shapes together; the oldest shapes go first
+_POOL_BYTES_MAX = 64 * 2**20  # tile state of earlier frame shapes kept besides the latest; the oldest go first
+_POOL_LATEST_MAX = 256 * 2**20  # the latest frame's tile state is kept up to this size
 _pool: dict = {}  # (dtype, device, pixels, planes) -> free _TileBuffers, the latest frame shape last
 _pool_lock = threading.Lock()
 _pool_executor = None
@@ -460,14 +489,13 @@ def _take_buffers(frame: _Frame, pixels: int, tile: Tile | None = None) -> "_Til
 def _give_back(frame: _Frame, pixels: int, used: list) -> None:
     """Keep the buffers for later frames: frames of a few shapes in turn (a benchmark, an
     interactive session with two views) each keep theirs, up to _POOL_BYTES_MAX in all."""
-    size = pixels * bytes_per_pixel(frame.effects.precision)
-    if size * len(used) > _POOL_BYTES_MAX:
-        return
+    if sum(b.nbytes for b in used) > _POOL_LATEST_MAX:
+        return  # a one-off huge frame does not keep its memory after render() returns
     key = _pool_key(frame, pixels)
     with _pool_lock:
         free = _pool.pop(key, [])
         free.extend(used)
-        _pool[key] = free  # the most recent shape last
+        _pool[key] = free  # the most recent shape last (the next frame of it needs as much)
         total = sum(b.nbytes for free in _pool.values() for b in free)
         while total > _POOL_BYTES_MAX and len(_pool) > 1:
             total -= sum(b.nbytes for b in _pool.pop(next(iter(_pool))))
