@@ -506,7 +506,10 @@ def test_merged_knots_give_both_transfer_functions(interpolation):
     x, rgb, a, t = dev._merged_knots(tf, np.float64)
     assert np.array_equal(x, np.union1d(tf.color_positions, tf.opacity_positions)), "every knot of either list"
     v = np.concatenate([np.linspace(-0.5, 1.6, 2001), x])  # between, at and outside the knots
-    merged = lambda y: ref.tf_eval(x, y, v, interpolation)  # noqa: E731
+
+    def merged(y):
+        return ref.tf_eval(x, y, v, interpolation)
+
     # float64 throughout: the merged values differ from the originals' by rounding only
     np.testing.assert_allclose(merged(rgb), ref.tf_eval(tf.color_positions, tf.colors, v, interpolation), atol=1e-12)
     np.testing.assert_allclose(merged(a), ref.tf_eval(tf.opacity_positions, tf.opacities, v, interpolation),

@@ -224,7 +224,7 @@ class _Prepared:
     effects: EffectSet
     plan: SlabPlan | None
     exposure: float
-    frame: "_Frame | None" = None
+    frame: _Frame | None = None
     tiles: list | None = None
     workers: int = 1
 
@@ -232,7 +232,7 @@ class _Prepared:
 # Scenes are frozen values (their volume's data changes only with Volume.updated(), which bumps its
 # version), so a scene rendered again with the same settings reuses its device arguments, checks and
 # plan: a repeated frame starts its tiles at once.
-_prepared_cache: "weakref.WeakKeyDictionary[Scene, dict]" = weakref.WeakKeyDictionary()
+_prepared_cache: weakref.WeakKeyDictionary[Scene, dict] = weakref.WeakKeyDictionary()
 _PREPARED_PER_SCENE = 4
 
 
