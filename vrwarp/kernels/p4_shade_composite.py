@@ -102,14 +102,21 @@ def light_funcs(dtype, diffuse: bool, specular: bool):
         return out
 
     @wp.func
-    def spot_factor(to_light: vec3, axis: vec3, cone: dtype, softness: dtype, focus: dtype, tint: vec3):
-        """Cone (1 inside, smooth edge of width softness) times focus (per channel) at this direction."""
-        cos_t = wp.dot(-to_light, axis)
-        theta = wp.acos(wp.clamp(cos_t, -one, one))
-        if theta > cone:
+    def spot_factor(to_light: vec3, axis: vec3, cone: dtype, softness: dtype, focus: dtype, tint: vec3,
+                    cos_cone: dtype, cos_inner: dtype):
+        """Cone (1 inside, smooth edge of width softness) times focus (per channel) at this direction.
+
+        cos_cone, cos_inner: cos(cone) and cos(cone (1 - softness)), so that only a sample in the
+        soft edge needs its angle (acos is monotonic: theta > cone where cos theta < cos cone)."""
+        cos_t = wp.clamp(wp.dot(-to_light, axis), -one, one)
+        if cos_t < cos_cone:
             return vec3(zero, zero, zero)
-        cone_f = one - smoothstep(cone * (one - softness), cone, theta)
-        f = wp.pow(wp.max(cos_t, zero), focus)
+        cone_f = one
+        if cos_t < cos_inner:
+            cone_f = one - smoothstep(cone * (one - softness), cone, wp.acos(cos_t))
+        f = one  # max(cos, 0)^0 = 1: no pow call for the default focus
+        if focus != zero:
+            f = wp.pow(wp.max(cos_t, zero), focus)
         return cone_f * (tint + (vec3(one, one, one) - tint) * f)
 
     @wp.func
@@ -123,7 +130,8 @@ def light_funcs(dtype, diffuse: bool, specular: bool):
                 to_light = d / r
                 if wp.dot(n, to_light) > zero:
                     s = spot_factor(to_light, lights.spot_axis[l], lights.spot_cone[l], lights.spot_softness[l],
-                                    lights.spot_focus[l], lights.spot_tint[l])
+                                    lights.spot_focus[l], lights.spot_tint[l], lights.spot_cos_cone[l],
+                                    lights.spot_cos_inner[l])
                     rr = wp.max(r, lights.spot_rmin[l])
                     e = saturate(wp.cw_mul(lights.spot_e[l], s) / (rr * rr))
                     out = out + phong(n, to_light, view_dir, c, e, lights.spot_kd[l], lights.spot_ks[l], shade)

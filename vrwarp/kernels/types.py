@@ -112,6 +112,8 @@ def types_for(dtype) -> SimpleNamespace:
         spot_axis: wp.array(dtype=vec3)  # unit, world
         spot_cone: wp.array(dtype=dtype)  # half-angle, radians
         spot_softness: wp.array(dtype=dtype)
+        spot_cos_cone: wp.array(dtype=dtype)  # cos(cone), cos(cone (1 - softness)): the cone tests without acos
+        spot_cos_inner: wp.array(dtype=dtype)
         spot_focus: wp.array(dtype=dtype)
         spot_tint: wp.array(dtype=vec3)
 
