@@ -230,17 +230,17 @@ def shade_func(effects: EffectSet):
 
             # one knot search for opacity, 1 - opacity and colour (the merged knots)
             knot, w = TF.merged_interval(tf, value)
-            a = TF.merged_at(tf.merged_a, knot, w)
+            a = TF.at_knots(tf.merged_a, knot, w)
             tr = wp.float64(1.0) - wp.float64(a)  # 1 - a
             if a > dtype(0.5):
-                tr = wp.float64(TF.merged_at(tf.merged_t, knot, w))
+                tr = wp.float64(TF.at_knots(tf.merged_t, knot, w))
             t_old = rays.transmittance[pixel]  # float64 at both precisions
             segment_ratio = ratio_same
             if wp.static(not ortho):
                 segment_ratio = rays.segment_ratio[pixel]
             ratio = wp.float64(segment_ratio)
             if a > zero:
-                c = TF.merged_at(tf.merged_rgb, knot, w)
+                c = TF.at_knots(tf.merged_rgb, knot, w)
                 view_dir = view_same
                 if wp.static(not ortho):
                     view_dir = rays.view_dir[pixel]

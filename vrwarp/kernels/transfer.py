@@ -30,9 +30,10 @@ def transfer_funcs(dtype):
         return v
 
     @wp.func
-    def piecewise(x: wp.array(dtype=dtype), inv_width: wp.array(dtype=dtype), y: wp.array(dtype=Any), constant: int,
-                  top_step: int, v: dtype):
-        """Knots (x, y) at v: linear or constant between knots, clamped outside (SPEC 4).
+    def knot_interval(x: wp.array(dtype=dtype), inv_width: wp.array(dtype=dtype), constant: int, top_step: int,
+                      v: dtype):
+        """(i, w): the knots' interval at v and the weight in it (constant: w = 0), so that the function
+        is y[i] (1 - w) + y[i + 1] w (``at_knots``); linear or constant, clamped outside (SPEC 4).
 
         Branch-free in the common case: the interval is found by the grid's binary search
         (top_step: the largest power of two <= n - 2) and the ends fall out of a clamped
@@ -40,36 +41,12 @@ def transfer_funcs(dtype):
         """
         n = x.shape[0]
         if n == 1:
-            return y[0]
+            return 0, dtype(0.0)
         i = search_cell(x, top_step, v)
         if constant != 0:
-            return y[i + wp.where(v >= x[i + 1], 1, 0)]
-        num = v - x[i]
-        inv = inv_width[i]  # 1 / (x[i+1] - x[i]) formed in float64; 0 where not a normal float
-        w = num * inv
-        if inv == dtype(0.0) or not finite(num):  # knots near the float range's ends: divide, halved if need be
-            den = x[i + 1] - x[i]
-            if not (finite(num) and finite(den)):
-                num = v * half - x[i] * half
-                den = x[i + 1] * half - x[i] * half
-            w = num / den
-        w = wp.clamp(w, dtype(0.0), one)
-        return y[i] * (one - w) + y[i + 1] * w
-
-    @wp.func
-    def merged_interval(tf: T.TransferArg, value: dtype):
-        """(i, w): the merged knots' interval at the value and the weight in it (constant: w = 0), so
-        that each function is y[i] (1 - w) + y[i + 1] w (``merged_at``)."""
-        v = lookup_position(tf, value)
-        x = tf.merged_x
-        n = x.shape[0]
-        if n == 1:
-            return 0, dtype(0.0)
-        i = search_cell(x, tf.merged_step, v)
-        if tf.constant != 0:
             return i + wp.where(v >= x[i + 1], 1, 0), dtype(0.0)
         num = v - x[i]
-        inv = tf.merged_inv_width[i]  # 1 / (x[i+1] - x[i]) formed in float64; 0 where not a normal float
+        inv = inv_width[i]  # 1 / (x[i+1] - x[i]) formed in float64; 0 where not a normal float
         w = num * inv
         if inv == dtype(0.0) or not finite(num):  # knots near the float range's ends: divide, halved if need be
             den = x[i + 1] - x[i]
@@ -80,14 +57,21 @@ def transfer_funcs(dtype):
         return i, wp.clamp(w, dtype(0.0), one)
 
     @wp.func
-    def merged_at(y: wp.array(dtype=Any), i: int, w: dtype):
+    def at_knots(y: wp.array(dtype=Any), i: int, w: dtype):
+        """y[i] (1 - w) + y[i + 1] w (y[i] exactly where w = 0, also at the last knot)."""
         j = wp.max(i, 0)
         return y[j] * (one - w) + y[wp.min(j + 1, y.shape[0] - 1)] * w
 
     @wp.func
+    def merged_interval(tf: T.TransferArg, value: dtype):
+        """knot_interval on the merged knots (colour, opacity and 1 - opacity share it)."""
+        return knot_interval(tf.merged_x, tf.merged_inv_width, tf.constant, tf.merged_step, lookup_position(tf, value))
+
+    @wp.func
     def transfer_opacity(tf: T.TransferArg, value: dtype):
-        return piecewise(tf.opacity_x, tf.opacity_inv_width, tf.opacity_a, tf.constant, tf.opacity_step,
-                         lookup_position(tf, value))
+        i, w = knot_interval(tf.opacity_x, tf.opacity_inv_width, tf.constant, tf.opacity_step,
+                             lookup_position(tf, value))
+        return at_knots(tf.opacity_a, i, w)
 
     @wp.func
     def max_opacity(tf: T.TransferArg, lo: dtype, hi: dtype):
@@ -101,4 +85,4 @@ def transfer_funcs(dtype):
         return m
 
     return SimpleNamespace(transfer_opacity=transfer_opacity, max_opacity=max_opacity,
-                           merged_interval=merged_interval, merged_at=merged_at)
+                           merged_interval=merged_interval, at_knots=at_knots)
