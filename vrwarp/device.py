@@ -460,12 +460,12 @@ def _lights_arg(active: dict, precision: str, device: str):
     a.spot_axis = _arr([l.axis for l in s], 3, dt, vec, device)
     a.spot_cone = _arr([math.radians(l.cone_angle) for l in s], 1, dt, vec, device)
     a.spot_softness = _arr([l.softness for l in s], 1, dt, vec, device)
-    # from the cone angle as the kernel holds it (rounded to the precision), in float64, then rounded
-    cones = [float(np.asarray(math.radians(l.cone_angle), dtype=np_dtype(precision))) for l in s]
-    inner = [float(np.asarray(c * (1.0 - float(np.asarray(l.softness, dtype=np_dtype(precision)))),
-                              dtype=np_dtype(precision))) for c, l in zip(cones, s)]
-    a.spot_cos_cone = _arr([math.cos(c) for c in cones], 1, dt, vec, device)
-    a.spot_cos_inner = _arr([math.cos(c) for c in inner], 1, dt, vec, device)
+    # cosines of the cone and inner-cone angles as the kernel forms them (in its precision)
+    p = np_dtype(precision)
+    cones = np.asarray([math.radians(l.cone_angle) for l in s], dtype=p)
+    inner = cones * (p(1.0) - np.asarray([l.softness for l in s], dtype=p))
+    a.spot_cos_cone = _arr(np.cos(cones.astype(np.float64)), 1, dt, vec, device)
+    a.spot_cos_inner = _arr(np.cos(inner.astype(np.float64)), 1, dt, vec, device)
     a.spot_focus = _arr([l.focus for l in s], 1, dt, vec, device)
     a.spot_tint = _arr([l.focus_tint for l in s], 3, dt, vec, device)
     return a

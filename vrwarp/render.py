@@ -290,7 +290,7 @@ def _prepare(scene: Scene, settings: RenderSettings, general: bool) -> _Prepared
         shade=dev.shade_arg(scene.material, scene.volume, dv.g_eps, settings.early_termination, precision),
         values=dv.values,
         nodes=dv.nodes if effects.node_gradients else dev.dummy_nodes(precision, device),
-        eps_t=settings.early_termination, exposure=exposure, background=T.vec3(*settings.background),
+        exposure=exposure, background=T.vec3(*settings.background),
         skip_empty=settings.compositing == "physical" and LEVERS["empty_space_skipping"],
         ray_inputs=(weakref.ref(scene.camera), weakref.ref(scene.volume), width, height, plan, str(device),
                     precision),
@@ -401,7 +401,6 @@ class _Frame:
     shade: object
     values: object
     nodes: object  # vec4 (node gradient, value) or a dummy
-    eps_t: float
     exposure: float
     background: object
     skip_empty: bool

@@ -56,11 +56,8 @@ def tile_kernel(effects: EffectSet, skip_empty: bool):
                          rays.step_world, rays.origin_grid, rays.step_grid, rays.view_dir, rays.segment_ratio,
                          rays.plane_range, rays.color, rays.transmittance)
             sort_entrants(rays.plane_range, pixel_count, plane_count, cursor, lists.entrants_start, lists.entrants)
-        for plane in range(plane_count):
-            lists.counts[plane, 0] = 0
-            lists.counts[plane, 1] = 0
         lists.clamp_flag[0] = 0
-        # processes 2-4, plane by plane
+        # processes 2-4, plane by plane (process 2 stores each plane's counts, so none are zeroed here)
         for plane in range(plane_count):
             advance_plane(plane, 0, 1, grid, rays, cell_visible, lists)
             shade_plane(plane, 0, 1, grid, values, nodes, tf, lights, shade, rays, lists)
