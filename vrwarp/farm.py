@@ -229,7 +229,10 @@ class Farm:
                     raise InputError(f"--workers: expected a positive integer, got {workers}")
                 self.cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
                                             host="127.0.0.1", dashboard_address=None,
-                                            scheduler_kwargs=QUIET_SCHEDULER, silence_logs=logging.ERROR)
+                                            scheduler_kwargs=QUIET_SCHEDULER,
+                                            # frame errors and warnings come back with the results; at ERROR a
+                                            # worker could still log a heartbeat lost while the cluster shuts down
+                                            silence_logs=logging.CRITICAL)
                 self.client = Client(self.cluster, timeout=connect_timeout, set_as_default=False)
                 self.description = "a LocalCluster"
             try:
