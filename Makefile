@@ -23,7 +23,7 @@ test: $(STAMP)
 	$(PY) -m pytest -q
 
 bench: $(STAMP)
-	$(PY) -m vrwarp.bench
+	$(PY) benchmarks/bench.py
 
 clean:
 	rm -rf $(VENV) out build *.egg-info

@@ -52,7 +52,7 @@ class VtkPeer:
     def __init__(self, scene, settings, threads: int = 2, sample_distance: float | None = None):
         from vtkmodules.util import numpy_support
 
-        from vrwarp.render import plan_slabs
+        from vrwarp.driver.plan import plan_slabs
         from vrwarp.scene import UniformGrid
 
         vtk = _vtk()

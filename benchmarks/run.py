@@ -96,7 +96,7 @@ def ct_head_volume(n: int = 256):
 def build(sid: int, threads: int | None = None):
     """(scene, settings, description) for a benchmark scene."""
     import vrwarp as vr
-    from vrwarp.bench import effect_scenes, silicon_scene
+    from vrwarp.studies.scenes import effect_scenes, silicon_scene
 
     if sid == 1:
         return silicon_scene(), vr.RenderSettings(width=250, height=250, samples_per_ray=72, threads=threads), \
@@ -160,7 +160,7 @@ def worker(system: str, sid: int, threads: int | None, once: bool) -> int:
     info: dict = {"source": source}
     if system == "vrwarp":
         import vrwarp as vr
-        from vrwarp.bench import machine
+        from bench import machine
 
         stats: dict = {}
 
@@ -242,7 +242,7 @@ def sweep_worker(sizes, spps, frames: int) -> int:
     proto = os.fdopen(os.dup(1), "w", buffering=1)
     os.dup2(2, 1)
     import vrwarp as vr
-    from vrwarp.bench import silicon_scene
+    from vrwarp.studies.scenes import silicon_scene
 
     scene = silicon_scene()
     configs = [(s, n) for s in sizes for n in spps]
@@ -426,7 +426,7 @@ def run_scene(sid: int, args, log, tmp: Path) -> tuple[list[dict], dict]:
 
 def side_by_side(path: Path, ours: np.ndarray, vtk_img: np.ndarray) -> None:
     """vrwarp | VTK | 4 x |difference|, opaque on black, through vrwarp's frame writer (sRGB PNG)."""
-    from vrwarp.p5_frames import write_frame
+    from vrwarp.io.frames import write_frame
 
     a = np.clip(ours[..., :3], 0, 1)
     b = vtk_img[..., :3]

@@ -15,9 +15,9 @@ from pathlib import Path
 import numpy as np
 
 import vrwarp as vr
-from vrwarp.cli import parse_frames
-from vrwarp.p5_frames import expand_pattern, write_frame
-from vrwarp.usd_scene import register_schema
+from vrwarp.jobs import parse_frames
+from vrwarp.io.names import expand_pattern
+from vrwarp.usd import register_schema
 
 register_schema()  # optional: gives the vrwarp prims their schema (docs, fallbacks) while authoring
 
@@ -138,7 +138,7 @@ def main(argv=None) -> int:
     for frame in parse_frames(args.frames):
         scene, settings = vr.load_usd(path, frame)  # everything at this frame's time code
         image = vr.render(scene, settings)
-        out = write_frame(expand_pattern(str(args.out / "torus.png"), frame), image, {"frame": frame})
+        out = vr.write_image(expand_pattern(str(args.out / "torus.png"), frame), image, {"frame": frame})
         print(f"frame {frame}: {out}")
     return 0
 

@@ -16,8 +16,8 @@ from pathlib import Path
 import numpy as np
 
 import vrwarp as vr
-from vrwarp.cli import parse_frames
-from vrwarp.p5_frames import expand_pattern, write_frame
+from vrwarp.jobs import parse_frames
+from vrwarp.io.names import expand_pattern
 
 DATA = Path(__file__).resolve().parents[1] / "scenes" / "data" / "si_qe_density_cubic48.npy"
 FRAMES = 48
@@ -74,7 +74,7 @@ def main(argv=None) -> int:
     frames = parse_frames(args.frames)
     for frame in frames:
         image = vr.render(scene_at(base, frame), settings)
-        path = write_frame(expand_pattern(args.out, frame), image, {"frame": frame, "scene": "orbit_animation.py"})
+        path = vr.write_image(expand_pattern(args.out, frame), image, {"frame": frame, "scene": "orbit_animation.py"})
         print(f"frame {frame}: {path}")
     print(f"{len(frames)} frames in {time.perf_counter() - start:.2f} s")
     return 0

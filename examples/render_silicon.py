@@ -1,6 +1,6 @@
 """The paper's picture: silicon valence density, ambient + one directional light.
 
-Shows: a scene built in plain Python (no USD; see vrwarp.bench.silicon_scene) from the
+Shows: a scene built in plain Python (no USD; see vrwarp.studies.scenes.silicon_scene) from the
 real Quantum ESPRESSO density shipped in scenes/data (GPL-2, see scenes/LICENSES), rendering it with
 the slab sweep at the paper's 250x250 pixels x 72 samples per ray, and writing
 an sRGB PNG (or EXR, from the extension).
@@ -12,7 +12,7 @@ import time
 from pathlib import Path
 
 import vrwarp as vr
-from vrwarp.bench import silicon_scene  # the paper's scene, built with the public API
+from vrwarp.studies.scenes import silicon_scene  # the paper's scene, built with the public API
 
 
 def main(argv=None) -> int:
@@ -32,10 +32,9 @@ def main(argv=None) -> int:
     image = vr.render(scene, settings, stats=stats)
     seconds = time.perf_counter() - start
 
-    from vrwarp.p5_frames import write_frame  # OpenImageIO lives behind this one module
 
     args.out.parent.mkdir(parents=True, exist_ok=True)
-    write_frame(args.out, image, {"vrwarp:scene": "examples/render_silicon.py"})
+    vr.write_image(args.out, image, {"vrwarp:scene": "examples/render_silicon.py"})
     print(f"wrote {args.out} ({args.width}x{args.height}, {stats['planes']} planes, "
           f"{stats['samples_taken']:,} samples taken) in {seconds:.2f} s (first frame includes kernel compile)")
     return 0

@@ -15,9 +15,11 @@ import numpy as np
 import pytest
 
 import vrwarp as vr
-from vrwarp import accuracy as acc
-from vrwarp.bench import silicon_scene
-from vrwarp.render import PaperClampWarning
+from vrwarp.cli import accuracy as accuracy_cli
+from vrwarp.studies import accuracy as acc
+from vrwarp.studies import scenes
+from vrwarp.studies.scenes import silicon_scene
+from vrwarp import PaperClampWarning
 
 import reference as ref  # tests/reference.py: the independent float64 renderer's building blocks
 
@@ -94,21 +96,21 @@ def test_marschner_lobb_signal_and_gradient():
     rng = np.random.default_rng(1)
     p = rng.uniform(-1, 1, (500, 3))
     p[0] = (0.0, 0.0, 0.3)  # r = 0: the radial term's gradient has a removable singularity
-    v = acc.marschner_lobb(*p.T)
+    v = scenes.marschner_lobb(*p.T)
     assert np.all((v >= 0) & (v <= 1))
     h = 1e-6
-    num = np.stack([(acc.marschner_lobb(*(p + h * e).T) - acc.marschner_lobb(*(p - h * e).T)) / (2 * h)
+    num = np.stack([(scenes.marschner_lobb(*(p + h * e).T) - scenes.marschner_lobb(*(p - h * e).T)) / (2 * h)
                     for e in np.eye(3)], axis=-1)
-    g = acc.marschner_lobb_gradient(*p.T)
+    g = scenes.marschner_lobb_gradient(*p.T)
     assert np.all(np.isfinite(g))
     np.testing.assert_allclose(g, num, atol=1e-6)
-    scene = acc.marschner_lobb_scene()
+    scene = scenes.marschner_lobb_scene()
     assert scene.volume.shape == (41, 41, 41)
     lo, hi = scene.volume.bounds()
     np.testing.assert_allclose(lo, -1.0)
     np.testing.assert_allclose(hi, 1.0)
     x = scene.volume.axes()[0]
-    np.testing.assert_allclose(scene.volume.values[:, 7, 30], acc.marschner_lobb(x, x[7], x[30]))
+    np.testing.assert_allclose(scene.volume.values[:, 7, 30], scenes.marschner_lobb(x, x[7], x[30]))
 
 
 @pytest.mark.parametrize("interpolation", ["trilinear", "nearest"])
@@ -116,7 +118,7 @@ def test_marschner_lobb_signal_and_gradient():
 def test_analytic_marcher_matches_renderer_on_grid_data(interpolation, compositing):
     """Fed the grid's own reconstruction (and paper gradients) instead of the closed form, the
     analytic marcher is the renderer: same rays, planes, TF, lights and compositing."""
-    scene = acc.marschner_lobb_scene(11)
+    scene = scenes.marschner_lobb_scene(11)
     vals = scene.volume.values
     x, y, z = scene.volume.axes()
     grads = ref.node_gradients(vals, x, y, z)
@@ -147,7 +149,7 @@ def test_trilinear_error_shrinks_four_times_per_halving():
     errors = []
     truth = None
     for n in (17, 33, 65):
-        scene = acc.marschner_lobb_scene(n, fm=fm, alpha=alpha, shading=False).replace(transfer=tf)
+        scene = scenes.marschner_lobb_scene(n, fm=fm, alpha=alpha, shading=False).replace(transfer=tf)
         if truth is None:
             truth = acc.marschner_lobb_reference(scene, settings, planes, fm=fm, alpha=alpha)
         errors.append(acc.rmse(vr.render(scene, settings), truth))
@@ -192,7 +194,7 @@ def _rows(path):
 
 
 def test_quick_run_writes_csv_markdown_and_plot(tmp_path, capsys):
-    assert acc.main(["--builtin", "marschner-lobb", "--quick", "--out", str(tmp_path), "--target-psnr", "5",
+    assert accuracy_cli.main(["--builtin", "marschner-lobb", "--quick", "--out", str(tmp_path), "--target-psnr", "5",
                      "-q"]) == 0
     out = capsys.readouterr().out
     assert "target 5 dB: fastest is" in out
@@ -214,7 +216,7 @@ def test_quick_run_writes_csv_markdown_and_plot(tmp_path, capsys):
 
 
 def test_quick_run_on_a_usd_scene(tmp_path, capsys):
-    code = acc.main([str(ROOT / "scenes" / "silicon.usda"), "--frame", "1", "--quick", "--variants",
+    code = accuracy_cli.main([str(ROOT / "scenes" / "silicon.usda"), "--frame", "1", "--quick", "--variants",
                      "baseline,float64", "--out", str(tmp_path), "--no-plot", "--target-psnr", "200", "-q"])
     assert code == 1  # nothing reaches 200 dB: said so, non-zero status
     assert "no setting of the study reaches it" in capsys.readouterr().out
@@ -237,10 +239,10 @@ def test_plot_skipped_without_matplotlib(tmp_path, monkeypatch, capsys):
 def test_register_and_bad_arguments(capsys):
     p = argparse.ArgumentParser(prog="vrwarp")
     sub = p.add_subparsers(dest="command")
-    acc.register(sub)
+    accuracy_cli.register(sub)
     args = p.parse_args(["accuracy", "--builtin", "marschner-lobb", "--quick", "--samples", "4,8"])
     assert args.func is not None and args.samples == (4, 8) and args.quick
-    assert acc.main(["scenes/silicon.usda", "--builtin", "marschner-lobb"]) == 2
+    assert accuracy_cli.main(["scenes/silicon.usda", "--builtin", "marschner-lobb"]) == 2
     assert "either SCENE.usda or --builtin" in capsys.readouterr().err
-    assert acc.main(["--builtin", "marschner-lobb", "--variants", "nope", "--quick"]) == 2
-    assert acc.main(["--builtin", "marschner-lobb", "--samples", "0,4"]) == 2  # argparse usage error
+    assert accuracy_cli.main(["--builtin", "marschner-lobb", "--variants", "nope", "--quick"]) == 2
+    assert accuracy_cli.main(["--builtin", "marschner-lobb", "--samples", "0,4"]) == 2  # argparse usage error

@@ -6,11 +6,12 @@ import sys
 
 import numpy as np
 import pytest
+from files import listing  # tests/files.py
 
 import vrwarp as vr
 from vrwarp import readers
 from vrwarp.animation import AnimationResult, TimeSeries, render_animation
-from vrwarp.p5_frames import read_image, write_frame
+from vrwarp.io.frames import read_image, write_frame
 
 
 def field(t: float, n=(8, 7, 6)) -> np.ndarray:
@@ -193,7 +194,7 @@ def test_render_animation_writes_frames_identical_to_hand_rendering(tmp_path):
     paths, times = result
     assert [p.name for p in paths] == ["a.0001.exr", "a.0002.exr", "a.0003.exr"]
     assert len(times) == 3 and all(t > 0 for t in times)
-    assert sorted(os.listdir(tmp_path / "anim")) == ["a.0001.exr", "a.0002.exr", "a.0003.exr"]  # no temporaries
+    assert listing(tmp_path / "anim") == ["a.0001.exr", "a.0002.exr", "a.0003.exr"]  # no temporaries
     for f, path in zip(series.frames, paths):
         by_hand = vr.render(scene_with(vr.Volume(data[f - 1], vr.UniformGrid(spacing=(0.5,) * 3)), f), SETTINGS)
         ref = write_frame(tmp_path / f"hand.{f}.exr", by_hand)

@@ -10,11 +10,13 @@ are tested with the reader.
 from __future__ import annotations
 
 
+import pickle
+
 import numpy as np
 import pytest
 
 import vrwarp as vr
-from vrwarp.scene import check_precision
+from vrwarp.scene import check_precision, check_values_float32
 
 CAM = vr.Camera.look_at((0.0, 0.0, 5.0), (0.0, 0.0, 0.0))
 TF = vr.TransferFunction([0.0], [[1.0, 1.0, 1.0]], [0.0], [0.5])
@@ -42,6 +44,45 @@ def test_one_exception_family():
     assert issubclass(vr.SceneFileError, vr.InputError)
     assert issubclass(vr.RenderError, vr.VrwarpError) and issubclass(vr.RenderError, RuntimeError)
     assert not issubclass(vr.RenderError, ValueError)
+
+
+FIELD_CASES = [
+    (lambda: vr.TransferFunction([0.0, 1.0], [[1, 1, 1]] * 2, [0.0, 1.0], [0.0, 1.5]), "TransferFunction.opacities"),
+    (lambda: vr.TransferFunction([1.0, 0.0], [[1, 1, 1]] * 2, [0.0], [0.5]), "TransferFunction.color_positions"),
+    (lambda: vr.Camera(np.eye(4), focal_length=-1.0), "Camera.focal_length"),
+    (lambda: vr.RectilinearGrid([0, 2, 1], [0, 1], [0, 1]), "RectilinearGrid.x"),
+    (lambda: vr.PointLight(radius=-1.0), "PointLight.radius"),
+    (lambda: vr.SpotLight(cone_angle=200.0), "SpotLight.cone_angle"),
+    (lambda: vr.Material(ka=float("nan")), "Material.ka"),
+    (lambda: vr.Volume(np.zeros((2, 2))), "Volume.values"),
+    (lambda: vr.Scene(vr.Volume(np.zeros((2, 2, 2))), TF, CAM, lights=[1]), "Scene.lights[0]"),
+    (lambda: vr.RenderSettings(width=0), "RenderSettings.width"),
+    (lambda: vr.RenderSettings(max_memory="lots"), "RenderSettings.max_memory"),
+    (lambda: check_precision(scene(lights=[vr.SpotLight(focus=3e-204)]), "float32"), "Scene.lights[0].focus"),
+]
+
+
+@pytest.mark.parametrize("make, field", FIELD_CASES, ids=[f for _, f in FIELD_CASES])
+def test_errors_carry_the_field_they_name(make, field):
+    """``InputError.field`` is the argument path the message starts with (readers of other formats map it)."""
+    with pytest.raises(vr.InputError) as info:
+        make()
+    assert info.value.field == field
+    assert str(info.value).startswith(field.split("[")[0])
+
+
+def test_input_errors_keep_their_field_through_pickle():
+    """Dask ships errors from the workers to the client: type, message and field survive."""
+    for exc in (vr.InputError("Camera.focal_length: must be > 0, got -1.0", field="Camera.focal_length"),
+                vr.SceneFileError("s.usda: /Cam.focalLength: must be > 0", field="focalLength"),
+                vr.InputError("no field")):
+        back = pickle.loads(pickle.dumps(exc))
+        assert type(back) is type(exc) and str(back) == str(exc) and back.field == exc.field
+        assert isinstance(back, ValueError)
+    with pytest.raises(vr.InputError) as info:
+        vr.Material(kd=-1.0)
+    back = pickle.loads(pickle.dumps(info.value))
+    assert (str(back), back.field) == ("Material.kd: must be >= 0.0, got -1.0", "Material.kd")
 
 
 # ----------------------------------------------------------------------------- volume data
@@ -432,6 +473,16 @@ def test_check_precision_accepts_ordinary_scenes():
                     "float32")
     check_precision(scene(VALS * 1e-40), "float32")  # subnormal data is representable (with fewer bits)
     refused(check_precision, "precision: expected one of float32, float64; got 'half'", scene(), "half")
+
+
+def test_the_float32_value_scan_is_its_own_step_and_writes_nothing_on_the_volume():
+    sc = scene(VALS * 1e39)
+    before = set(vars(sc.volume))
+    check_precision(sc, "float32", check_values=False)  # a caller that already scanned this volume and version
+    refused(check_values_float32, "Volume.values: 18 value(s) beyond the float32 range", sc.volume)
+    refused(check_precision, "Volume.values: 18 value(s) beyond the float32 range", sc, "float32")
+    assert set(vars(sc.volume)) == before  # the frozen Volume is not marked
+    check_values_float32(vr.Volume(np.full((2, 2, 2), 2**62, dtype=np.int64)))  # integers always fit
 
 
 @pytest.mark.parametrize("case", list(FLOAT32_CASES))

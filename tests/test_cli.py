@@ -9,10 +9,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from files import killed_run_temp, listing  # tests/files.py
 
-from vrwarp import cli
+from vrwarp import cli, jobs
 from vrwarp.errors import InputError
-from vrwarp.p5_frames import image_size, read_image, temp_name
+from vrwarp.io.frames import image_size, read_image
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -128,13 +129,13 @@ def scene(tmp_path):
     ("1-4", [1, 2, 3, 4]), ("5", [5]), ("1,3,7-9", [1, 3, 7, 8, 9]), ("1-9x4", [1, 5, 9]), ("2,2,1", [2, 1]),
 ])
 def test_parse_frames(text, frames):
-    assert cli.parse_frames(text) == frames
+    assert jobs.parse_frames(text) == frames
 
 
 @pytest.mark.parametrize("text", ["4-1", "a", "1-3x0", "", "1..3"])
 def test_parse_frames_rejects(text):
     with pytest.raises(InputError, match="--frames"):
-        cli.parse_frames(text)
+        jobs.parse_frames(text)
 
 
 def test_importing_the_cli_is_cheap():
@@ -150,7 +151,7 @@ def test_importing_the_cli_is_cheap():
 def test_render_default_names_from_the_product(scene, tmp_path, capsys):
     out = tmp_path / "out"
     assert cli.main(["render", str(scene), "-o", f"{out}/"]) == 0
-    names = sorted(p.name for p in out.iterdir())
+    names = listing(out)
     assert names == ["blob.0001.exr", "blob.0002.exr", "blob.0003.exr"]
     px, attrs = read_image(out / "blob.0002.exr")
     assert px.shape == (24, 32, 4) and px.dtype == np.float16
@@ -164,12 +165,12 @@ def test_render_default_names_from_the_product(scene, tmp_path, capsys):
 def test_render_patterns_formats_and_frame_lists(scene, tmp_path, capsys):
     assert cli.main(["render", str(scene), "--frames", "1,3", "-o", str(tmp_path / "a" / "f_%04d.png"),
                      "--width", "16", "-q"]) == 0
-    assert sorted(p.name for p in (tmp_path / "a").iterdir()) == ["f_0001.png", "f_0003.png"]
+    assert listing(tmp_path / "a") == ["f_0001.png", "f_0003.png"]
     px, _ = read_image(tmp_path / "a" / "f_0003.png")
     assert px.shape == (12, 16, 4) and px.dtype == np.uint8  # --width alone keeps the aspect
     assert cli.main(["render", str(scene), "--frames", "2", "-o", str(tmp_path / "b" / "g.####"),
                      "--format", "jpeg", "--height", "12", "--samples-per-ray", "8", "-q"]) == 0
-    assert [p.name for p in (tmp_path / "b").iterdir()] == ["g.0002.jpg"]
+    assert listing(tmp_path / "b") == ["g.0002.jpg"]
     assert cli.main(["render", str(scene), "--frames", "2", "-o", str(tmp_path / "c" / "still.tif"), "-q"]) == 0
     assert image_size(tmp_path / "c" / "still.tif") == (32, 24)  # one frame, no token: the name as given
     assert capsys.readouterr().out == ""  # --quiet
@@ -193,7 +194,7 @@ def test_resume_renders_only_what_is_missing(scene, tmp_path, capsys):
     out = tmp_path / "out"
     assert cli.main(["render", str(scene), "-o", str(out / "f.####.exr"), "-q"]) == 0
     (out / "f.0002.exr").unlink()
-    stale = temp_name(out / "f.0002.exr")
+    stale = killed_run_temp(out / "f.0002.exr")
     stale.write_bytes(b"half a frame from a killed run")
     first = (out / "f.0001.exr").stat().st_mtime_ns
     assert cli.main(["render", str(scene), "-o", str(out / "f.####.exr"), "--resume"]) == 0
@@ -229,7 +230,7 @@ def test_resume_after_a_killed_run(tmp_path):
     assert res.returncode == 0, res.stderr
     missing = 3 - len(done)
     assert (f"{missing} frame{'s' if missing != 1 else ''} rendered" in res.stdout), res.stdout
-    assert sorted(p.name for p in out.iterdir()) == ["f.0001.exr", "f.0002.exr", "f.0003.exr"]
+    assert listing(out) == ["f.0001.exr", "f.0002.exr", "f.0003.exr"]
 
 
 # ----------------------------------------------------------------------------- errors and exit codes
@@ -293,13 +294,12 @@ def test_argparse_errors_exit_2(scene, capsys):
 
 
 def test_render_failure_exits_1(scene, tmp_path, capsys, monkeypatch):
-    import vrwarp.render as render_module
+    from vrwarp.renderer import Renderer
 
     def boom(*args, **kwargs):
         raise RuntimeError("device lost")
 
-    monkeypatch.setattr(sys.modules["vrwarp.render"], "render", boom)
-    assert render_module is not None
+    monkeypatch.setattr(Renderer, "render", boom)
     assert cli.main(["render", str(scene), "-o", str(tmp_path / "f.####.exr")]) == 1
     err = capsys.readouterr().err
     assert "vrwarp: render failed: frame 1: RuntimeError: device lost" in err
@@ -307,9 +307,9 @@ def test_render_failure_exits_1(scene, tmp_path, capsys, monkeypatch):
 
 
 def test_movie_without_pyav_is_a_clear_error(scene, tmp_path, capsys, monkeypatch):
-    import vrwarp.p5_frames as io
+    import vrwarp.io.movie as movie_module
 
-    monkeypatch.setattr(io, "movie_available", lambda: False)
+    monkeypatch.setattr(movie_module, "movie_available", lambda: False)
     assert cli.main(["render", str(scene), "-o", str(tmp_path / "f.####.exr"), "--movie",
                      str(tmp_path / "m.mp4")]) == 2
     assert "--movie needs PyAV" in capsys.readouterr().err

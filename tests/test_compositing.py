@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 import vrwarp as vr
-from vrwarp.render import PaperClampWarning
+from vrwarp import PaperClampWarning
 
 # float32 accumulation over <= 64 planes
 F32_TOL = 1e-5

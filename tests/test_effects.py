@@ -6,11 +6,11 @@ import numpy as np
 import pytest
 
 import vrwarp as vr
-from vrwarp.kernels import p1_ray_setup, p2_samples, p3_gradient, p4_shade_composite
+from vrwarp.kernels import empty_space, gradient, launches
 
-FACTORIES = [p1_ray_setup.ray_setup_kernel, p2_samples.entrant_kernels, p2_samples.advance_kernel,
-             p2_samples.cell_visibility_kernel, p2_samples.cell_range_kernel, p3_gradient.node_gradient_kernel,
-             p4_shade_composite.shade_composite_kernel, p4_shade_composite.resolve_kernel]
+FACTORIES = [launches.ray_setup_kernel, launches.entrant_kernels, launches.advance_kernel,
+             empty_space.cell_visibility_kernel, empty_space.cell_range_kernel, gradient.node_gradient_kernel,
+             launches.shade_composite_kernel, launches.resolve_kernel]
 
 
 def _scene(**kw):
@@ -73,7 +73,7 @@ def test_effect_sets():
 
 
 def test_unshaded_and_ambient_only_compute_no_gradient():
-    from vrwarp import device as dev
+    import device_helpers as dev
 
     for scene in (_scene(material=vr.Material(shading=False)), _scene(lights=[vr.AmbientLight()])):
         vr.render(scene, vr.RenderSettings(width=8, height=6))
@@ -114,14 +114,8 @@ def test_gradient_modes_render(mode):
 
 def _render_without(lever: str, scene, settings, **more_levers):
     """Render with one of the driver's benchmark levers switched off (and others set as given)."""
-    from vrwarp.render import LEVERS
-
-    saved = dict(LEVERS)
-    LEVERS.update({lever: False, **more_levers})
-    try:
-        return vr.render(scene, settings)
-    finally:
-        LEVERS.update(saved)
+    with vr.Renderer(vr.Levers(**{lever: False, **more_levers})) as renderer:
+        return renderer.render(scene, settings)
 
 
 @pytest.mark.parametrize("grid", ["uniform", "table", "search"])

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from vrwarp.p5_frames import read_image
+from vrwarp.io.frames import read_image
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLES = ROOT / "examples"

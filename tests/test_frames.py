@@ -1,13 +1,17 @@
 """Frame files (process 5): EXR round trips, sRGB encoded exactly once, alpha, metadata, atomic writes, names."""
 
 import os
+import subprocess
+import sys
 
 import numpy as np
 import pytest
+from files import listing  # tests/files.py
 
 from vrwarp.errors import InputError
-from vrwarp.p5_frames import (expand_pattern, format_of, image_size, read_image, read_linear, srgb_decode,
-                              srgb_encode, stale_temps, temp_name, write_frame)
+from vrwarp.io.colour import srgb_decode, srgb_encode
+from vrwarp.io.frames import image_size, read_image, read_linear, write_frame
+from vrwarp.io.names import expand_pattern, format_of, stale_temps, temp_name
 
 META = {"frame": 7, "scene": "/scenes/x.usda", "render_time": 0.125, "fps": 24.0,
         "settings": {"width": 6, "precision": "float32", "samples_per_ray": 72}}
@@ -144,15 +148,22 @@ def test_writes_are_atomic(tmp_path, monkeypatch):
         write_frame(target, np.zeros((5, 6, 4), np.float32))
     monkeypatch.undo()
     assert target.read_bytes() == before  # the old complete frame, untouched
-    assert sorted(os.listdir(tmp_path)) == ["f.0001.exr"]  # no temporary left behind
+    assert listing(tmp_path) == ["f.0001.exr"]  # no temporary left behind
 
 
 def test_temp_names_and_stale_temps(tmp_path):
     target = tmp_path / "f.0002.png"
     tmp = temp_name(target)
     assert tmp.parent == target.parent and tmp.suffix == ".png" and tmp.name.startswith(".f.0002.png")
+    assert f"-{os.getpid()}." in tmp.name  # the writer's host and pid are in the name
     tmp.write_bytes(b"half a frame")
-    assert stale_temps(target) == [tmp]
+    assert stale_temps(target) == []  # this live process's own temporary file is not stale
+    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True, text=True)
+    gone = tmp.with_name(tmp.name.replace(f"-{os.getpid()}.", f"-{int(dead.stdout)}."))
+    gone.write_bytes(b"left by a killed run")
+    other_host = tmp.with_name(tmp.name.replace("partial-", "partial-elsewhere-host-x"))
+    other_host.write_bytes(b"another machine's")
+    assert stale_temps(target) == [gone]  # only a temporary whose writer has ended on this host
     assert image_size(target) is None
     write_frame(target, sample_image())
     assert image_size(target) == (6, 5)

@@ -48,7 +48,7 @@ import vrwarp as vr
 from reference import fragile_pixels, render_reference
 from strategies import (LONG_RUN, assert_close, assert_valid_image, examples, radiance_bound, render_settings,
                         sample_margins, scenes)
-from vrwarp.render import bytes_per_pixel
+from vrwarp.driver.plan import bytes_per_pixel
 from vrwarp.scene import check_precision
 
 # ----------------------------------------------------------------------------- tolerances

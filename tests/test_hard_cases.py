@@ -22,7 +22,7 @@ import pytest
 import vrwarp as vr
 from reference import fragile_pixels, render_reference
 from strategies import assert_close, assert_valid_image, radiance_bound, sample_margins
-from vrwarp.render import PaperClampWarning
+from vrwarp import PaperClampWarning
 
 PRECISIONS = ["float32", "float64"]
 

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 import vrwarp as vr
-from vrwarp import device as dev
+import device_helpers  # tests/device_helpers.py
 
 
 def _scene(values, grid=None):
@@ -24,7 +24,7 @@ def test_warp_array_renders_like_numpy_without_a_copy(wp, precision):
     b = vr.render(scene, st)
     assert np.array_equal(a, b)
     if precision == "float32":
-        assert dev.device_volume(scene.volume, precision, "cpu", False).values.ptr == arr.ptr, "rendered in place"
+        assert device_helpers.device_volume(scene.volume, precision, "cpu", False).values.ptr == arr.ptr, "rendered in place"
 
 
 def test_updated_recomputes_gradients_and_ranges(wp):

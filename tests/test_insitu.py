@@ -5,9 +5,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from files import listing  # tests/files.py
 
 import vrwarp as vr
-from vrwarp.p5_frames import read_image
+from vrwarp.io.frames import read_image
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -32,7 +33,7 @@ def test_main_tiny_renders_one_volume_in_place(smoke, tmp_path, monkeypatch, cap
     rc = smoke.main(["--size", "16", "--steps", "4", "--every", "2", "--width", "24", "--height", "16",
                      "--out", str(tmp_path / "s.####.png")])
     assert rc == 0
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["s.0001.png", "s.0002.png"]
+    assert listing(tmp_path) == ["s.0001.png", "s.0002.png"]
     img, attrs = read_image(tmp_path / "s.0002.png")
     assert img.shape == (16, 24, 4) and img[..., 3].max() > 0  # the plume is visible
     assert attrs["vrwarp:step"] == "4"

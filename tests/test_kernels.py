@@ -10,15 +10,14 @@ import numpy as np
 import pytest
 
 import vrwarp as vr
-from vrwarp import device as dev
+import device_helpers as dev  # tests/device_helpers.py
 from vrwarp.effects import EffectSet, active_lights
-from vrwarp.kernels.p1_ray_setup import ray_setup_kernel
-from vrwarp.kernels.p2_samples import advance_kernel, entrant_kernels, interpolate_kernel
-from vrwarp.kernels.p4_shade_composite import light_terms_kernel
+from vrwarp.kernels.launches import advance_kernel, entrant_kernels, ray_setup_kernel
 from vrwarp.kernels.types import DTYPES, types_for
-from vrwarp.render import plan_slabs
+from vrwarp.driver.plan import plan_slabs
 
 import reference as ref  # tests/reference.py: the independent float64 building blocks
+from kernel_probes import gradient_points_kernel, interpolate_kernel, light_terms_kernel
 
 # float64 kernels vs float64 NumPy: only reassociation differs
 F64_TOL = 1e-12
@@ -459,7 +458,6 @@ def test_unshaded_variant_returns_the_transfer_colour():
 
 def _sample_gradients(volume, points, mode, grid_kind="uniform"):
     wp = pytest.importorskip("warp")
-    from vrwarp.kernels.p3_gradient import gradient_points_kernel
 
     dv = dev.device_volume(volume, "float64", "cpu", need_gradients=True)
     out = wp.empty(len(points), dtype=wp.vec3d)
@@ -503,7 +501,7 @@ def test_merged_knots_give_both_transfer_functions(interpolation):
     and 1 - opacity of their own knots: each function is linear (or constant) between merged knots."""
     tf = vr.TransferFunction([0.0, 0.3, 0.35, 1.0], [[1, 0, 0], [0, 1, 0], [0, 0, 1], [1, 1, 1]],
                              [-0.2, 0.1, 0.35, 0.9, 1.4], [0.0, 0.4, 0.1, 0.95, 0.5], interpolation=interpolation)
-    x, rgb, a, t = dev._merged_knots(tf, np.float64)
+    x, rgb, a, t = dev.merged_knots(tf, np.float64)
     assert np.array_equal(x, np.union1d(tf.color_positions, tf.opacity_positions)), "every knot of either list"
     v = np.concatenate([np.linspace(-0.5, 1.6, 2001), x])  # between, at and outside the knots
 

@@ -6,11 +6,11 @@ import numpy as np
 import pytest
 
 import vrwarp as vr
-from vrwarp import device as dev
+import device_helpers as dev  # tests/device_helpers.py
 from vrwarp.effects import GRID_RECTILINEAR_SEARCH, GRID_RECTILINEAR_TABLE
-from vrwarp.kernels.p2_samples import locate_kernel
 
 from conftest import real_data
+from kernel_probes import locate_kernel
 
 LOOKUPS = [GRID_RECTILINEAR_SEARCH, GRID_RECTILINEAR_TABLE]
 

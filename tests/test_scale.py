@@ -15,13 +15,15 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from files import killed_run_temp, listing  # tests/files.py
 
 import vrwarp as vr
 from vrwarp import cli, farm
-from vrwarp.bench import silicon_scene
+from vrwarp.studies.scenes import silicon_scene
 from vrwarp.errors import InputError
-from vrwarp.p5_frames import read_image, temp_name
-from vrwarp.render import bytes_per_pixel, split_tiles
+from vrwarp.io.frames import read_image
+from vrwarp.io.names import sidecar_name
+from vrwarp.driver.plan import bytes_per_pixel, split_tiles
 
 from test_cli import SCENE, clean_env, write_scene
 
@@ -95,9 +97,9 @@ def test_threaded_tiles_match_serial_over_several_runs(silicon, silicon_referenc
 
 def _fresh(scene, settings):
     """The image with no tile state kept from earlier frames (every ray set up anew)."""
-    import importlib
+    from vrwarp.renderer import default_renderer
 
-    importlib.import_module("vrwarp.render")._pool.clear()
+    default_renderer().pool.clear()
     return vr.render(scene, settings)
 
 
@@ -327,7 +329,7 @@ def test_farm_survives_a_killed_worker(farm_client, scene, tmp_path):
     got = _pixels(tmp_path / "farm")
     for fr in FRAMES:
         np.testing.assert_array_equal(got[fr], want[fr], err_msg=f"frame {fr}")
-    assert sorted(p.name for p in (tmp_path / "farm").iterdir()) == [f"f.{fr:04d}.exr" for fr in FRAMES]
+    assert listing(tmp_path / "farm") == [f"f.{fr:04d}.exr" for fr in FRAMES]
 
 
 def test_cli_resume_and_errors_on_a_scheduler(farm_client, scene, tmp_path):
@@ -337,7 +339,8 @@ def test_cli_resume_and_errors_on_a_scheduler(farm_client, scene, tmp_path):
     for f in (1, 3, 4):  # frames 1, 3 and 4 exist; 2 is missing and a killed run left a temp of it
         (out).mkdir(exist_ok=True)
         os.link(tmp_path / "serial" / f"f.{f:04d}.exr", out / f"f.{f:04d}.exr")
-    stale = temp_name(out / "f.0002.exr")
+        os.link(sidecar_name(tmp_path / "serial" / f"f.{f:04d}.exr"), sidecar_name(out / f"f.{f:04d}.exr"))
+    stale = killed_run_temp(out / "f.0002.exr")
     stale.write_bytes(b"half a frame")
     before = (out / "f.0001.exr").stat().st_mtime_ns
     res = _run(["render", str(scene), "-o", str(out / "f.####.exr"), "--scheduler", lc.scheduler_address,
@@ -380,7 +383,7 @@ def test_worker_warnings_shown_once(farm_client, tmp_path):
     assert res.returncode == 0, res.stderr
     assert res.stderr.count("vrwarp: warning: ") == 1, res.stderr
     assert "/World/Panel: RectLight lights are not supported" in res.stderr
-    assert sorted(p.name for p in (tmp_path / "out").iterdir()) == [f"f.{f:04d}.exr" for f in FRAMES]
+    assert listing(tmp_path / "out") == [f"f.{f:04d}.exr" for f in FRAMES]
 
 
 def test_cli_workers_2_matches_serial(scene, tmp_path):

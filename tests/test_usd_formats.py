@@ -1,10 +1,10 @@
-"""USD field assets in scientific file formats (read by vrwarp.readers), and the log10 TF scale."""
+"""USD field assets read by vrwarp.readers: scientific file formats, bare arrays (read_array), the log10 TF scale."""
 
 import numpy as np
 import pytest
 
 import vrwarp as vr
-from vrwarp.readers import read_cube
+from vrwarp.readers import read_array, read_cube
 
 from test_readers import cube_text
 
@@ -71,3 +71,39 @@ def test_broken_cube_names_prim_and_file(tmp_path):
     cube.write_text(cube.read_text()[:200])  # truncated
     with pytest.raises(vr.SceneFileError, match=r"/Vol/density.*filePath.*field\.cube"):
         vr.load_usd(usda)
+
+
+# ----------------------------------------------------------------------------- bare arrays: vrwarp.readers.read_array
+
+
+def test_read_array_raw_npy_npz_with_layout_arguments(tmp_path):
+    """The USD field asset's bare arrays go through vrwarp.readers (one raw reader, one dtype table)."""
+    data = np.arange(2 * 3 * 4 * 5, dtype=np.float32).reshape(2, 3, 4, 5)  # (time, nx, ny, nz)
+    zyx = np.ascontiguousarray(data.transpose(0, 3, 2, 1))  # (time, nz, ny, nx): x fastest
+    (tmp_path / "v.raw").write_bytes(b"\0" * 8 + zyx.astype(">f4").tobytes())
+    got = read_array(tmp_path / "v.raw", "raw", dims=(3, 4, 5), dtype="float", axis_order="zyx",
+                     byte_order="big", byte_offset=8, time_index=1)
+    assert got.dtype == np.float32 and got.dtype.isnative and got.flags.c_contiguous
+    np.testing.assert_array_equal(got, data[1])
+    np.save(tmp_path / "t.npy", data)
+    np.testing.assert_array_equal(read_array(tmp_path / "t.npy", "npy", time_index=0), data[0])
+    np.savez(tmp_path / "m.npz", a=data[0], b=data[1])
+    np.testing.assert_array_equal(read_array(tmp_path / "m.npz", "npz", key="b"), data[1])
+
+
+@pytest.mark.parametrize("call, field, message", [
+    (lambda p: read_array(p / "v.raw", "raw", dims=(3, 4, 6), dtype="float"), "read_array.dims",
+     "has 240 bytes after the offset; 3x4x6 float needs 288"),
+    (lambda p: read_array(p / "v.raw", "raw", dims=(3, 4, 5), dtype="float", time_index=1), "read_array.time_index",
+     "index 1 out of range; the file holds 1 time steps"),
+    (lambda p: read_array(p / "m.npz", "npz"), "read_array.key", "holds 2 arrays (a, b); author key to pick one"),
+    (lambda p: read_array(p / "m.npz", "npz", key="c", label="here"), "read_array.key",
+     "here: has no array 'c' (it has: a, b)"),
+    (lambda p: read_array(p / "v.raw", "npy"), "read_array.path", "cannot read as .npy"),
+])
+def test_read_array_errors_name_the_argument(tmp_path, call, field, message):
+    (tmp_path / "v.raw").write_bytes(np.zeros(60, "<f4").tobytes())
+    np.savez(tmp_path / "m.npz", a=np.zeros((2, 2, 2)), b=np.zeros((2, 2, 2)))
+    with pytest.raises(vr.SceneFileError) as info:
+        call(tmp_path)
+    assert info.value.field == field and message in str(info.value)

@@ -17,9 +17,8 @@ import pytest
 
 import vrwarp as vr
 from vrwarp.errors import InputError, SceneFileError
-from vrwarp.usd_scene import (FIELD_DEFAULTS, SETTINGS_DEFAULTS, VOLUME_DEFAULTS, UsdScene, UsdSceneWarning,
-                              load_usd)
-from pxr import Gf, Sdf, Usd, UsdGeom, UsdLux, UsdRender, UsdVol  # after vrwarp.usd_scene: plugin registered
+from vrwarp.usd import FIELD_DEFAULTS, SETTINGS_DEFAULTS, VOLUME_DEFAULTS, UsdScene, UsdSceneWarning, load_usd
+from pxr import Gf, Sdf, Usd, UsdGeom, UsdLux, UsdRender, UsdVol  # after vrwarp.usd: plugin registered
 
 ROOT = Path(__file__).resolve().parents[1]
 SILICON = ROOT / "scenes" / "silicon.usda"
@@ -133,6 +132,75 @@ def test_reader_defaults_equal_the_schema_fallbacks(table, kind, name):
         else:
             np.testing.assert_allclose(np.array(fallback, dtype=float), np.array(ours, dtype=float), rtol=1e-7,
                                        err_msg=attr)
+
+
+def test_the_attribute_table_is_the_schema():
+    """ONE table (vrwarp.usd.attrs.ATTRIBUTES) and schema.usda declare the same vrwarp attributes: type,
+    variability, fallback and allowed tokens; every vrwarp: attribute of the schema is in the table."""
+    from vrwarp.usd.attrs import ATTRIBUTES, FIELD_TYPE, SETTINGS_API, VOLUME_API
+
+    reg = Usd.SchemaRegistry()
+    defs = {FIELD_TYPE: reg.FindConcretePrimDefinition(FIELD_TYPE),
+            VOLUME_API: reg.FindAppliedAPIPrimDefinition(VOLUME_API),
+            SETTINGS_API: reg.FindAppliedAPIPrimDefinition(SETTINGS_API)}
+    ours = [a for a in ATTRIBUTES if a.schema in defs]
+    for a in ours:
+        d = defs[a.schema].GetAttributeDefinition(a.name)
+        assert d, a.name
+        assert str(d.GetTypeName()) == a.type, a.name
+        assert (d.GetVariability() == Sdf.VariabilityUniform) == a.uniform, a.name
+        assert list(d.GetMetadata("allowedTokens") or []) == list(a.tokens), a.name
+        fallback = d.GetFallbackValue()
+        if a.fallback is None:
+            assert fallback is None, a.name
+        elif isinstance(a.fallback, str):
+            assert fallback == a.fallback, a.name
+        else:
+            np.testing.assert_allclose(np.array(fallback, dtype=float), np.array(a.fallback, dtype=float),
+                                       rtol=1e-7, err_msg=a.name)
+    for schema, d in defs.items():
+        declared = {n for n in d.GetPropertyNames() if n.startswith("vrwarp:")}
+        assert declared == {a.name for a in ours if a.schema == schema and a.name.startswith("vrwarp:")}, schema
+
+
+@pytest.mark.parametrize("breakage, attr, message", [
+    ("opacities", "vrwarp:transfer:opacities", "/World/Vol.vrwarp:transfer:opacities[1] = 1.5: opacities must be in "
+                                               "[0, 1]"),
+    ("knots", "vrwarp:transfer:opacityPositions",
+     "/World/Vol.vrwarp:transfer:opacityPositions: knot positions must be strictly increasing (duplicate: "
+     "vrwarp:transfer:opacityPositions[0] = 5.0, vrwarp:transfer:opacityPositions[1] = 5.0)"),
+    ("focal_length", "focalLength", "/World/Cam.focalLength: must be > 0, got -5.0"),
+    ("softness", "inputs:shaping:cone:softness", "/World/Spot.inputs:shaping:cone:softness: must be <= 1.0, got 2.0"),
+    ("background", "vrwarp:render:background", "/Render/Settings.vrwarp:render:background: values must be >= 0"),
+])
+def test_dataclass_errors_name_the_usd_attribute(b, breakage, attr, message):
+    """A vrwarp dataclass refuses the value; the error is said of the USD prim and attribute its ``field`` maps to."""
+    if breakage == "opacities":
+        b.vattr("vrwarp:transfer:opacities", None, [0.0, 1.5])
+    elif breakage == "knots":
+        b.vattr("vrwarp:transfer:opacityPositions", None, [5.0, 5.0])
+    elif breakage == "focal_length":
+        b.cam.CreateFocalLengthAttr(-5.0)
+    elif breakage == "softness":
+        s = b.light(UsdLux.SphereLight, "/World/Spot", Intensity=1.0)
+        UsdLux.ShapingAPI.Apply(s.GetPrim()).CreateShapingConeSoftnessAttr(2.0)
+    elif breakage == "background":
+        b.sattr("vrwarp:render:background", Sdf.ValueTypeNames.Color3f, Gf.Vec3f(-1, 0, 0))
+    with pytest.raises(SceneFileError) as info:
+        b.read()
+    assert str(info.value).startswith(f"mem.usda: {message}")
+    assert info.value.field == attr
+    assert "TransferFunction" not in str(info.value) and "Camera." not in str(info.value)
+
+
+def test_importing_vrwarp_imports_no_pxr_and_registers_no_plugin():
+    code = ("import sys, vrwarp, vrwarp.scene, vrwarp.settings, vrwarp.readers\n"
+            "assert 'pxr' not in sys.modules, 'pxr imported'\n"
+            "import vrwarp.usd\n"
+            "from pxr import Usd\n"
+            "assert Usd.SchemaRegistry().FindConcretePrimDefinition('VrwarpArrayFieldAsset') is not None\n")
+    done = _run(code)
+    assert done.returncode == 0, done.stderr
 
 
 def test_no_transfer_function_fallback_and_no_sampling_fallback():
@@ -374,7 +442,8 @@ def test_rectilinear_coordinates_parsed_and_validated(b):
     for got, want in zip(grid.axes(), (xs, ys, zs)):
         np.testing.assert_array_equal(got, want)
     b.fattr("vrwarp:grid:yCoords", None, [0, 0.5, 0.4, 1.5, 4])
-    with pytest.raises(SceneFileError, match=r"/World/Vol/density\.vrwarp:grid:yCoords: .*strictly increasing"):
+    with pytest.raises(SceneFileError, match=r"/World/Vol/density\.vrwarp:grid:yCoords: .*strictly increasing; "
+                                             r"vrwarp:grid:yCoords\[1\] = 0\.5 >= vrwarp:grid:yCoords\[2\] = 0\.4$"):
         b.read()
     b.fattr("vrwarp:grid:yCoords", None, [0, 1, 2])
     with pytest.raises(SceneFileError, match=r"vrwarp:grid:yCoords: has 3 coordinates but the data has 5"):

@@ -1,10 +1,15 @@
 """vrwarp: Takei's vectorized slab-sweep volume renderer on NVIDIA Warp.
 
-Importing vrwarp is cheap: Warp is loaded on the first render, pxr on the
-first ``load_usd`` and OpenImageIO on the first frame written.
+The public API. Importing vrwarp is cheap and changes nothing in the host program (no warning
+filter, no Warp, pxr or OpenImageIO import): Warp loads on the first render, pxr on the first
+``load_usd`` and OpenImageIO on the first frame written. What an image means:
+``docs/rendering-model.md``.
 """
 
-from .errors import InputError, RenderError, SceneFileError, VrwarpError
+from ._version import __version__
+from .effects import EffectSet, effect_set
+from .errors import InputError, PaperClampWarning, RenderError, SceneFileError, VrwarpError
+from .renderer import Levers, Renderer, render
 from .scene import (
     AmbientLight,
     Camera,
@@ -13,30 +18,34 @@ from .scene import (
     Material,
     PointLight,
     RectilinearGrid,
-    RenderSettings,
     Scene,
     SpotLight,
     TransferFunction,
     UniformGrid,
     Volume,
 )
+from .settings import RenderSettings
 
-__version__ = "0.1.0"
 
-# The driver module imports Warp only when a frame is rendered. Binding the function
-# after the submodule import keeps ``vrwarp.render`` the function.
-from .render import EffectSet, effect_set, render  # noqa: E402
+def write_image(path, image, metadata=None, *, premultiplied: bool = True, **options):
+    """Write a linear RGBA frame ``(H, W, 4)`` to ``path`` (EXR, PNG, JPEG or TIFF by extension),
+    atomically; returns the final path. ``premultiplied``: RGB is premultiplied by alpha (a render
+    over a black background). Options: see :func:`vrwarp.io.frames.write_frame`."""
+    from .io.frames import write_frame
+
+    return write_frame(path, image, metadata, premultiplied=premultiplied, **options)
 
 
 def load_usd(path, frame=None):
     """Read a USD scene at an integer frame (default: the stage's start) -> (Scene, RenderSettings)."""
-    from .usd_scene import load_usd as _load_usd
+    from .usd import load_usd as _load_usd
 
     return _load_usd(path, frame)
 
 
 __all__ = [
-    "AmbientLight", "Camera", "EffectSet", "effect_set", "DirectionalLight", "GridKind", "InputError", "Material", "PointLight",
-    "RectilinearGrid", "RenderError", "RenderSettings", "Scene", "SceneFileError", "SpotLight",
-    "TransferFunction", "UniformGrid", "Volume", "VrwarpError", "load_usd", "render", "__version__",
+    "AmbientLight", "Camera", "DirectionalLight", "EffectSet", "GridKind", "InputError", "Levers", "Material",
+    "PaperClampWarning", "PointLight", "RectilinearGrid", "RenderError", "RenderSettings", "Renderer", "Scene",
+    "SceneFileError", "SpotLight", "TransferFunction", "UniformGrid", "Volume", "VrwarpError", "__version__",
+    "effect_set", "load_usd", "render", "write_image",
 ]

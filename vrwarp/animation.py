@@ -43,8 +43,9 @@ from typing import Callable, Iterable, NamedTuple
 
 import numpy as np
 
-from .errors import InputError, frame_failure
-from .scene import RenderSettings, Scene, UniformGrid, Volume, is_device_array
+from .errors import InputError
+from .scene import Scene, UniformGrid, Volume, is_device_array
+from .settings import RenderSettings
 
 __all__ = ["AnimationResult", "TimeSeries", "render_animation"]
 
@@ -254,7 +255,7 @@ class AnimationResult(NamedTuple):
 
 
 def render_animation(scene_for_frame: Callable[[int], Scene], frames: Iterable[int], settings: RenderSettings,
-                     out_pattern, progress: bool = True, metadata=None) -> AnimationResult:
+                     out_pattern, progress: bool = True, metadata=None, renderer=None) -> AnimationResult:
     """Render ``scene_for_frame(frame)`` for each frame and write it to ``expand_pattern(out_pattern, frame)``.
 
     ``out_pattern``: a run of ``#`` is the zero-padded frame number, ``%04d`` works too; without
@@ -262,10 +263,11 @@ def render_animation(scene_for_frame: Callable[[int], Scene], frames: Iterable[i
     Files are written atomically (a killed run leaves no truncated frame). ``progress``: a tqdm
     bar on stderr when stderr is a terminal. ``metadata``: a dict, or ``frame -> dict``, added to
     each file's metadata (besides ``frame``, ``render_time``, ``samples_taken`` and ``variant``).
+    ``renderer``: the :class:`vrwarp.Renderer` to use (default: the one ``vrwarp.render`` uses).
     Returns an :class:`AnimationResult` ``(paths, times)``.
     """
-    from . import render as render_frame  # the package's render function
-    from .p5_frames import expand_pattern, write_frame
+    from . import jobs
+    from .io.names import expand_pattern
 
     if not callable(scene_for_frame):
         raise InputError(f"render_animation: scene_for_frame must be callable (frame -> Scene), got "
@@ -274,7 +276,6 @@ def render_animation(scene_for_frame: Callable[[int], Scene], frames: Iterable[i
         raise InputError(f"render_animation: expected vrwarp.RenderSettings, got {type(settings).__name__}")
     frames = [int(f) for f in frames]
     pattern = os.fspath(out_pattern)
-    premultiplied = not any(settings.background)
     paths, times = [], []
     bar = None
     if progress and frames and sys.stderr.isatty():
@@ -288,22 +289,14 @@ def render_animation(scene_for_frame: Callable[[int], Scene], frames: Iterable[i
             if not isinstance(scene, Scene):
                 raise InputError(f"render_animation: scene_for_frame({f}) returned {type(scene).__name__}, "
                                  f"expected a vrwarp.Scene")
-            stats: dict = {}
-            t1 = time.perf_counter()
-            with frame_failure(f):
-                image = render_frame(scene, settings, stats=stats)
-            seconds = time.perf_counter() - t1
-            meta = {"frame": f, "render_time": round(seconds, 6), "samples_taken": int(stats.get("samples_taken", 0)),
-                    "variant": str(stats.get("variant", ""))}
+            rendered = jobs.render_frame(scene, settings, f, renderer)
             extra = metadata(f) if callable(metadata) else metadata
-            if extra:
-                meta.update(extra)
-            path = write_frame(expand_pattern(pattern, f), image, meta, premultiplied=premultiplied)
-            paths.append(path)
+            meta = jobs.frame_metadata(f, rendered, extra=extra)
+            paths.append(jobs.write_rendered(expand_pattern(pattern, f), rendered, meta, settings))
             times.append(time.perf_counter() - t0)
             if bar is not None:
                 bar.update(1)
-                bar.set_postfix_str(f"{1000 * seconds:.0f} ms/frame")
+                bar.set_postfix_str(f"{1000 * rendered.seconds:.0f} ms/frame")
     finally:
         if bar is not None:
             bar.close()

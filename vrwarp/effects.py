@@ -1,4 +1,4 @@
-"""Which effects a scene calls for (SPEC 7): the key of the specialized kernels.
+"""Which effects a scene calls for (rendering model §7): the key of the specialized kernels.
 
 An effect is called for when it is present and not zero. The renderer compiles
 and runs only those code paths: an unshaded or ambient-only scene computes no
@@ -9,61 +9,12 @@ the compiled variant.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, fields
-
 import numpy as np
 
-from .scene import AmbientLight, DirectionalLight, PointLight, RenderSettings, Scene, SpotLight
-
-GRID_UNIFORM = "uniform"
-GRID_RECTILINEAR_SEARCH = "rectilinear-search"  # the paper's per-axis binary search
-GRID_RECTILINEAR_TABLE = "rectilinear-table"  # O(1) exact bucket table (device.BucketTable)
-
-
-@dataclass(frozen=True)
-class EffectSet:
-    precision: str = "float32"
-    grid: str = GRID_UNIFORM
-    interpolation: str = "trilinear"
-    compositing: str = "physical"
-    projection: str = "perspective"  # orthographic: every ray has the same direction, step and segment ratio
-    gradient: str = "paper"  # paper | analytic | central (SPEC 3; only when normals are needed)
-    shading: bool = True  # False: emission-absorption only (I = c)
-    ambient: bool = False
-    diffuse: bool = False
-    specular: bool = False
-    directional: bool = False
-    point: bool = False
-    spot: bool = False
-
-    @property
-    def normals(self) -> bool:
-        """Gradients and normals are needed only by diffuse or specular terms."""
-        return self.shading and (self.diffuse or self.specular)
-
-    @property
-    def node_gradients(self) -> bool:
-        """The precomputed node-gradient volume is read (paper gradients, or nearest interpolation)."""
-        return self.normals and (self.gradient == "paper" or self.interpolation == "nearest")
-
-    def describe(self) -> str:
-        on = [f.name for f in fields(self) if isinstance(getattr(self, f.name), bool) and getattr(self, f.name)]
-        if self.normals:
-            on.append("normals")
-        gradient = f" gradient={self.gradient}" if self.normals else ""
-        return (f"precision={self.precision} grid={self.grid} interpolation={self.interpolation} "
-                f"compositing={self.compositing} projection={self.projection}{gradient} effects=[{', '.join(on) or 'emission-absorption only'}] "
-                f"variant={self.variant_name()}")
-
-    def variant_name(self) -> str:
-        """A short stable name for the compiled variant."""
-        bits = "".join(c for c, on in zip("sadpPDS", (self.shading, self.ambient, self.diffuse, self.specular,
-                                                      self.point, self.directional, self.spot)) if on)
-        grid = {GRID_UNIFORM: "u", GRID_RECTILINEAR_SEARCH: "rs", GRID_RECTILINEAR_TABLE: "rt"}[self.grid]
-        gradient = f"-g{self.gradient[0]}" if self.normals and self.gradient != "paper" else ""
-        ortho = "-o" if self.projection == "orthographic" else ""
-        return (f"{self.precision[-2:]}-{grid}-{self.interpolation[0]}-{self.compositing[:2]}-{bits or 'ea'}"
-                f"{gradient}{ortho}")
+from .kernels.keys import (GRID_RECTILINEAR_SEARCH, GRID_RECTILINEAR_TABLE, GRID_UNIFORM,  # noqa: F401 (re-exported)
+                           EffectSet, GridKey)
+from .scene import AmbientLight, DirectionalLight, Material, PointLight, Scene, SpotLight
+from .settings import RenderSettings
 
 
 def _nonzero(v) -> bool:
@@ -120,3 +71,27 @@ def effect_set(scene: Scene, settings: RenderSettings) -> EffectSet:
         point=bool(lights["point"]) and (diffuse or specular),
         spot=bool(lights["spot"]) and (diffuse or specular),
     )
+
+
+def general_form(scene: Scene, settings: RenderSettings) -> tuple[Scene, EffectSet, dict]:
+    """The scene as the general kernel sees it: every term compiled in, absent ones fed zeros.
+
+    Unshaded scenes become ambient-only with ka = 1 and E = 1 (so I = c exactly); every light
+    kind gets at least one light of zero strength. Used by the benchmark and the tests to
+    show that specialization changes only the time, not the image.
+    """
+    effects = effect_set(scene, settings)
+    lights = active_lights(scene)
+    material = scene.material
+    if not material.shading:
+        material = Material(ka=1.0, kd=0.0, ks=0.0, shininess=material.shininess, shading=True)
+        lights = {"ambient": [AmbientLight(color=(1, 1, 1), intensity=1.0)], "directional": [], "point": [],
+                  "spot": []}
+    zero = {"ambient": AmbientLight(intensity=0.0), "directional": DirectionalLight(intensity=0.0),
+            "point": PointLight(intensity=0.0), "spot": SpotLight(intensity=0.0)}
+    lights = {kind: ls if ls else [zero[kind]] for kind, ls in lights.items()}
+    general = EffectSet(precision=effects.precision, grid=effects.grid, interpolation=effects.interpolation,
+                        compositing=effects.compositing, projection=effects.projection, gradient=effects.gradient,
+                        shading=True, ambient=True, diffuse=True, specular=True, directional=True, point=True,
+                        spot=True)
+    return scene.replace(material=material), general, lights

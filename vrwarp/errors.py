@@ -12,7 +12,20 @@ class VrwarpError(Exception):
 
 
 class InputError(VrwarpError, ValueError):
-    """Bad input: an argument, an array, a transfer function, a camera."""
+    """Bad input: an argument, an array, a transfer function, a camera.
+
+    ``field`` is the argument path the message is about (``"TransferFunction.opacities"``,
+    ``"Camera.focal_length"``, ``"Scene.lights[2].radius"``), or None. Readers of other formats
+    (the USD reader) look it up to name their own attribute instead of parsing the message.
+    """
+
+    def __init__(self, message: str = "", field: str | None = None):
+        super().__init__(message)
+        self.field = field
+
+    def __reduce__(self):
+        # Exception pickles as type(*args), which would drop .field (Dask ships these to the client)
+        return type(self), (str(self), self.field), self.__dict__
 
 
 class SceneFileError(InputError):
@@ -21,6 +34,10 @@ class SceneFileError(InputError):
 
 class RenderError(VrwarpError, RuntimeError):
     """The render itself failed (not the user's input)."""
+
+
+class PaperClampWarning(UserWarning):
+    """'paper' compositing would have made a transmittance grow; it was clamped (SPEC 6)."""
 
 
 @contextmanager

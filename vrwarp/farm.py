@@ -11,11 +11,11 @@ Design (docs/scale.md has the user's side):
   :func:`render_frame`: plain arguments (the scene's absolute path, the frame,
   the output path, the CLI's setting overrides); no image ever travels.
 - **Scene opened once per worker.** A worker process keeps the
-  :class:`~vrwarp.usd_scene.UsdScene` of a path in a module-level cache (keyed by
-  path, mtime and size, so an edited scene is re-opened), with a lock because
+  :class:`~vrwarp.usd.UsdScene` of a path in its :class:`WorkerState` (a Dask worker
+  plugin; keyed by path, mtime and size, so an edited scene is re-opened), with a lock because
   USD stage reads are not re-entrant; the UsdScene's own data cache then serves
   the frames. Warp initialises itself on the worker's first frame.
-- **Writing.** The worker writes its frame with :func:`vrwarp.p5_frames.write_frame`
+- **Writing.** The worker writes its frame with :func:`vrwarp.jobs.write_rendered`
   (temporary name in the destination folder, then ``os.replace``) into the output
   folder, which must be shared by all machines, and returns a small dict of
   timings. The client never holds a frame, so memory on the client does not
@@ -41,12 +41,13 @@ from __future__ import annotations
 
 import dataclasses
 import os
+import re
 import threading
 import time
 import uuid
 import warnings
 
-from .errors import InputError, RenderError, VrwarpError, frame_failure
+from .errors import InputError, RenderError, VrwarpError
 
 INSTALL_HINT = "pip install 'vrwarp[distributed]'"
 # no dashboard, and its HTTP server (health checks) on a free port: a LocalCluster never
@@ -61,6 +62,49 @@ def available() -> bool:
     except ImportError:
         return False
     return True
+
+
+_ADDRESS = re.compile(r"(?:(tcp|tls|ucx|ws|wss)://)?(\[[0-9A-Fa-f:.]+\]|[A-Za-z0-9_.-]+):(\d{1,5})")
+
+
+def check_address(address) -> str:
+    """A Dask scheduler address as ``[PROTOCOL://]HOST:PORT`` (tcp, tls, ucx, ws, wss), else an InputError."""
+    m = _ADDRESS.fullmatch(str(address).strip())
+    if m is None or not 0 < int(m.group(3)) < 65536:
+        raise InputError(f"--scheduler {address!r}: expected a Dask scheduler address such as "
+                         f"tcp://127.0.0.1:8786 (PROTOCOL://HOST:PORT)", field="--scheduler")
+    return str(address).strip()
+
+
+def connect(address: str, timeout: float):
+    """A Dask Client for the scheduler at ``address``, within ``timeout`` seconds or an InputError.
+
+    distributed's own timeout does not bound a handshake with a peer that accepts and never answers,
+    so the connection is made on a daemon thread and abandoned at the deadline."""
+    address = check_address(address)
+    if not timeout > 0:
+        raise InputError(f"--timeout: expected a number of seconds > 0, got {timeout!r}", field="--timeout")
+    from distributed import Client
+
+    box: dict = {}
+
+    def attempt():
+        try:
+            box["client"] = Client(address, timeout=timeout, set_as_default=False)
+        except BaseException as exc:  # noqa: BLE001 - reported below, in the caller's thread
+            box["error"] = exc
+
+    thread = threading.Thread(target=attempt, name="vrwarp-dask-connect", daemon=True)
+    thread.start()
+    thread.join(timeout + 1.0)
+    if "client" in box:
+        return box["client"]
+    if thread.is_alive():
+        raise InputError(f"--scheduler {address}: no answer from a Dask scheduler within {timeout:g} s "
+                         f"(--timeout); is it a Dask scheduler, and reachable?", field="--scheduler")
+    exc = box.get("error")
+    raise InputError(f"--scheduler {address}: cannot connect to a Dask scheduler there "
+                     f"({type(exc).__name__}: {str(exc)[:200]})", field="--scheduler") from None
 
 
 def require(flag: str = "--workers") -> None:
@@ -88,35 +132,24 @@ class FrameJob:
 
 # ----------------------------------------------------------------------------- the worker side
 
-_scenes: dict = {}
-_scenes_lock = threading.Lock()
-_opens: dict = {}  # path -> how many times this process opened it (for tests and reports)
-_SCENE_CACHE = 2
+PLUGIN_NAME = "vrwarp"
 
 
-def _open_scene(path: str):
-    """(UsdScene, lock) of ``path``, opened once per process while the file is unchanged."""
+def _worker_state():
+    """This worker's registered :class:`~vrwarp.farm_worker.WorkerState`, or a fresh one outside a Dask
+    worker (or before registration)."""
+    from distributed import get_worker
+
+    from .farm_worker import WorkerState
+
     try:
-        st = os.stat(path)
-    except OSError as exc:
-        from .errors import SceneFileError
-
-        raise SceneFileError(f"{path}: scene file not readable on the Dask worker at {os.uname().nodename} "
-                             f"({exc.strerror}); the scene, its data and the output folder must be at the same "
-                             f"paths on every worker") from None
-    key = (path, st.st_mtime_ns, st.st_size)
-    with _scenes_lock:
-        entry = _scenes.get(key)
-        if entry is None:
-            from .usd_scene import UsdScene
-
-            for old in [k for k in _scenes if k[0] == path]:  # an edited scene replaces its old version
-                del _scenes[old]
-            while len(_scenes) >= _SCENE_CACHE:
-                _scenes.pop(next(iter(_scenes)))
-            entry = _scenes[key] = (UsdScene(path), threading.Lock())
-            _opens[path] = _opens.get(path, 0) + 1
-        return entry
+        state = get_worker().plugins.get(PLUGIN_NAME)
+    except ValueError:  # not in a worker
+        state = None
+    if state is None:
+        state = WorkerState()
+        state.setup()
+    return state
 
 
 def _cores() -> int:
@@ -156,10 +189,7 @@ def render_frame(job: FrameJob, frame: int, path: str) -> dict:
     sample counts, the worker's pid and host, threads used, how many times this
     process has opened the scene, and the text of any warnings raised.
     """
-    import numpy as np
-
-    from . import p5_frames as io
-    from .cli import apply_overrides, frame_metadata
+    from . import jobs
 
     t0 = time.perf_counter()
     overrides = dict(job.overrides)
@@ -167,30 +197,24 @@ def render_frame(job: FrameJob, frame: int, path: str) -> dict:
         overrides["threads"] = default_threads(job.host_threads)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        usd, lock = _open_scene(job.scene)
+        state = _worker_state()
+        usd, lock = state.open_scene(job.scene)
         with lock:
             scene, settings = usd.frame(frame)
-        settings = apply_overrides(settings, overrides)
+        settings = jobs.apply_overrides(settings, overrides)
         result = {"frame": int(frame), "path": path, "pid": os.getpid(), "host": os.uname().nodename,
-                  "threads": settings.threads, "scene_opens": _opens.get(job.scene, 0),
+                  "threads": settings.threads, "scene_opens": state.opens.get(job.scene, 0),
                   "read": time.perf_counter() - t0, "render": 0.0, "write": 0.0,
                   "samples_taken": 0, "samples_nominal": 0}
-        if job.resume and io.image_size(path) == (settings.width, settings.height):
+        if job.resume and jobs.frame_done(path, settings):
             result["status"] = "skipped"
         else:
-            from .render import render
-
-            stats: dict = {}
-            t1 = time.perf_counter()
-            with frame_failure(frame, keep_cause=False):
-                image = render(scene, settings, stats=stats)
-            seconds = time.perf_counter() - t1
+            rendered = jobs.render_frame(scene, settings, frame, state.renderer, keep_cause=False)
             t2 = time.perf_counter()
-            meta = frame_metadata(job.scene, usd, frame, seconds, stats, settings)
-            io.write_frame(path, np.asarray(image), meta, premultiplied=not any(settings.background))
-            result.update(status="rendered", render=seconds, write=time.perf_counter() - t2,
-                          samples_taken=int(stats.get("samples_taken", 0)),
-                          samples_nominal=int(stats.get("samples_nominal", 0)))
+            meta = jobs.frame_metadata(frame, rendered, settings, jobs.scene_metadata(job.scene, usd))
+            jobs.write_rendered(path, rendered, meta, settings)
+            result.update(status="rendered", render=rendered.seconds, write=time.perf_counter() - t2,
+                          samples_taken=rendered.samples_taken, samples_nominal=rendered.samples_nominal)
     result["warnings"] = [str(w.message) for w in caught]
     return result
 
@@ -218,11 +242,7 @@ class Farm:
         self.client = None
         try:
             if scheduler is not None:
-                try:
-                    self.client = Client(scheduler, timeout=connect_timeout, set_as_default=False)
-                except (OSError, TimeoutError) as exc:
-                    raise InputError(f"--scheduler {scheduler}: cannot connect to a Dask scheduler there "
-                                     f"({type(exc).__name__}: {exc})") from None
+                self.client = connect(scheduler, connect_timeout)
                 self.description = f"the Dask cluster at {scheduler}"
             else:
                 if workers < 1:
@@ -237,6 +257,9 @@ class Farm:
                 self.description = "a LocalCluster"
             try:
                 self.client.wait_for_workers(1, timeout=worker_timeout)
+                from .farm_worker import WorkerState
+
+                self.client.register_plugin(WorkerState(), name=PLUGIN_NAME)
             except (TimeoutError, OSError) as exc:
                 where = scheduler or "the LocalCluster"
                 raise InputError(f"no Dask worker joined {where} within {worker_timeout:g} s "
@@ -329,14 +352,10 @@ class Farm:
 
 
 def _remove_temps(paths) -> None:
-    from . import p5_frames as io
+    from .jobs import remove_stale_temps
 
     for path in paths:
-        for stale in io.stale_temps(path):
-            try:
-                stale.unlink()
-            except OSError:
-                pass
+        remove_stale_temps(path)
 
 
 def render_frames(scene, paths: dict, overrides: dict | None = None, *, workers: int | None = None,

@@ -45,8 +45,8 @@ from .errors import InputError, SceneFileError
 from .scene import RectilinearGrid, UniformGrid, Volume
 
 __all__ = [
-    "BOHR_IN_ANGSTROM", "READERS", "format_for", "read_chgcar", "read_cube", "read_raw_json",
-    "read_vtk", "read_volume",
+    "BOHR_IN_ANGSTROM", "READERS", "format_for", "raw_dtype", "read_array", "read_chgcar", "read_cube",
+    "read_raw_json", "read_vtk", "read_volume",
 ]
 
 #: CODATA 2018 Bohr radius in ångström (1 bohr = 0.529177210903 Å).
@@ -776,6 +776,126 @@ def read_raw_json(path, *, periodic: bool = False, with_info: bool = False, nonf
             "byte_order": order, "axis_order": axis_order, "byte_offset": offset,
             "periodic": bool(periodic), **{k: meta[k] for k in _RAW_INFO_KEYS if k in meta}}
     return vol, info
+
+
+# ----------------------------------------------------------------------------- bare arrays (.npy, .npz, .raw)
+
+
+def raw_dtype(name: str) -> np.dtype | None:
+    """The NumPy dtype (native byte order) of a raw element-type name (``"int16"``, ``"float"``), or None."""
+    code = _RAW_DTYPES.get(name) if isinstance(name, str) else None
+    return np.dtype(code) if code else None
+
+
+def read_array(path, format: str, *, dims=(0, 0, 0), dtype: str = "", axis_order: str = "xyz",
+               byte_order: str = "little", byte_offset: int = 0, time_index: int = -1, key: str = "",
+               label: str | None = None, names: dict | None = None) -> np.ndarray:
+    """A bare (nx, ny, nz) array, C-contiguous in native byte order, described by arguments, not a sidecar.
+
+    ``format`` is "npy", "npz" (``key``: the member; '' = the only one) or "raw" (headerless:
+    ``dims`` (nx, ny, nz), ``dtype`` a raw element-type name, ``byte_order``, ``byte_offset``
+    required to be valid; checked by the caller). ``axis_order`` "zyx": the file holds (nz, ny, nx),
+    x fastest. ``time_index >= 0``: the file has a leading time axis (raw: whole frames after the
+    offset) and this one is read. The stored element type is kept (npy/npz: the header's).
+
+    Errors are SceneFileErrors whose message starts with ``label`` (default: the path) and whose
+    ``field`` names the argument at fault: "read_array.path", ".dims", ".time_index" or ".key".
+    ``names`` says what the caller calls ``key`` and ``time_index`` in messages (the USD reader:
+    fieldName, vrwarp:timeIndex).
+    """
+    label = str(path) if label is None else label
+    said = {"key": "key", "time_index": "time_index", **(names or {})}
+
+    def fail(arg, msg):
+        return SceneFileError(f"{label}: {msg}", field=f"read_array.{arg}")
+
+    def out_of_range(count):
+        return fail("time_index", f"index {time_index} out of range; the file holds {count} time steps")
+
+    if format == "raw":
+        dt = raw_dtype(dtype)
+        if dt is None:
+            raise InputError(f"read_array dtype: expected one of {', '.join(_RAW_DTYPES)}; got {dtype!r}",
+                             field="read_array.dtype")
+        dt = dt.newbyteorder("<" if byte_order == "little" else ">")
+        nx, ny, nz = (int(d) for d in dims)
+        frame_bytes = nx * ny * nz * dt.itemsize
+        try:
+            size = os.stat(path).st_size - byte_offset
+        except OSError as exc:
+            raise fail("path", f"cannot read: {exc}") from None
+        offset = byte_offset
+        if time_index >= 0:
+            if size < frame_bytes or size % frame_bytes:
+                raise fail("dims", f"{size} bytes after the offset is not a whole number of {nx}x{ny}x{nz} "
+                                   f"{dtype} frames ({frame_bytes} bytes each)")
+            if time_index >= size // frame_bytes:
+                raise out_of_range(size // frame_bytes)
+            offset += time_index * frame_bytes
+        elif size != frame_bytes:
+            raise fail("dims", f"has {size} bytes after the offset; {nx}x{ny}x{nz} {dtype} needs {frame_bytes}")
+        try:
+            flat = np.fromfile(path, dtype=dt, count=nx * ny * nz, offset=offset)
+        except (OSError, ValueError) as exc:
+            raise fail("path", f"cannot read: {exc}") from None
+        arr = flat.reshape((nx, ny, nz) if axis_order == "xyz" else (nz, ny, nx)).astype(dt.newbyteorder("="))
+    else:
+        raw = _load_npy(path, format, key, said["key"], fail)
+        if time_index >= 0:
+            if raw.ndim != 4:
+                raise fail("time_index", f"expected a 4-D array (time first) with {said['time_index']} = "
+                                         f"{time_index}, got shape {raw.shape}")
+            if time_index >= raw.shape[0]:
+                raise out_of_range(raw.shape[0])
+            raw = raw[time_index]
+        elif raw.ndim == 4:
+            raise fail("time_index", f"a 4-D array {raw.shape} (leading time axis) needs "
+                                     f"{said['time_index']} >= 0")
+        if raw.ndim != 3:
+            raise fail("path", f"expected a 3-D array, got shape {raw.shape}")
+        if raw.dtype.kind not in "biuf":
+            raise fail("path", f"expected numeric data, got dtype {raw.dtype}")
+        try:
+            arr = np.array(raw)  # reads a memory map / copies the time slice
+        except (OSError, ValueError) as exc:
+            raise fail("path", f"cannot read: {_first_line(exc)}") from None
+        if not arr.dtype.isnative:
+            arr = arr.astype(arr.dtype.newbyteorder("="))
+    if axis_order == "zyx":
+        arr = arr.transpose(2, 1, 0)
+    return np.ascontiguousarray(arr)
+
+
+def _load_npy(path, format: str, key: str, key_name: str, fail) -> np.ndarray:
+    """The array of a .npy (memory-mapped) or one member of a .npz, unsliced."""
+    try:
+        if format == "npy":
+            raw = np.load(path, mmap_mode="r", allow_pickle=False)
+        else:
+            with np.load(path, allow_pickle=False) as z:
+                keys = list(z.keys())
+                if key:
+                    if key not in keys:
+                        raise fail("key", f"has no array {key!r} (it has: {', '.join(keys) or 'none'})")
+                    raw = z[key]
+                elif len(keys) == 1:
+                    raw = z[keys[0]]
+                else:
+                    raise fail("key", f"holds {len(keys)} arrays ({', '.join(keys)}); author {key_name} to pick one")
+    except SceneFileError:
+        raise
+    except (OSError, ValueError, EOFError) as exc:
+        raise fail("path", f"cannot read as .{format}: {_first_line(exc)}") from None
+    if not isinstance(raw, np.ndarray):
+        raise fail("path", "does not hold an array")
+    return raw
+
+
+def _first_line(exc) -> str:
+    for line in str(exc).strip().splitlines():
+        if line.strip():
+            return line.strip()
+    return type(exc).__name__
 
 
 # ----------------------------------------------------------------------------- VTK legacy

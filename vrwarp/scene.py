@@ -3,100 +3,29 @@
 This layer imports neither Warp, nor pxr, nor OpenImageIO. Everything the
 renderer needs is here, in the units of SPEC.md: lengths in world units unless
 a docstring says "local" (the volume's grid-local units), angles in degrees,
-4x4 matrices in the column-vector convention ``p_world = M @ [p, 1]``.
+4x4 matrices in the column-vector convention ``p_world = M @ [p, 1]``. How to
+render it (:class:`RenderSettings`) is :mod:`vrwarp.settings`.
+
+Every :class:`~vrwarp.errors.InputError` raised here carries ``field``, the
+argument path its message starts with (``"TransferFunction.opacities"``).
 """
 
 from __future__ import annotations
 
 import dataclasses
 import enum
-import math
 from dataclasses import dataclass, field
 from typing import ClassVar
 
 import numpy as np
 
+from ._validate import affine as _affine
+from ._validate import choice as _choice
+from ._validate import increasing as _increasing
+from ._validate import scalar as _scalar
+from ._validate import vec as _vec
 from .errors import InputError
-
-# ----------------------------------------------------------------------------- helpers
-
-
-def _vec(value, n: int, name: str, *, nonnegative: bool = False) -> tuple[float, ...]:
-    """A tuple of n finite floats, or an InputError naming the argument."""
-    try:
-        arr = np.asarray(value, dtype=np.float64).reshape(-1)
-    except (TypeError, ValueError) as exc:
-        raise InputError(f"{name}: expected {n} numbers, got {value!r}") from exc
-    if arr.size != n:
-        raise InputError(f"{name}: expected {n} numbers, got {arr.size}")
-    if not np.all(np.isfinite(arr)):
-        raise InputError(f"{name}: values must be finite, got {tuple(arr.tolist())}")
-    if nonnegative and np.any(arr < 0):
-        raise InputError(f"{name}: values must be >= 0, got {tuple(arr.tolist())}")
-    return tuple(float(v) for v in arr)
-
-
-def _scalar(value, name: str, *, minimum: float | None = None, maximum: float | None = None,
-            positive: bool = False) -> float:
-    try:
-        v = float(value)
-    except (TypeError, ValueError) as exc:
-        raise InputError(f"{name}: expected a number, got {value!r}") from exc
-    if not math.isfinite(v):
-        raise InputError(f"{name}: must be finite, got {v}")
-    if positive and not v > 0:
-        raise InputError(f"{name}: must be > 0, got {v}")
-    if minimum is not None and v < minimum:
-        raise InputError(f"{name}: must be >= {minimum}, got {v}")
-    if maximum is not None and v > maximum:
-        raise InputError(f"{name}: must be <= {maximum}, got {v}")
-    return v
-
-
-def _choice(value, name: str, options: tuple[str, ...]) -> str:
-    if not isinstance(value, str) or value not in options:
-        raise InputError(f"{name}: expected one of {', '.join(options)}; got {value!r}")
-    return value
-
-
-def _affine(matrix, name: str) -> np.ndarray:
-    """A read-only 4x4 float64 affine, invertible matrix."""
-    try:
-        m = np.array(matrix, dtype=np.float64)
-    except (TypeError, ValueError) as exc:
-        raise InputError(f"{name}: expected a 4x4 matrix") from exc
-    if m.shape != (4, 4):
-        raise InputError(f"{name}: expected a 4x4 matrix, got shape {m.shape}")
-    if not np.all(np.isfinite(m)):
-        raise InputError(f"{name}: matrix entries must be finite")
-    if not np.array_equal(m[3], [0.0, 0.0, 0.0, 1.0]):
-        raise InputError(f"{name}: must be affine (last row 0, 0, 0, 1), got last row {m[3].tolist()}")
-    lin = m[:3, :3]
-    det = float(np.linalg.det(lin))
-    # Relative test: a 1e-6 uniform scale is fine, a rank-deficient matrix is not.
-    if det == 0.0 or not math.isfinite(det) or np.linalg.cond(lin) > 1e12:
-        raise InputError(f"{name}: linear part is singular (det = {det:g})")
-    m.setflags(write=False)
-    return m
-
-
-def _increasing(coords, name: str) -> np.ndarray:
-    try:
-        a = np.array(coords, dtype=np.float64).reshape(-1)
-    except (TypeError, ValueError) as exc:
-        raise InputError(f"{name}: expected a list of numbers") from exc
-    if a.size < 2:
-        raise InputError(f"{name}: needs at least 2 node coordinates, got {a.size}")
-    if not np.all(np.isfinite(a)):
-        raise InputError(f"{name}: coordinates must be finite")
-    bad = np.nonzero(np.diff(a) <= 0)[0]
-    if bad.size:
-        i = int(bad[0])
-        raise InputError(f"{name}: coordinates must be strictly increasing; "
-                         f"{name}[{i}] = {float(a[i])!r} >= {name}[{i + 1}] = {float(a[i + 1])!r}")
-    a.setflags(write=False)
-    return a
-
+from .settings import PRECISIONS
 
 # ----------------------------------------------------------------------------- grids
 
@@ -118,7 +47,7 @@ class UniformGrid:
         object.__setattr__(self, "origin", _vec(self.origin, 3, "UniformGrid.origin"))
         sp = _vec(self.spacing, 3, "UniformGrid.spacing")
         if any(s <= 0 for s in sp):
-            raise InputError(f"UniformGrid.spacing: must be > 0 on every axis, got {sp}")
+            raise InputError(f"UniformGrid.spacing: must be > 0 on every axis, got {sp}", field="UniformGrid.spacing")
         object.__setattr__(self, "spacing", sp)
 
     def axes(self, shape: tuple[int, int, int]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -151,7 +80,8 @@ class RectilinearGrid:
             n = getattr(self, name).size
             if shape[a] != n:
                 raise InputError(f"RectilinearGrid.{name} has {n} coordinates but the data has "
-                                 f"{shape[a]} nodes along {name} (data shape {tuple(shape)})")
+                                 f"{shape[a]} nodes along {name} (data shape {tuple(shape)})",
+                                 field=f"RectilinearGrid.{name}")
 
 
 # ----------------------------------------------------------------------------- volume
@@ -165,13 +95,17 @@ def is_device_array(values) -> bool:
 def _check_device_values(values):
     shape = tuple(int(n) for n in values.shape)
     if len(shape) != 3:
-        raise InputError(f"Volume.values: expected a 3-D array (nx, ny, nz), got shape {shape}")
+        raise InputError(f"Volume.values: expected a 3-D array (nx, ny, nz), got shape {shape}", field="Volume.values")
     if min(shape) < 2:
-        raise InputError(f"Volume.values: each axis needs at least 2 nodes, got shape {shape}")
+        raise InputError(f"Volume.values: each axis needs at least 2 nodes, got shape {shape}", field="Volume.values")
     name = getattr(values.dtype, "__name__", str(values.dtype))
     if name not in ("float32", "float64"):
-        raise InputError(f"Volume.values: a Warp array must hold float32 or float64, got {name}")
+        raise InputError(f"Volume.values: a Warp array must hold float32 or float64, got {name}", field="Volume.values")
     return values
+
+
+# the end of the non-finite message that only the Python API can act on (readers of files drop it)
+NONFINITE_HINT = "; pass nonfinite=<value> to replace them"
 
 
 def _check_values(values, nonfinite) -> np.ndarray:
@@ -180,15 +114,18 @@ def _check_values(values, nonfinite) -> np.ndarray:
     try:
         arr = np.asarray(values)
     except Exception as exc:  # noqa: BLE001 - anything that is not array-like
-        raise InputError(f"Volume.values: expected a 3-D numeric array, got {type(values).__name__}") from exc
+        raise InputError(f"Volume.values: expected a 3-D numeric array, got {type(values).__name__}",
+                         field="Volume.values") from exc
     if arr.dtype == object or not (np.issubdtype(arr.dtype, np.number) or arr.dtype == np.bool_):
-        raise InputError(f"Volume.values: expected a numeric array, got dtype {arr.dtype}")
+        raise InputError(f"Volume.values: expected a numeric array, got dtype {arr.dtype}", field="Volume.values")
     if np.issubdtype(arr.dtype, np.complexfloating):
-        raise InputError(f"Volume.values: complex data is not supported (dtype {arr.dtype})")
+        raise InputError(f"Volume.values: complex data is not supported (dtype {arr.dtype})", field="Volume.values")
     if arr.ndim != 3:
-        raise InputError(f"Volume.values: expected a 3-D array (nx, ny, nz), got shape {arr.shape}")
+        raise InputError(f"Volume.values: expected a 3-D array (nx, ny, nz), got shape {arr.shape}",
+                         field="Volume.values")
     if min(arr.shape) < 2:
-        raise InputError(f"Volume.values: each axis needs at least 2 nodes, got shape {arr.shape}")
+        raise InputError(f"Volume.values: each axis needs at least 2 nodes, got shape {arr.shape}",
+                         field="Volume.values")
     if np.issubdtype(arr.dtype, np.floating):
         bad = ~np.isfinite(arr)
         count = int(np.count_nonzero(bad))
@@ -196,7 +133,8 @@ def _check_values(values, nonfinite) -> np.ndarray:
             if nonfinite is None:
                 first = tuple(int(i) for i in np.unravel_index(int(np.argmax(bad.reshape(-1))), arr.shape))
                 raise InputError(f"Volume.values: {count} non-finite value(s) (NaN/Inf); first at index "
-                                 f"[{first[0]}, {first[1]}, {first[2]}]; pass nonfinite=<value> to replace them")
+                                 f"[{first[0]}, {first[1]}, {first[2]}]{NONFINITE_HINT}",
+                                 field="Volume.values")
             arr = np.where(bad, float(nonfinite), arr)
     return arr
 
@@ -221,7 +159,8 @@ class Volume:
 
     def __post_init__(self):
         if not isinstance(self.grid, (UniformGrid, RectilinearGrid)):
-            raise InputError(f"Volume.grid: expected UniformGrid or RectilinearGrid, got {type(self.grid).__name__}")
+            raise InputError(f"Volume.grid: expected UniformGrid or RectilinearGrid, got {type(self.grid).__name__}",
+                             field="Volume.grid")
         if self.nonfinite is not None:
             object.__setattr__(self, "nonfinite", _scalar(self.nonfinite, "Volume.nonfinite"))
         if is_device_array(self.values):
@@ -282,17 +221,17 @@ def _knots(positions, name: str) -> np.ndarray:
     try:
         p = np.array(positions, dtype=np.float64).reshape(-1)
     except (TypeError, ValueError) as exc:
-        raise InputError(f"{name}: expected a list of numbers") from exc
+        raise InputError(f"{name}: expected a list of numbers", field=name) from exc
     if p.size < 1:
-        raise InputError(f"{name}: needs at least one knot")
+        raise InputError(f"{name}: needs at least one knot", field=name)
     if not np.all(np.isfinite(p)):
-        raise InputError(f"{name}: knot positions must be finite")
+        raise InputError(f"{name}: knot positions must be finite", field=name)
     bad = np.nonzero(np.diff(p) <= 0)[0]
     if bad.size:
         i = int(bad[0])
         what = "duplicate" if p[i] == p[i + 1] else "unsorted"
         raise InputError(f"{name}: knot positions must be strictly increasing ({what}: "
-                         f"{name}[{i}] = {float(p[i])!r}, {name}[{i + 1}] = {float(p[i + 1])!r})")
+                         f"{name}[{i}] = {float(p[i])!r}, {name}[{i + 1}] = {float(p[i + 1])!r})", field=name)
     p.setflags(write=False)
     return p
 
@@ -322,25 +261,32 @@ class TransferFunction:
         try:
             c = np.array(self.colors, dtype=np.float64)
         except (TypeError, ValueError) as exc:
-            raise InputError("TransferFunction.colors: expected a list of RGB triples") from exc
+            raise InputError("TransferFunction.colors: expected a list of RGB triples",
+                             field="TransferFunction.colors") from exc
         if c.ndim != 2 or c.shape[1] != 3:
-            raise InputError(f"TransferFunction.colors: expected shape (n, 3), got {c.shape}")
+            raise InputError(f"TransferFunction.colors: expected shape (n, 3), got {c.shape}",
+                             field="TransferFunction.colors")
         if c.shape[0] != cp.size:
-            raise InputError(f"TransferFunction.colors: {c.shape[0]} colours for {cp.size} color_positions")
+            raise InputError(f"TransferFunction.colors: {c.shape[0]} colours for {cp.size} color_positions",
+                             field="TransferFunction.colors")
         if not np.all(np.isfinite(c)) or np.any(c < 0):
             i = int(np.nonzero(~(np.isfinite(c) & (c >= 0)).all(axis=1))[0][0])
-            raise InputError(f"TransferFunction.colors[{i}] = {c[i].tolist()}: colours must be finite and >= 0")
+            raise InputError(f"TransferFunction.colors[{i}] = {c[i].tolist()}: colours must be finite and >= 0",
+                             field="TransferFunction.colors")
         op = _knots(self.opacity_positions, "TransferFunction.opacity_positions")
         try:
             o = np.array(self.opacities, dtype=np.float64).reshape(-1)
         except (TypeError, ValueError) as exc:
-            raise InputError("TransferFunction.opacities: expected a list of numbers") from exc
+            raise InputError("TransferFunction.opacities: expected a list of numbers",
+                             field="TransferFunction.opacities") from exc
         if o.size != op.size:
-            raise InputError(f"TransferFunction.opacities: {o.size} opacities for {op.size} opacity_positions")
+            raise InputError(f"TransferFunction.opacities: {o.size} opacities for {op.size} opacity_positions",
+                             field="TransferFunction.opacities")
         bad = np.nonzero(~(np.isfinite(o) & (o >= 0) & (o <= 1)))[0]
         if bad.size:
             i = int(bad[0])
-            raise InputError(f"TransferFunction.opacities[{i}] = {float(o[i])!r}: opacities must be in [0, 1]")
+            raise InputError(f"TransferFunction.opacities[{i}] = {float(o[i])!r}: opacities must be in [0, 1]",
+                             field="TransferFunction.opacities")
         for a in (c, o):
             a.setflags(write=False)
         object.__setattr__(self, "color_positions", cp)
@@ -394,7 +340,7 @@ class Material:
             object.__setattr__(self, name, _scalar(getattr(self, name), f"Material.{name}", minimum=0.0))
         v = self.shading
         if not (isinstance(v, (bool, np.bool_)) or (isinstance(v, (int, np.integer)) and v in (0, 1))):
-            raise InputError(f"Material.shading: expected True or False, got {v!r}")
+            raise InputError(f"Material.shading: expected True or False, got {v!r}", field="Material.shading")
         object.__setattr__(self, "shading", bool(v))
 
 
@@ -413,7 +359,7 @@ def _unit(v, name: str) -> tuple[float, float, float]:
     a = np.array(_vec(v, 3, name))
     n = float(np.linalg.norm(a))
     if not n > 0:
-        raise InputError(f"{name}: must be a non-zero vector")
+        raise InputError(f"{name}: must be a non-zero vector", field=name)
     return tuple(float(x) for x in a / n)
 
 
@@ -495,9 +441,6 @@ class SpotLight(PointLight):
         object.__setattr__(self, "focus_tint", _vec(self.focus_tint, 3, "SpotLight.focus_tint", nonnegative=True))
 
 
-Light = AmbientLight | DirectionalLight | PointLight | SpotLight
-
-
 # ----------------------------------------------------------------------------- camera
 
 
@@ -528,9 +471,11 @@ class Camera:
             object.__setattr__(self, name, _scalar(getattr(self, name), f"Camera.{name}"))
         near, far = _vec(self.clipping_range, 2, "Camera.clipping_range")
         if not far > near:
-            raise InputError(f"Camera.clipping_range: far must exceed near, got ({near}, {far})")
+            raise InputError(f"Camera.clipping_range: far must exceed near, got ({near}, {far})",
+                             field="Camera.clipping_range")
         if self.projection == "perspective" and not near > 0:
-            raise InputError(f"Camera.clipping_range: a perspective camera needs near > 0, got {near}")
+            raise InputError(f"Camera.clipping_range: a perspective camera needs near > 0, got {near}",
+                             field="Camera.clipping_range")
         object.__setattr__(self, "clipping_range", (near, far))
         object.__setattr__(self, "exposure_scale", _scalar(self.exposure_scale, "Camera.exposure_scale", minimum=0.0))
 
@@ -544,11 +489,11 @@ class Camera:
         up = np.array(_vec(up, 3, "Camera.look_at up"))
         fwd = target - eye
         if not np.linalg.norm(fwd) > 0:
-            raise InputError("Camera.look_at: eye and target coincide")
+            raise InputError("Camera.look_at: eye and target coincide", field="Camera.look_at")
         fwd /= np.linalg.norm(fwd)
         right = np.cross(fwd, up)
         if not np.linalg.norm(right) > 1e-12:
-            raise InputError("Camera.look_at: up is parallel to the view direction")
+            raise InputError("Camera.look_at: up is parallel to the view direction", field="Camera.look_at")
         right /= np.linalg.norm(right)
         true_up = np.cross(right, fwd)
         m = np.eye(4)
@@ -572,7 +517,7 @@ class Camera:
         return hap, vap
 
 
-# ----------------------------------------------------------------------------- scene and settings
+# ----------------------------------------------------------------------------- scene and precision
 
 
 @dataclass(frozen=True, eq=False)
@@ -585,24 +530,29 @@ class Scene:
 
     def __post_init__(self):
         if not isinstance(self.volume, Volume):
-            raise InputError(f"Scene.volume: expected vrwarp.Volume, got {type(self.volume).__name__}")
+            raise InputError(f"Scene.volume: expected vrwarp.Volume, got {type(self.volume).__name__}",
+                             field="Scene.volume")
         if not isinstance(self.transfer, TransferFunction):
-            raise InputError(f"Scene.transfer: expected vrwarp.TransferFunction, got {type(self.transfer).__name__}")
+            raise InputError(f"Scene.transfer: expected vrwarp.TransferFunction, got {type(self.transfer).__name__}",
+                             field="Scene.transfer")
         if not isinstance(self.camera, Camera):
-            raise InputError(f"Scene.camera: expected vrwarp.Camera, got {type(self.camera).__name__}")
+            raise InputError(f"Scene.camera: expected vrwarp.Camera, got {type(self.camera).__name__}",
+                             field="Scene.camera")
         if not isinstance(self.material, Material):
-            raise InputError(f"Scene.material: expected vrwarp.Material, got {type(self.material).__name__}")
+            raise InputError(f"Scene.material: expected vrwarp.Material, got {type(self.material).__name__}",
+                             field="Scene.material")
         if isinstance(self.lights, (AmbientLight, DirectionalLight, PointLight)):
             raise InputError(f"Scene.lights: expected a list of lights, got a single {type(self.lights).__name__} "
-                             f"(write lights=[light])")
+                             f"(write lights=[light])", field="Scene.lights")
         try:
             lights = tuple(self.lights)
         except TypeError as exc:
             raise InputError(f"Scene.lights: expected a list of vrwarp lights, got "
-                             f"{type(self.lights).__name__}") from exc
+                             f"{type(self.lights).__name__}", field="Scene.lights") from exc
         for i, light in enumerate(lights):
             if not isinstance(light, (AmbientLight, DirectionalLight, PointLight)):
-                raise InputError(f"Scene.lights[{i}]: expected a vrwarp light, got {type(light).__name__}")
+                raise InputError(f"Scene.lights[{i}]: expected a vrwarp light, got {type(light).__name__}",
+                                 field=f"Scene.lights[{i}]")
         object.__setattr__(self, "lights", lights)
 
     def unit_distance(self) -> float:
@@ -617,7 +567,7 @@ class Scene:
 _F32_MAX = float(np.finfo(np.float32).max)
 
 
-def _f32_finite(values, name: str) -> None:
+def _f32_finite(values, name: str, field: str | None = None) -> None:
     a = np.asarray(values, dtype=np.float64)
     big = np.abs(a) > _F32_MAX
     if np.any(big):
@@ -628,45 +578,60 @@ def _f32_finite(values, name: str) -> None:
         else:
             at = f": {float(a)!r}"
         raise InputError(f"{name}: {count} value(s) beyond the float32 range (|x| > {_F32_MAX:.7g}){at}; "
-                         f"render with precision='float64'")
+                         f"render with precision='float64'", field=field or name)
 
 
-def _f32_increasing(coords, name: str) -> None:
+def _f32_increasing(coords, name: str, field: str | None = None) -> None:
     a = np.asarray(coords, dtype=np.float64)
-    _f32_finite(a, name)
+    _f32_finite(a, name, field)
     with np.errstate(over="ignore"):
         same = np.nonzero(np.diff(a.astype(np.float32)) <= 0)[0]
     if same.size:
         i = int(same[0])
         raise InputError(f"{name}: {name}[{i}] = {float(a[i])!r} and {name}[{i + 1}] = {float(a[i + 1])!r} "
                          f"are the same float32 number, so float32 cannot keep them strictly increasing; "
-                         f"render with precision='float64'")
+                         f"render with precision='float64'", field=field or name)
 
 
-def check_precision(scene: Scene, precision: str) -> None:
+def check_values_float32(volume: Volume) -> None:
+    """Refuse a NumPy volume holding values beyond the float32 range (an InputError on ``Volume.values``).
+
+    The O(n) part of :func:`check_precision` for float32, split out so that a caller that renders a
+    volume many times can run it once per volume and :attr:`Volume.version`. Integer data always
+    fits; the values of a Warp array volume are checked on the device.
+    """
+    values = volume.values
+    if is_device_array(values) or not np.issubdtype(values.dtype, np.floating) or not values.size:
+        return
+    if float(np.max(np.abs(values))) > _F32_MAX:
+        _f32_finite(values, "Volume.values")
+
+
+def check_precision(scene: Scene, precision: str, *, check_values: bool = True) -> None:
     """Refuse a scene that ``precision`` cannot represent (SPEC 8): an InputError naming the field.
 
     float64 holds every valid scene. float32 cannot hold values beyond +-3.4e38, and rounding to it
     can merge grid coordinates or transfer-function knots that are distinct in float64 (a silently
     different image, or 0/0 in a cell of zero width). A shininess or spot focus that underflows to 0
     would turn ``max(x, 0)^n`` into ``0^0 = 1``. Values of a Warp array volume are checked on the device.
+    ``check_values=False`` skips the O(n) scan of the volume's values (:func:`check_values_float32`),
+    for a caller that knows it already passed for this volume and version; everything else is O(grid + knots).
     """
     _choice(precision, "precision", PRECISIONS)
     if precision == "float64":
         return
     vol, tf, mat, cam = scene.volume, scene.transfer, scene.material, scene.camera
-    # the O(n) scan of the values runs once per volume and version, not once per frame
-    if (getattr(vol, "_f32_values_checked", None) != vol.version and not is_device_array(vol.values)
-            and np.issubdtype(vol.values.dtype, np.floating) and vol.values.size):
-        if float(np.max(np.abs(vol.values))) > _F32_MAX:
-            _f32_finite(vol.values, "Volume.values")
-        object.__setattr__(vol, "_f32_values_checked", vol.version)
+    if check_values:
+        check_values_float32(vol)
     grid = type(vol.grid).__name__
     for axis, coords in zip("xyz", vol.axes()):
-        _f32_increasing(coords, f"{grid}.{axis}" if grid == "RectilinearGrid" else f"{grid} axis {axis}")
+        if grid == "RectilinearGrid":
+            _f32_increasing(coords, f"{grid}.{axis}")
+        else:
+            _f32_increasing(coords, f"{grid} axis {axis}", "Volume.grid")
     m = vol.world_from_grid
     _f32_finite(m, "Volume.world_from_grid")
-    _f32_finite(np.linalg.inv(m), "Volume.world_from_grid (its inverse)")
+    _f32_finite(np.linalg.inv(m), "Volume.world_from_grid (its inverse)", "Volume.world_from_grid")
     _f32_increasing(tf.color_positions, "TransferFunction.color_positions")
     _f32_increasing(tf.opacity_positions, "TransferFunction.opacity_positions")
     _f32_finite(tf.colors, "TransferFunction.colors")
@@ -674,134 +639,18 @@ def check_precision(scene: Scene, precision: str) -> None:
         _f32_finite(getattr(mat, name), f"Material.{name}")
     if mat.shininess > 0.0 and np.float32(mat.shininess) == 0.0:
         raise InputError(f"Material.shininess: {mat.shininess!r} underflows to 0 in float32, where 0^0 = 1 "
-                         f"changes the specular term; use 0 or render with precision='float64'")
+                         f"changes the specular term; use 0 or render with precision='float64'",
+                         field="Material.shininess")
     _f32_finite(cam.world_from_camera, "Camera.world_from_camera")
     for i, light in enumerate(scene.lights):
-        kind = f"Scene.lights[{i}] ({type(light).__name__})"
-        _f32_finite(light.strength, f"{kind} color * intensity")
+        kind, path = f"Scene.lights[{i}] ({type(light).__name__})", f"Scene.lights[{i}]"
+        _f32_finite(light.strength, f"{kind} color * intensity", f"{path}.intensity")
         if isinstance(light, PointLight):
-            _f32_finite(light.position, f"{kind}.position")
-            _f32_finite(light.radius, f"{kind}.radius")
+            _f32_finite(light.position, f"{kind}.position", f"{path}.position")
+            _f32_finite(light.radius, f"{kind}.radius", f"{path}.radius")
         if isinstance(light, SpotLight):
-            _f32_finite(light.focus, f"{kind}.focus")
+            _f32_finite(light.focus, f"{kind}.focus", f"{path}.focus")
             if light.focus > 0.0 and np.float32(light.focus) == 0.0:
                 raise InputError(f"{kind}.focus: {light.focus!r} underflows to 0 in float32, where 0^0 = 1 "
-                                 f"changes the focus term; use 0 or render with precision='float64'")
-
-
-MAX_SAMPLES_PER_RAY = 10_000_000  # = render.MAX_PLANES: more planes than this is a mistake, not a render
-MAX_PIXELS = 2**31 - 1  # kernels index pixels with int32
-
-COMPOSITING_MODES = ("physical", "paper")
-PRECISIONS = ("float32", "float64")
-INTERPOLATIONS = ("trilinear", "nearest")
-CELL_LOOKUPS = ("table", "search")
-GRADIENTS = ("paper", "analytic", "central")
-
-
-@dataclass(frozen=True)
-class RenderSettings:
-    """How to render: image size, sampling, termination, compositing, precision, device.
-
-    ``sampling_distance`` is in the volume's local units (None: L_ref);
-    ``samples_per_ray`` (exactly that many planes over the volume's depth) wins over it.
-    ``cell_lookup`` picks how rectilinear grids find a sample's cell: "table" (O(1)
-    bucket table + short walk) or "search" (the paper's per-axis search); both are exact.
-    ``gradient`` is how a sample's gradient is estimated (SPEC 3): "paper" (interpolated
-    node gradients), "analytic" (of the trilinear interpolant) or "central" (central
-    differences of the reconstructed field at the sample).
-    The screen is split into tiles (the paper's screen split): ``tile_size`` (w, h) pixels,
-    or interleaved row groups sized so each tile's per-pixel state fits ``max_memory``
-    (bytes, or a string such as "256MB"); ``threads`` workers (None: all cores) render
-    tiles concurrently. The image is bit-identical for every split and thread count.
-    """
-
-    width: int = 250
-    height: int = 250
-    samples_per_ray: int | None = None
-    sampling_distance: float | None = None
-    early_termination: float = 1e-4
-    compositing: str = "physical"
-    precision: str = "float32"
-    interpolation: str = "trilinear"
-    background: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    device: str = "cpu"
-    cell_lookup: str = "table"
-    gradient: str = "paper"
-    threads: int | None = None
-    tile_size: tuple[int, int] | None = None
-    max_memory: int | str | None = None
-
-    def __post_init__(self):
-        for name in ("width", "height"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
-                raise InputError(f"RenderSettings.{name}: expected a positive integer, got {v!r}")
-            object.__setattr__(self, name, int(v))
-        if self.width * self.height > MAX_PIXELS:
-            raise InputError(f"RenderSettings.width x height: {self.width} x {self.height} pixels exceeds the "
-                             f"limit of {MAX_PIXELS} (pixel indices are 32-bit)")
-        if self.samples_per_ray is not None:
-            v = self.samples_per_ray
-            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
-                raise InputError(f"RenderSettings.samples_per_ray: expected a positive integer or None, got {v!r}")
-            if v > MAX_SAMPLES_PER_RAY:
-                raise InputError(f"RenderSettings.samples_per_ray: {v} planes per ray exceeds the limit of "
-                                 f"{MAX_SAMPLES_PER_RAY}")
-            object.__setattr__(self, "samples_per_ray", int(v))
-        if self.sampling_distance is not None:
-            object.__setattr__(self, "sampling_distance",
-                               _scalar(self.sampling_distance, "RenderSettings.sampling_distance", positive=True))
-        object.__setattr__(self, "early_termination",
-                           _scalar(self.early_termination, "RenderSettings.early_termination", minimum=0.0, maximum=1.0))
-        _choice(self.compositing, "RenderSettings.compositing", COMPOSITING_MODES)
-        _choice(self.precision, "RenderSettings.precision", PRECISIONS)
-        _choice(self.interpolation, "RenderSettings.interpolation", INTERPOLATIONS)
-        _choice(self.cell_lookup, "RenderSettings.cell_lookup", CELL_LOOKUPS)
-        _choice(self.gradient, "RenderSettings.gradient", GRADIENTS)
-        object.__setattr__(self, "background", _vec(self.background, 3, "RenderSettings.background", nonnegative=True))
-        if self.threads is not None:
-            v = self.threads
-            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
-                raise InputError(f"RenderSettings.threads: expected a positive integer or None, got {v!r}")
-            object.__setattr__(self, "threads", int(v))
-        if self.tile_size is not None:
-            ts = (self.tile_size, self.tile_size) if isinstance(self.tile_size, (int, np.integer)) else self.tile_size
-            try:
-                tw, th = ts
-                if any(isinstance(v, (bool, np.bool_)) or int(v) != v for v in (tw, th)):
-                    raise ValueError("not whole numbers")
-                tw, th = int(tw), int(th)
-            except (TypeError, ValueError, OverflowError) as exc:
-                raise InputError(f"RenderSettings.tile_size: expected (width, height) in whole pixels, got "
-                                 f"{self.tile_size!r}") from exc
-            if tw < 1 or th < 1:
-                raise InputError(f"RenderSettings.tile_size: must be >= 1 pixel, got {self.tile_size!r}")
-            object.__setattr__(self, "tile_size", (tw, th))
-        if self.max_memory is not None:
-            object.__setattr__(self, "max_memory", parse_bytes(self.max_memory, "RenderSettings.max_memory"))
-        if not isinstance(self.device, str) or not (self.device == "cpu" or self.device.startswith("cuda")):
-            raise InputError(f"RenderSettings.device: expected 'cpu' or 'cuda[:N]', got {self.device!r}")
-
-
-_UNITS = {"": 1, "B": 1, "KB": 10**3, "MB": 10**6, "GB": 10**9, "TB": 10**12,
-          "KIB": 2**10, "MIB": 2**20, "GIB": 2**30, "TIB": 2**40}
-
-
-def parse_bytes(value, name: str) -> int:
-    """Bytes from an int or a string such as "256MB", "1.5 GiB"."""
-    if isinstance(value, (int, np.integer)) and not isinstance(value, bool):
-        n = int(value)
-    elif isinstance(value, str):
-        text = value.strip().upper().replace(" ", "")
-        num = text.rstrip("KMGTIB")
-        unit = text[len(num):]
-        try:
-            n = int(float(num) * _UNITS[unit])
-        except (ValueError, KeyError, OverflowError) as exc:
-            raise InputError(f"{name}: expected bytes such as 268435456 or '256MB', got {value!r}") from exc
-    else:
-        raise InputError(f"{name}: expected bytes such as 268435456 or '256MB', got {value!r}")
-    if n < 1:
-        raise InputError(f"{name}: must be positive, got {value!r}")
-    return n
+                                 f"changes the focus term; use 0 or render with precision='float64'",
+                                 field=f"{path}.focus")

@@ -1,25 +1,466 @@
-"""A whole tile in one CPU launch: processes 1-4 for every plane, and the tile's final pixels.
+"""The plane sweep: the per-process @wp.func bodies, and a whole tile in one CPU launch.
 
-The work is the same as with one launch per process and plane (the GPU path): ray setup
-and the entrant sort, then per plane, front to back, process 2 compacts the live samples
-into the list and processes 2-4 run over that list, then the pixels are resolved. On the
-CPU a launch is a serial loop anyway, so one launch only removes the launch costs and the
-Python between launches (which also holds the GIL that the other tile threads want).
+Per tile: process 1 sets up each pixel's ray (SPEC 6: its sample position per unit
+depth in world and grid-local space, the view vector, the opacity-correction exponent
+``LEN / (s * L_ref)``, the range of planes whose samples lie in the closed domain,
+C = 0 and T = 1) and the pixels are listed by first plane (the entrants of each plane).
+Then per plane, front to back, process 2 keeps the active pixels and compacts the live
+samples, with their cells and fractions, into a list; one fused pass over that list
+reconstructs the value, looks up colour and opacity, and, only where the opacity is not
+0, the gradient and the lights (processes 3 and 4), then composites into the pixel.
+Finally the tile's pixels are resolved.
+
+Each step is a @wp.func with a worker loop, so the GPU's one launch per process and
+plane (launches.py) and the CPU's one launch per tile (``tile_kernel``) run the same
+code. On the CPU a launch is a serial loop anyway, so one launch only removes the launch
+costs and the Python between launches (which also holds the GIL that the other tile
+threads want).
 """
+
 
 import functools
 
 import warp as wp
 
-from ..effects import EffectSet
-from .p1_ray_setup import ray_setup_func
-from .p2_samples import advance_func, sort_entrants
-from .p4_shade_composite import resolve_func, shade_func
-from .types import DTYPES, types_for
+from .gradient import normal_funcs, sample_gradient_func
+from .interp import sample_funcs
+from .keys import GRID_UNIFORM, EffectSet
+from .lighting import shade_funcs
+from .transfer import transfer_funcs
+from .types import DTYPES, finite_func, types_for
+
+
+# ------------------------------------------------------------------ process 1: ray setup
+
+@functools.cache
+def ray_setup_func(dtype):
+    """Process 1 for a range of tile pixels, as a @wp.func (the GPU kernel and the CPU tile launch call it)."""
+    T = types_for(dtype)
+    S = sample_funcs(dtype)
+    vec3 = T.vec3
+    zero = dtype(0.0)
+    one = dtype(1.0)
+    half = dtype(0.5)
+
+    @wp.func
+    def plane_range(origin_grid: vec3, step_grid: vec3, grid: T.GridArg, view: T.ViewArg):
+        """Planes [k_first, k_last] whose sample may lie in the domain; one plane of margin for rounding."""
+        t_lo = view.t_near - view.dt * dtype(2.0)
+        t_hi = view.t_near + view.dt * dtype(view.plane_count + 2)
+        t_in = t_lo
+        t_out = t_hi
+        for a in range(3):
+            if step_grid[a] != zero:
+                inv_step = one / step_grid[a]
+                t1 = (grid.lo[a] - origin_grid[a]) * inv_step
+                t2 = (grid.hi[a] - origin_grid[a]) * inv_step
+                t_in = wp.max(t_in, wp.min(t1, t2))
+                t_out = wp.min(t_out, wp.max(t1, t2))
+            elif origin_grid[a] < grid.lo[a] or origin_grid[a] > grid.hi[a]:
+                t_out = t_lo - view.dt  # never inside: empty range
+        # plane k sits at depth t_near + (k + 0.5) dt
+        inv_dt = one / view.dt
+        f_in = wp.clamp((t_in - view.t_near) * inv_dt - half, dtype(-4.0), dtype(view.plane_count + 4))
+        f_out = wp.clamp((t_out - view.t_near) * inv_dt - half, dtype(-4.0), dtype(view.plane_count + 4))
+        k_first = wp.max(int(wp.ceil(f_in)) - 1, 0)
+        k_last = wp.min(int(wp.floor(f_out)) + 1, view.plane_count - 1)
+        return wp.vec2i(k_first, k_last)
+
+    @wp.func
+    def exact_plane_range(origin_grid: vec3, step_grid: vec3, grid: T.GridArg, view: T.ViewArg,
+                          plane_depth: wp.array(dtype=dtype)):
+        """plane_range narrowed to the planes whose sample (as process 2 forms it) is in the closed domain.
+
+        Each coordinate of origin + t * step is monotonic in t even after rounding (a rounded
+        product and sum are monotonic in their inputs), so the planes inside the box form one
+        run: testing from both ends of the conservative range finds it."""
+        r = plane_range(origin_grid, step_grid, grid, view)
+        k_first = r[0]
+        k_last = r[1]
+        while k_first <= k_last and not S.inside_domain(
+                S.sample_point(origin_grid, plane_depth[wp.max(k_first, 0)], step_grid), grid):
+            k_first = k_first + 1
+        while k_last >= k_first and not S.inside_domain(
+                S.sample_point(origin_grid, plane_depth[wp.max(k_last, 0)], step_grid), grid):
+            k_last = k_last - 1
+        return wp.vec2i(k_first, k_last)
+
+    @wp.func
+    def pixel_ray(view: T.ViewArg, tile: wp.vec4i, pixel: int):
+        """(origin, direction) of a tile pixel's ray (SPEC 6); tile = (row0, row step, col0, col count)."""
+        col = tile[2] + pixel % tile[3]
+        row = tile[0] + tile[1] * (pixel / tile[3])
+        ndc_x = dtype(2.0) * (dtype(col) + half) / dtype(view.width) - one
+        ndc_y = one - dtype(2.0) * (dtype(row) + half) / dtype(view.height)
+        film_x = ndc_x * view.half_aperture[0] + view.aperture_offset[0]
+        film_y = ndc_y * view.half_aperture[1] + view.aperture_offset[1]
+        origin = view.eye
+        direction = view.forward
+        if view.orthographic != 0:
+            origin = view.eye + dtype(0.1) * (film_x * view.right + film_y * view.up)
+        else:
+            direction = wp.normalize(film_x / view.focal_length * view.right
+                                     + film_y / view.focal_length * view.up + view.forward)
+        return origin, direction
+
+    @wp.func
+    def steps(view: T.ViewArg, origin: vec3, direction: vec3):
+        """Sample at depth t = origin_world + t * step_world (and the same in grid-local space)."""
+        cos_fwd = wp.dot(direction, view.forward)  # > 0 for both projections
+        step_world = direction * (one / cos_fwd)
+        origin_world = origin - wp.dot(origin - view.eye, view.forward) * step_world
+        origin_grid = view.grid_from_world * origin_world + view.grid_from_world_t
+        step_grid = view.grid_from_world * step_world
+        return origin_world, step_world, origin_grid, step_grid, cos_fwd
+
+    @wp.func
+    def setup_pixels(view: T.ViewArg, grid: T.GridArg, tile: wp.vec4i, pixel_count: int, worker: int, stride: int,
+                     plane_depth: wp.array(dtype=dtype), origin_world_out: wp.array(dtype=vec3),
+                     step_world_out: wp.array(dtype=vec3), origin_grid_out: wp.array(dtype=vec3),
+                     step_grid_out: wp.array(dtype=vec3), view_dir_out: wp.array(dtype=vec3),
+                     segment_ratio_out: wp.array(dtype=dtype), plane_range_out: wp.array(dtype=wp.vec2i),
+                     color_out: wp.array(dtype=wp.vec3d), transmittance_out: wp.array(dtype=wp.float64)):
+        """Per tile pixel, in pixel order: the ray's state and its range of planes (a worker loop)."""
+        for item in range(wp.max(worker, 0), pixel_count, stride):
+            pixel = wp.max(item, 0)  # no negative-index wrapping (stride's sign is unknown to the compiler)
+            origin, direction = pixel_ray(view, tile, pixel)
+            origin_world, step_world, origin_grid, step_grid, cos_fwd = steps(view, origin, direction)
+            origin_world_out[pixel] = origin_world
+            step_world_out[pixel] = step_world
+            origin_grid_out[pixel] = origin_grid
+            step_grid_out[pixel] = step_grid
+            view_dir_out[pixel] = -direction
+            # LEN = dt / cos_fwd (orthographic: cos_fwd = 1)
+            segment_ratio_out[pixel] = view.dt / cos_fwd * view.inv_ref_length
+            plane_range_out[pixel] = exact_plane_range(origin_grid, step_grid, grid, view, plane_depth)
+            color_out[pixel] = wp.vec3d(0.0, 0.0, 0.0)
+            transmittance_out[pixel] = wp.float64(1.0)
+
+    return setup_pixels
+
+
+# ------------------------------------------------------------------ process 2: entrants and the live list
+
+@wp.func
+def sort_entrants(plane_range: wp.array(dtype=wp.vec2i), pixel_count: int, plane_count: int,
+                  cursor: wp.array(dtype=wp.int32), entrants_start: wp.array(dtype=wp.int32),
+                  entrants: wp.array(dtype=wp.int32)):
+    """launches.entrant_kernels' counting sort by one worker (the CPU tile launch): counts, prefix sums, scatter."""
+    for k in range(plane_count):
+        cursor[k] = 0
+    for pixel in range(pixel_count):
+        r = plane_range[pixel]
+        if r[0] <= r[1]:
+            cursor[wp.max(r[0], 0)] = cursor[wp.max(r[0], 0)] + 1
+    total = int(0)
+    for k in range(plane_count):
+        n = cursor[k]
+        entrants_start[k] = total
+        cursor[k] = total
+        total = total + n
+    entrants_start[plane_count] = total
+    for pixel in range(pixel_count):
+        r = plane_range[pixel]
+        if r[0] <= r[1]:
+            slot = cursor[wp.max(r[0], 0)]
+            cursor[wp.max(r[0], 0)] = slot + 1
+            entrants[wp.max(slot, 0)] = pixel
 
 
 @functools.cache
+def advance_func(dtype, grid_kind: str = GRID_UNIFORM, skip_empty: bool = True, orthographic: bool = False,
+                 serial: bool = False):
+    """Process 2 for plane k: keep the active pixels, list the live samples (atomic slots) and their cells.
+
+    Candidates are last plane's active pixels plus the entrants whose plane range starts
+    at k (entrants are listed by first plane, pixel order within a plane). A pixel
+    stays active while k is in its plane range and T >= eps_T (process 4 moves the pixel's last
+    plane up to where T fell below eps_T, so T is not read here); its sample is live when,
+    with ``skip_empty``, it lies in a cell the transfer function does not make fully
+    transparent (such a sample changes neither C nor T). Process 1 made the plane range
+    exactly the planes whose sample lies in the closed domain, so none is tested here. Each live
+    sample's cell and fractions (SPEC 2) go into the list beside it.
+
+    A worker loop: worker w of ``stride`` takes candidates w, w + stride, ... (one worker
+    on the CPU, where the arguments are then read once per launch; one per candidate on a GPU).
+    ``orthographic``: every ray has the same step (pixel 0's), read once.
+    ``serial``: the only worker (the CPU tile launch) counts in registers and stores the counts
+    once a plane; an atomic add on the counts in memory would chain every candidate to the last
+    through a store and a load.
+    """
+    T = types_for(dtype)
+    f = sample_funcs(dtype, grid_kind)
+
+    @wp.func
+    def advance_plane(plane: int, worker: int, stride: int, grid: T.GridArg, rays: T.RayArg,
+                      cell_visible: wp.array3d(dtype=wp.uint8), lists: T.ListArg):
+        half = lists.live.shape[0]  # the active list's two halves: even planes read the first
+        active_in = (plane % 2) * half
+        active_out = half - active_in
+        active_in_count = 0
+        if plane > 0:
+            active_in_count = lists.counts[plane - 1, 1]
+        entrants_start = lists.entrants_start[plane]
+        candidates = active_in_count + lists.entrants_start[plane + 1] - entrants_start
+        t_plane = lists.plane_depth[plane]
+        step_same = rays.step_grid[0]  # orthographic: every pixel's step
+        n_active = int(0)  # serial: the plane's counts, kept in registers
+        n_live = int(0)
+        if wp.static(serial):
+            # the entrants join the end of last plane's active list: one list, no choice per candidate
+            for e in range(candidates - active_in_count):
+                pixel = wp.max(lists.entrants[wp.max(entrants_start + e, 0)], 0)
+                lists.active[wp.max(active_in + active_in_count + e, 0)] = pixel
+                rays.last_plane[pixel] = rays.plane_range[pixel][1]
+        for c in range(worker, candidates, stride):
+            pixel = int(0)
+            # max(., 0): indices the compiler can see are >= 0 need no negative-index wrapping
+            if wp.static(serial):
+                pixel = wp.max(lists.active[wp.max(active_in + c, 0)], 0)
+            elif c < active_in_count:
+                pixel = wp.max(lists.active[wp.max(active_in + c, 0)], 0)
+            else:
+                pixel = wp.max(lists.entrants[wp.max(entrants_start + c - active_in_count, 0)], 0)
+                rays.last_plane[pixel] = rays.plane_range[pixel][1]  # entering: its range's end
+            if plane > rays.last_plane[pixel]:
+                continue  # done for good: past its range, or its T fell below eps_T (process 4)
+            if wp.static(serial):
+                lists.active[wp.max(active_out + n_active, 0)] = pixel
+                n_active = n_active + 1
+            else:
+                lists.active[wp.max(active_out + wp.atomic_add(lists.counts, plane, 1, 1), 0)] = pixel
+            step = step_same
+            if wp.static(not orthographic):
+                step = rays.step_grid[pixel]
+            # the plane range holds exactly the planes whose sample is in the domain (process 1)
+            p = f.sample_point(rays.origin_grid[pixel], t_plane, step)
+            cell = wp.vec3i(0, 0, 0)
+            if wp.static(skip_empty and grid_kind != GRID_UNIFORM):
+                # rectilinear: the test on p's bucket box (as fine as the cells) spares empty samples
+                # the exact lookup; then the cell's own test, as on uniform grids
+                b = f.buckets_of(p, grid)
+                if not f.maybe_visible(b, grid):
+                    continue
+                cell = f.cell_of_buckets(p, b, grid)
+                if cell_visible[cell[0], cell[1], cell[2]] == wp.uint8(0):
+                    continue
+            else:
+                cell = f.cell_of(p, grid)
+                if wp.static(skip_empty):
+                    if cell_visible[cell[0], cell[1], cell[2]] == wp.uint8(0):
+                        continue
+            slot = int(0)
+            if wp.static(serial):
+                slot = n_live
+                n_live = n_live + 1
+            else:
+                slot = wp.max(wp.atomic_add(lists.counts, plane, 0, 1), 0)
+            lists.live[slot] = pixel
+            lists.live_cell[slot] = cell
+            lists.live_fraction[slot] = f.fraction_in(p, cell, grid)  # only for samples that stay
+        if wp.static(serial):
+            lists.counts[plane, 0] = n_live
+            lists.counts[plane, 1] = n_active
+
+    return advance_plane
+
+
+# ------------------------------------------------------------------ processes 2-4 over the list: shade and composite
+
+@functools.cache
+def shade_func(effects: EffectSet):
+    """The fused list work of one plane: processes 2 (reconstruction), 3 and 4.
+
+    The live list of process 2 carries each sample's cell and fractions; empty space was
+    already left out of it. A worker loop, as process 2's (worker w of ``stride`` takes list
+    entries w, w + stride, ...).
+    """
+    dtype = DTYPES[effects.precision]
+    T = types_for(dtype)
+    vec3 = T.vec3
+    zero = dtype(0.0)
+    S = sample_funcs(dtype, effects.grid)
+    TF = transfer_funcs(dtype)
+    shading_normal = normal_funcs(dtype)
+    sample_gradient = sample_gradient_func(dtype, effects.grid, effects.gradient)
+    shade_sample = shade_funcs(effects)
+    nearest = effects.interpolation == "nearest"
+    paper = effects.compositing == "paper"
+    normals = effects.normals
+    fused_nodes = normals and not nearest and effects.gradient == "paper"
+    ortho = effects.projection == "orthographic"
+    single = dtype is wp.float32
+
+    @wp.func
+    def end_ray(rays: T.RayArg, pixel: int, plane: int):
+        """Early ray termination (T < eps_T): the pixel's last plane is this one, so process 2 drops
+        it from the next plane on without reading T (the plane range itself stays as process 1 set it)."""
+        rays.last_plane[pixel] = plane
+
+    @wp.func
+    def shade_plane(plane: int, worker: int, stride: int, grid: T.GridArg, values: wp.array3d(dtype=dtype),
+                    nodes: wp.array3d(dtype=T.vec4), tf: T.TransferArg, lights: T.LightsArg, shade: T.ShadeArg,
+                    rays: T.RayArg, lists: T.ListArg):
+        t_plane = lists.plane_depth[plane]
+        eps_t = wp.float64(shade.eps_t)
+        # orthographic: every ray has pixel 0's direction, step and segment ratio, read once
+        view_same = rays.view_dir[0]
+        ratio_same = rays.segment_ratio[0]
+        step_world_same = rays.step_world[0]
+        step_grid_same = rays.step_grid[0]
+        for entry in range(wp.max(worker, 0), lists.counts[plane, 0], stride):
+            s = wp.max(entry, 0)  # max: the compiler drops negative-index wrapping (stride's sign is unknown)
+            pixel = wp.max(lists.live[s], 0)
+            c_in = lists.live_cell[s]
+            cell = wp.vec3i(wp.max(c_in[0], 0), wp.max(c_in[1], 0), wp.max(c_in[2], 0))  # as pixel above
+            u = lists.live_fraction[s]
+            node = wp.vec3i(0, 0, 0)
+            q = T.vec4(zero, zero, zero, zero)
+            if wp.static(nearest):
+                node = S.nearest_node(cell, u)
+                value = values[node[0], node[1], node[2]]
+            elif wp.static(fused_nodes):
+                q = S.trilinear(nodes, cell, u)  # value and paper gradient from one fetch of 8 nodes
+                value = q[3]
+            else:
+                value = S.trilinear(values, cell, u)
+
+            # one knot search for opacity, 1 - opacity and colour (the merged knots)
+            knot, w = TF.merged_interval(tf, value)
+            a = TF.at_knots(tf.merged_a, knot, w)
+            tr = wp.float64(1.0) - wp.float64(a)  # 1 - a
+            if a > dtype(0.5):
+                tr = wp.float64(TF.at_knots(tf.merged_t, knot, w))
+            t_old = rays.transmittance[pixel]  # float64 at both precisions
+            segment_ratio = ratio_same
+            if wp.static(not ortho):
+                segment_ratio = rays.segment_ratio[pixel]
+            ratio = wp.float64(segment_ratio)
+            if a > zero:
+                c = TF.at_knots(tf.merged_rgb, knot, w)
+                view_dir = view_same
+                if wp.static(not ortho):
+                    view_dir = rays.view_dir[pixel]
+                n = vec3(zero, zero, zero)
+                if wp.static(normals):
+                    g = vec3(q[0], q[1], q[2])
+                    if wp.static(nearest):
+                        nq = nodes[node[0], node[1], node[2]]
+                        g = vec3(nq[0], nq[1], nq[2])
+                    elif wp.static(not fused_nodes):
+                        step_grid = step_grid_same
+                        if wp.static(not ortho):
+                            step_grid = rays.step_grid[pixel]
+                        p_grid = rays.origin_grid[pixel] + t_plane * step_grid
+                        g = sample_gradient(values, nodes, grid, cell, u, p_grid)
+                    n = shading_normal(g, view_dir, shade)
+                step_world = step_world_same
+                if wp.static(not ortho):
+                    step_world = rays.step_world[pixel]
+                p_world = rays.origin_world[pixel] + t_plane * step_world
+                intensity = shade_sample(c, p_world, n, view_dir, lights, shade)
+                i64 = wp.vec3d(wp.float64(intensity[0]), wp.float64(intensity[1]), wp.float64(intensity[2]))
+                if wp.static(paper):
+                    rays.color[pixel] = rays.color[pixel] + i64 * (wp.float64(a) * t_old)
+                else:
+                    big_a = wp.float64(0.0)
+                    if wp.static(single):
+                        # float32 is exact enough unless 1 - a sits within a few ulps of 1 (faint media)
+                        if a > dtype(1e-3):
+                            big_a = wp.float64(wp.pow(dtype(tr), segment_ratio))
+                        else:
+                            big_a = wp.pow(tr, ratio)
+                    else:
+                        big_a = wp.pow(tr, ratio)
+                    rays.color[pixel] = rays.color[pixel] + i64 * ((wp.float64(1.0) - big_a) * t_old)
+                    t_new = t_old * big_a
+                    rays.transmittance[pixel] = t_new
+                    if t_new < eps_t:
+                        end_ray(rays, pixel, plane)
+            if wp.static(paper):
+                # the seed's T <- T * A * LEN / L_ref, for every live sample; never allowed to grow
+                t_new = t_old * tr * ratio
+                if t_new > t_old:
+                    t_new = t_old
+                    lists.clamp_flag[0] = 1
+                rays.transmittance[pixel] = t_new
+                if t_new < eps_t:
+                    end_ray(rays, pixel, plane)
+
+    return shade_plane
+
+
+# ------------------------------------------------------------------ the final pixels
+
+@functools.cache
+def resolve_func(dtype, reset: bool = False):
+    """Final pixels: linear RGB ``exposure * (C + T * background)``, alpha ``1 - T``, float32, row 0 on top.
+
+    ``reset``: the one-worker pass also sets C = 0 and T = 1 again, for a next frame that keeps
+    these rays (the CPU tile launch), while the pixel is at hand."""
+    T = types_for(dtype)
+    vec3 = T.vec3
+
+    f32_max = dtype(3.4028234663852886e38)
+    finite = finite_func(dtype)
+
+    @wp.func
+    def scaled_channel(exposure: dtype, x: dtype):
+        y = exposure * x
+        if finite(y):
+            return y
+        if exposure == dtype(0.0) or x == dtype(0.0):
+            return dtype(0.0)
+        return f32_max
+
+    @wp.func
+    def scaled(exposure: dtype, rgb: vec3):
+        """exposure * rgb, where an overflow (inf) saturates and 0 * inf stays 0."""
+        return vec3(scaled_channel(exposure, rgb[0]), scaled_channel(exposure, rgb[1]),
+                    scaled_channel(exposure, rgb[2]))
+
+    @wp.func
+    def resolved(exposure: dtype, bg: wp.vec3d, color_in: wp.array(dtype=wp.vec3d),
+                 transmittance_in: wp.array(dtype=wp.float64), pixel: int):
+        """One pixel's RGBA; radiance saturates at the float32 maximum instead of becoming inf."""
+        big = wp.float64(3.4028234663852886e38)
+        t = transmittance_in[pixel]
+        c = color_in[pixel] + t * bg  # float64; to dtype saturating (a float32 C may exceed FLT_MAX here)
+        rgb = scaled(exposure, vec3(dtype(wp.min(c[0], big)), dtype(wp.min(c[1], big)), dtype(wp.min(c[2], big))))
+        return wp.vec4f(wp.float32(wp.min(rgb[0], f32_max)), wp.float32(wp.min(rgb[1], f32_max)),
+                        wp.float32(wp.min(rgb[2], f32_max)), wp.float32(dtype(wp.float64(1.0) - t)))
+
+    @wp.func
+    def resolve_pixels(tile: wp.vec4i, exposure: dtype, background: vec3, color_in: wp.array(dtype=wp.vec3d),
+                       transmittance_in: wp.array(dtype=wp.float64), pixel_count: int, worker: int, stride: int,
+                       rgba_out: wp.array2d(dtype=wp.vec4f)):
+        """Every tile pixel (a worker loop); one that met nothing has C = 0 and T = 1 (the background)."""
+        bg = wp.vec3d(wp.float64(background[0]), wp.float64(background[1]), wp.float64(background[2]))
+        cols = wp.max(tile[3], 1)
+        if stride == 1 and worker == 0:
+            # one worker: row by row (no integer division a pixel)
+            for r in range(pixel_count / cols):
+                row = tile[0] + tile[1] * r
+                for c in range(cols):
+                    pixel = wp.max(r * cols + c, 0)
+                    rgba_out[row, tile[2] + c] = resolved(exposure, bg, color_in, transmittance_in, pixel)
+                    if wp.static(reset):
+                        color_in[pixel] = wp.vec3d(0.0, 0.0, 0.0)
+                        transmittance_in[pixel] = wp.float64(1.0)
+        else:
+            for item in range(wp.max(worker, 0), pixel_count, stride):
+                pixel = wp.max(item, 0)  # no negative-index wrapping
+                rgba_out[tile[0] + tile[1] * (pixel / cols), tile[2] + pixel % cols] = resolved(
+                    exposure, bg, color_in, transmittance_in, pixel)
+
+    return resolve_pixels
+
+
+# ------------------------------------------------------------------ a whole tile in one CPU launch
+
+@functools.cache
 def tile_kernel(effects: EffectSet, skip_empty: bool):
+    """Processes 1-4 for every plane of one tile, and its final pixels, in one launch (the CPU path)."""
     dtype = DTYPES[effects.precision]
     T = types_for(dtype)
     setup_pixels = ray_setup_func(dtype)

@@ -20,7 +20,19 @@ def types_for(dtype) -> SimpleNamespace:
     vec3 = wp.types.vector(3, dtype)
     vec4 = wp.types.vector(4, dtype)
     mat33 = wp.types.matrix((3, 3), dtype)
+    GridArg = _grid_struct(dtype, vec3)
+    ViewArg = _view_struct(dtype, vec3, mat33)
+    TransferArg = _transfer_struct(dtype, vec3)
+    LightsArg, ShadeArg = _lighting_structs(dtype, vec3, mat33)
+    RayArg, ListArg = _tile_structs(dtype, vec3)
+    return SimpleNamespace(dtype=dtype, vec3=vec3, vec4=vec4, mat33=mat33, RayArg=RayArg, ListArg=ListArg, GridArg=GridArg, ViewArg=ViewArg,
+                           TransferArg=TransferArg, LightsArg=LightsArg, ShadeArg=ShadeArg)
 
+
+# The struct builders below are called once per dtype, by types_for only (a second call would make
+# new, distinct struct types).
+
+def _grid_struct(dtype, vec3):
     @wp.struct
     class GridArg:
         """The grid's domain and node layout (local units)."""
@@ -48,6 +60,10 @@ def types_for(dtype) -> SimpleNamespace:
         bucket_shift: wp.vec3i
         bucket_visible: wp.array3d(dtype=wp.uint8)
 
+    return GridArg
+
+
+def _view_struct(dtype, vec3, mat33):
     @wp.struct
     class ViewArg:
         """Camera (world), the world->grid map and the slab planes (SPEC 6)."""
@@ -69,6 +85,10 @@ def types_for(dtype) -> SimpleNamespace:
         plane_count: wp.int32
         inv_ref_length: dtype  # 1 / (s * L_ref), world units
 
+    return ViewArg
+
+
+def _transfer_struct(dtype, vec3):
     @wp.struct
     class TransferArg:
         opacity_x: wp.array(dtype=dtype)  # the opacity knots (empty-space skipping: max opacity on a range)
@@ -87,6 +107,10 @@ def types_for(dtype) -> SimpleNamespace:
         merged_t: wp.array(dtype=dtype)
         merged_step: wp.int32
 
+    return TransferArg
+
+
+def _lighting_structs(dtype, vec3, mat33):
     @wp.struct
     class LightsArg:
         """Per-kind light arrays (world units); E already includes colour * intensity."""
@@ -130,6 +154,10 @@ def types_for(dtype) -> SimpleNamespace:
         g_eps_sq: dtype  # g_eps^2: the test |g| <= g_eps without a square root (the same up to rounding)
         eps_t: dtype  # early ray termination threshold
 
+    return LightsArg, ShadeArg
+
+
+def _tile_structs(dtype, vec3):
     @wp.struct
     class RayArg:
         """A tile's per-pixel ray state (process 1); C and T are updated by process 4."""
@@ -159,8 +187,7 @@ def types_for(dtype) -> SimpleNamespace:
         live_fraction: wp.array(dtype=vec3)  # and fractions (SPEC 2)
         clamp_flag: wp.array(dtype=wp.int32)  # paper compositing: set when T was clamped
 
-    return SimpleNamespace(dtype=dtype, vec3=vec3, vec4=vec4, mat33=mat33, RayArg=RayArg, ListArg=ListArg, GridArg=GridArg, ViewArg=ViewArg,
-                           TransferArg=TransferArg, LightsArg=LightsArg, ShadeArg=ShadeArg)
+    return RayArg, ListArg
 
 
 @functools.cache

@@ -1,10 +1,11 @@
-"""Process 3: node gradients by central differences, and normals at listed samples.
+"""Gradients and normals (SPEC 3): node gradients once per volume, the gradient and normal at a sample.
 
-Node gradients (SPEC 3) are computed once per volume, on its device, with the
-per-axis denominators ``x[i+1] - x[i-1]`` (one-sided at the ends), so the same
-kernel serves uniform and rectilinear grids. At a sample the gradient is the
-trilinear interpolation of its cell's 8 node gradients; the normal is
-``-g_w / |g_w|`` with ``g_w`` the world gradient, flipped to face the viewer.
+Node gradients are computed once per volume, on its device, by central differences
+with the per-axis denominators ``x[i+1] - x[i-1]`` (one-sided at the ends), so the same
+kernel serves uniform and rectilinear grids. At a sample the gradient is, by mode, the
+trilinear interpolation of its cell's 8 node gradients (the paper's), the exact gradient
+of the trilinear interpolant, or central differences of the reconstructed field; the
+normal is ``-g_w / |g_w|`` with ``g_w`` the world gradient, flipped to face the viewer.
 """
 
 
@@ -12,6 +13,7 @@ import functools
 
 import warp as wp
 
+from .interp import sample_funcs
 from .types import finite_func, types_for
 
 
@@ -131,21 +133,16 @@ def normal_funcs(dtype):
     return shading_normal
 
 
-GRADIENT_MODES = ("paper", "analytic", "central")
-
-
 @functools.cache
 def sample_gradient_func(dtype, grid_kind: str, mode: str):
     """The grid-local gradient at a sample, by mode (SPEC 3; the accuracy study compares them).
 
     paper:    trilinear interpolation of the 8 node gradients of the cell (the paper's; the shading
-              kernel fetches them together with the values, see p4_shade_composite)
+              kernel fetches them together with the values, see sweep.shade_func)
     analytic: the exact gradient of the trilinear interpolant inside the cell
     central:  central differences of the reconstructed field at p +- one cell width per axis,
               one-sided where that leaves the domain
     """
-    from .p2_samples import sample_funcs
-
     T = types_for(dtype)
     vec3 = T.vec3
     one = dtype(1.0)
@@ -208,29 +205,3 @@ def sample_gradient_func(dtype, grid_kind: str, mode: str):
                     central_axis(values, grid, p, vec3(zero, zero, one), p[2], w[2], grid.lo[2], grid.hi[2]))
 
     return {"paper": paper, "analytic": analytic, "central": central}[mode]
-
-
-@functools.cache
-def gradient_points_kernel(dtype, grid_kind: str, mode: str):
-    """Test/utility kernel: the grid-local sample gradient at points, by mode."""
-    from .p2_samples import sample_funcs
-
-    T = types_for(dtype)
-    S = sample_funcs(dtype, grid_kind)
-    sample_gradient = sample_gradient_func(dtype, grid_kind, mode)
-
-    @wp.kernel(enable_backward=False, module="unique")
-    def gradient_points(
-        grid: T.GridArg,
-        values: wp.array3d(dtype=dtype),
-        nodes: wp.array3d(dtype=T.vec4),
-        points_in: wp.array(dtype=T.vec3),
-        # outputs
-        gradients_out: wp.array(dtype=T.vec3),
-    ):
-        s = wp.tid()
-        p = points_in[s]
-        cell, u = S.locate(p, grid)
-        gradients_out[s] = sample_gradient(values, nodes, grid, cell, u, p)
-
-    return gradient_points

@@ -42,12 +42,11 @@ table with a summary) and ``NAME.png`` (error vs time, log-log, Pareto front mar
 matplotlib, the ``plot`` extra: without it the plot is skipped with a message).
 ``--target-psnr X`` prints the fastest setting that reaches X dB.
 
-Command: python -m vrwarp.accuracy [SCENE.usda | --builtin marschner-lobb] [--quick] ...
+Command: vrwarp accuracy [SCENE.usda | --builtin marschner-lobb] [--quick] ...
 """
 
 from __future__ import annotations
 
-import argparse
 import csv
 import dataclasses
 import math
@@ -62,9 +61,9 @@ from pathlib import Path
 
 import numpy as np
 
-from . import scene as vs
-from .cli import _positive_int  # the CLI owns argument parsing; this module adds a subcommand
-from .errors import InputError, VrwarpError
+from .. import scene as vs
+from ..settings import COMPOSITING_MODES, GRADIENTS, INTERPOLATIONS, PRECISIONS, RenderSettings
+from ..errors import InputError
 
 __all__ = [
     "DEFAULT_SAMPLES", "QUICK_SAMPLES", "REFERENCE_FACTOR", "PSNR_PEAK", "ML_FM", "ML_ALPHA",
@@ -134,75 +133,10 @@ def pareto_front(times, errors) -> np.ndarray:
     return ok & ~dominated
 
 
-# ----------------------------------------------------------------------------- the Marschner–Lobb signal
-
-ML_FM = 6.0
-ML_ALPHA = 0.25
+from .scenes import ML_ALPHA, ML_FM, marschner_lobb, marschner_lobb_gradient  # noqa: E402
 
 
-def marschner_lobb(x, y, z, fm: float = ML_FM, alpha: float = ML_ALPHA) -> np.ndarray:
-    """Marschner & Lobb (1994): ``(1 - sin(pi z/2) + alpha (1 + rho_r(r))) / (2 (1 + alpha))``,
-    ``rho_r(r) = cos(2 pi fm cos(pi r / 2))``, ``r = sqrt(x^2 + y^2)``, on [-1, 1]^3; values in [0, 1]."""
-    x, y, z = (np.asarray(c, dtype=np.float64) for c in (x, y, z))
-    r = np.sqrt(x * x + y * y)
-    rho_r = np.cos(2.0 * np.pi * fm * np.cos(0.5 * np.pi * r))
-    return (1.0 - np.sin(0.5 * np.pi * z) + alpha * (1.0 + rho_r)) / (2.0 * (1.0 + alpha))
-
-
-def marschner_lobb_gradient(x, y, z, fm: float = ML_FM, alpha: float = ML_ALPHA) -> np.ndarray:
-    """The analytic gradient of :func:`marschner_lobb`, shape ``x.shape + (3,)``."""
-    x, y, z = (np.asarray(c, dtype=np.float64) for c in (x, y, z))
-    x, y, z = np.broadcast_arrays(x, y, z)
-    r = np.sqrt(x * x + y * y)
-    half_pi_r = 0.5 * np.pi * r
-    # d rho_r / dr = pi^2 fm sin(2 pi fm cos(pi r/2)) sin(pi r/2); times x/r, y/r (sin(pi r/2)/r -> pi/2 at 0)
-    sin_over_r = np.where(r > 0, np.sin(half_pi_r) / np.where(r > 0, r, 1.0), 0.5 * np.pi)
-    radial = alpha * np.pi ** 2 * fm * np.sin(2.0 * np.pi * fm * np.cos(half_pi_r)) * sin_over_r
-    scale = 1.0 / (2.0 * (1.0 + alpha))
-    gz = -0.5 * np.pi * np.cos(0.5 * np.pi * z)
-    return scale * np.stack([radial * x, radial * y, gz], axis=-1)
-
-
-def marschner_lobb_scene(n: int = 41, *, fm: float = ML_FM, alpha: float = ML_ALPHA,
-                         shading: bool = True) -> vs.Scene:
-    """The Marschner–Lobb signal sampled at ``n^3`` nodes on [-1, 1]^3 (world = grid-local units).
-
-    The transfer function shows a band around rho = 0.5 (the classic isosurface), with
-    ``unit_distance`` fixed at 0.05 (one node spacing at the standard n = 41), so the image
-    converges to the same picture for every n. Perspective camera looking down on the
-    rippled surface (+z up), ambient + one directional light, Phong with a highlight.
-    """
-    n = int(n)
-    if n < 2:
-        raise InputError(f"marschner_lobb_scene: n must be >= 2, got {n}")
-    h = 2.0 / (n - 1)
-    c = -1.0 + h * np.arange(n, dtype=np.float64)
-    values = marschner_lobb(c[:, None, None], c[None, :, None], c[None, None, :], fm, alpha)
-    grid = vs.UniformGrid(origin=(-1.0, -1.0, -1.0), spacing=(h, h, h))
-    transfer = vs.TransferFunction(
-        color_positions=[0.0, 0.35, 0.5, 0.65, 1.0],
-        colors=[[0.1, 0.2, 0.8], [0.2, 0.6, 0.9], [0.95, 0.85, 0.6], [0.9, 0.45, 0.2], [0.7, 0.1, 0.1]],
-        opacity_positions=[0.0, 0.4, 0.5, 0.6, 1.0],
-        opacities=[0.0, 0.0, 0.9, 0.0, 0.0],
-        unit_distance=0.05,
-    )
-    view = np.array([0.45, -0.6, 1.0])
-    eye = 5.2 * view / np.linalg.norm(view)
-    camera = vs.Camera.look_at(eye, (0.0, 0.0, -0.1), up=(0.0, 0.0, 1.0), projection="perspective",
-                               focal_length=35.0, horizontal_aperture=20.955, vertical_aperture=20.955)
-    lights = (vs.AmbientLight(intensity=1.0),
-              vs.DirectionalLight(direction=(-0.4, 0.5, -0.75), intensity=1.0))
-    material = vs.Material(ka=0.25, kd=0.75, ks=0.35, shininess=24.0, shading=shading)
-    return vs.Scene(volume=vs.Volume(values, grid), transfer=transfer, camera=camera, material=material,
-                    lights=lights)
-
-
-def marschner_lobb_settings(width: int = 160, height: int = 160) -> vs.RenderSettings:
-    """The baseline settings of the builtin study: 72 samples per ray (about one per node spacing)."""
-    return vs.RenderSettings(width=width, height=height, samples_per_ray=72)
-
-
-def marschner_lobb_reference(scene: vs.Scene, settings: vs.RenderSettings, planes: int, *,
+def marschner_lobb_reference(scene: vs.Scene, settings: RenderSettings, planes: int, *,
                              fm: float = ML_FM, alpha: float = ML_ALPHA) -> np.ndarray:
     """Float64 reference image of a Marschner–Lobb scene from the analytic signal and gradient.
 
@@ -217,7 +151,7 @@ def marschner_lobb_reference(scene: vs.Scene, settings: vs.RenderSettings, plane
                               gradient=lambda p: marschner_lobb_gradient(p[:, 0], p[:, 1], p[:, 2], fm, alpha))
 
 
-def analytic_reference(scene: vs.Scene, settings: vs.RenderSettings, planes: int, *, field, gradient) -> np.ndarray:
+def analytic_reference(scene: vs.Scene, settings: RenderSettings, planes: int, *, field, gradient) -> np.ndarray:
     """The float64 plane-by-plane ray marcher behind :func:`marschner_lobb_reference`.
 
     ``field(p)`` maps grid-local points ``(M, 3)`` to values ``(M,)``; ``gradient(p)`` to
@@ -356,14 +290,14 @@ class Variant:
     changes: dict = field(default_factory=dict)
 
 
-def default_variants(baseline: vs.RenderSettings) -> list[Variant]:
+def default_variants(baseline: RenderSettings) -> list[Variant]:
     """The baseline, then every other value of each knob, one knob at a time."""
     out = [Variant("baseline", "baseline")]
     for eps in EARLY_TERMINATIONS:
         if not math.isclose(eps, baseline.early_termination, rel_tol=1e-5, abs_tol=0.0):
             out.append(Variant(f"eps_T={eps:g}", "early_termination", {"early_termination": eps}))
-    for knob, options in (("precision", vs.PRECISIONS), ("interpolation", vs.INTERPOLATIONS),
-                          ("gradient", vs.GRADIENTS), ("compositing", vs.COMPOSITING_MODES)):
+    for knob, options in (("precision", PRECISIONS), ("interpolation", INTERPOLATIONS),
+                          ("gradient", GRADIENTS), ("compositing", COMPOSITING_MODES)):
         for value in options:
             if value != getattr(baseline, knob):
                 label = f"gradient {value}" if knob == "gradient" else (
@@ -376,7 +310,7 @@ def default_variants(baseline: vs.RenderSettings) -> list[Variant]:
 class Study:
     name: str
     description: str
-    baseline: vs.RenderSettings
+    baseline: RenderSettings
     reference: str  # how the reference was made, in words
     reference_planes: int
     reference_seconds: float
@@ -394,7 +328,7 @@ CSV_FIELDS = ("scene", "variant", "knob", "samples_per_ray", "early_termination"
 
 def _quiet_render(render, scene, settings, stats: dict) -> tuple[np.ndarray, bool]:
     """One render with the paper-mode clamp warning caught (reported as a flag), others passed on."""
-    from .render import PaperClampWarning
+    from ..errors import PaperClampWarning
 
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", PaperClampWarning)
@@ -405,19 +339,19 @@ def _quiet_render(render, scene, settings, stats: dict) -> tuple[np.ndarray, boo
     return image, any(issubclass(w.category, PaperClampWarning) for w in caught)
 
 
-def reference_image(scene: vs.Scene, baseline: vs.RenderSettings, planes: int, *, analytic=None) -> np.ndarray:
+def reference_image(scene: vs.Scene, baseline: RenderSettings, planes: int, *, analytic=None) -> np.ndarray:
     """The study's reference: ``analytic(scene, settings, planes)`` when given (e.g. Marschner–Lobb),
     else the renderer at float64, ``planes`` samples per ray, no early termination, physical."""
     settings = dataclasses.replace(baseline, precision="float64", samples_per_ray=int(planes),
                                    early_termination=0.0, compositing="physical")
     if analytic is not None:
         return np.asarray(analytic(scene, settings, int(planes)), dtype=np.float64)
-    from .render import render
+    from ..renderer import render
 
     return np.asarray(render(scene, settings), dtype=np.float64)
 
 
-def run_study(scene: vs.Scene, baseline: vs.RenderSettings, *, name: str = "scene", description: str = "",
+def run_study(scene: vs.Scene, baseline: RenderSettings, *, name: str = "scene", description: str = "",
               samples=DEFAULT_SAMPLES, variants=None, frames: int = 5, reference_factor: int = REFERENCE_FACTOR,
               analytic=None, reference=None, progress=None) -> Study:
     """Render every (variant, samples per ray) pair, time it and compare it with the reference.
@@ -425,7 +359,7 @@ def run_study(scene: vs.Scene, baseline: vs.RenderSettings, *, name: str = "scen
     ``analytic(scene, settings, planes)``: an analytic reference marcher (else the renderer's
     float64 reference); ``reference``: a precomputed reference image (skips both).
     """
-    from .render import render
+    from ..renderer import render
 
     samples = tuple(sorted({int(n) for n in samples}))
     if not samples or samples[0] < 1:
@@ -718,160 +652,3 @@ def _crowded(labelled, x: float, y: float, decades: float = 0.06) -> bool:
 
 
 # ----------------------------------------------------------------------------- command line
-
-
-def _int_list(text: str) -> tuple[int, ...]:
-    try:
-        vals = tuple(int(v) for v in text.replace(" ", "").split(",") if v)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected comma-separated integers such as 18,36,72, got {text!r}") from None
-    if not vals or min(vals) < 1:
-        raise argparse.ArgumentTypeError(f"expected positive integers, got {text!r}")
-    return vals
-
-
-def add_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
-    p.add_argument("scene", nargs="?", metavar="SCENE.usda", help="USD scene to study (or --builtin)")
-    p.add_argument("--builtin", choices=BUILTINS,
-                   help="a builtin scene: marschner-lobb (analytic reference) or silicon (vrwarp.bench)")
-    p.add_argument("--frame", type=int, default=None, help="frame of the USD scene (default: the stage's first)")
-    p.add_argument("--width", type=_positive_int, default=None, help="image width (default 160; --quick: 32)")
-    p.add_argument("--height", type=_positive_int, default=None, help="image height (default 160; --quick: 32)")
-    p.add_argument("--frames", type=_positive_int, default=None,
-                   help="warm frames timed per setting, median reported (default 5; --quick: 1)")
-    p.add_argument("--samples", type=_int_list, default=None, metavar="N,N,...",
-                   help=f"samples-per-ray ladder (default {','.join(map(str, DEFAULT_SAMPLES))}; "
-                        f"--quick: {','.join(map(str, QUICK_SAMPLES))})")
-    p.add_argument("--reference-factor", type=_positive_int, default=REFERENCE_FACTOR, metavar="K",
-                   help=f"reference samples per ray = K x the largest of the ladder (default {REFERENCE_FACTOR})")
-    p.add_argument("--variants", default=None, metavar="NAME,...",
-                   help="only these variants (names as in the table, e.g. baseline,float64,nearest)")
-    p.add_argument("--threads", type=_positive_int, default=None, help="render threads (default: all cores)")
-    p.add_argument("--device", default=None, help="cpu or cuda[:N] (default: the scene's, cpu)")
-    p.add_argument("--out", type=Path, default=DEFAULT_OUT, metavar="DIR",
-                   help=f"output folder for NAME.csv, NAME.md, NAME.png (default {DEFAULT_OUT}/)")
-    p.add_argument("--name", default=None, help="output file stem (default: the scene file's stem or builtin name)")
-    p.add_argument("--target-psnr", type=float, default=None, metavar="DB",
-                   help="print the fastest setting of the study that reaches DB dB")
-    p.add_argument("--no-plot", action="store_true", help="skip the PNG plot")
-    p.add_argument("--quick", action="store_true",
-                   help="tiny, fast study for tests and CI: 32x32 pixels, 1 frame, ladder 8,16")
-    p.add_argument("-q", "--quiet", action="store_true", help="no progress lines")
-    return p
-
-
-CLI_DESCRIPTION = (
-    "Render a scene at a set of settings (the scene's own, then one knob at a time: early termination, "
-    "precision, interpolation, gradient mode, compositing; each over a samples-per-ray ladder) and measure "
-    "each one's time (median of warm frames) and error (RMSE, max abs, PSNR on linear RGBA) against a "
-    "high-accuracy reference. Writes NAME.csv, NAME.md and NAME.png (error vs time, Pareto front) to --out. "
-    "See docs/accuracy.md.")
-
-
-def register(subparsers) -> argparse.ArgumentParser:
-    """Add the ``accuracy`` subcommand to an argparse subparsers object (``vrwarp accuracy ...``)."""
-    p = subparsers.add_parser("accuracy", help="accuracy-time study: error vs time over rendering settings",
-                              description=CLI_DESCRIPTION)
-    add_arguments(p)
-    p.set_defaults(func=_cli_entry)
-    return p
-
-
-def _cli_entry(args, console=None) -> int:
-    return run(args)
-
-
-def _load(args):
-    """(scene, baseline settings, name, description, analytic reference or None)."""
-    if (args.scene is None) == (args.builtin is None):
-        raise InputError("accuracy: give either SCENE.usda or --builtin NAME (one of them)")
-    analytic = None
-    if args.builtin == "marschner-lobb":
-        scene, settings = marschner_lobb_scene(), marschner_lobb_settings()
-        name = "marschner-lobb"
-        description = (f"Marschner-Lobb signal (f_M = {ML_FM:g}, alpha = {ML_ALPHA:g}) on 41^3 nodes in [-1, 1]^3, "
-                       "band TF around rho = 0.5, ambient + directional light, perspective")
-        analytic = marschner_lobb_reference
-    elif args.builtin == "silicon":
-        from .bench import silicon_scene
-
-        scene, settings = silicon_scene(), vs.RenderSettings(samples_per_ray=72)
-        name, description = "silicon-bench", "silicon 48^3 (vrwarp.bench.silicon_scene), orthographic"
-    else:
-        from . import load_usd
-
-        path = Path(args.scene)
-        scene, settings = load_usd(path, args.frame)
-        name = path.stem
-        description = f"{path.name}, frame {args.frame if args.frame is not None else 'start'}"
-    return scene, settings, name, description, analytic
-
-
-def run(args) -> int:
-    """Run the study described by parsed arguments (see :func:`add_arguments`); returns the exit status."""
-    quick = getattr(args, "quick", False)
-    scene, settings, name, description, analytic = _load(args)
-    side = 32 if quick else 160
-    width, height = args.width or side, args.height or side
-    if args.width and not args.height:  # one of them alone keeps the scene's aspect
-        height = max(1, round(args.width * settings.height / settings.width))
-    elif args.height and not args.width:
-        width = max(1, round(args.height * settings.width / settings.height))
-    changes = {"width": width, "height": height, "threads": args.threads}
-    if args.device:
-        changes["device"] = args.device
-    baseline = dataclasses.replace(settings, **changes)
-    samples = args.samples or (QUICK_SAMPLES if quick else DEFAULT_SAMPLES)
-    frames = args.frames or (1 if quick else 5)
-    variants = default_variants(baseline)
-    if args.variants:
-        wanted = [v.strip() for v in args.variants.split(",") if v.strip()]
-        known = {v.name: v for v in variants}
-        missing = [w for w in wanted if w not in known]
-        if missing:
-            raise InputError(f"accuracy: unknown variant(s) {', '.join(missing)}; known: {', '.join(known)}")
-        variants = [known[w] for w in wanted]
-    stem = args.name or name
-    say = (lambda text: None) if args.quiet else (lambda text: print(text, file=sys.stderr, flush=True))
-    say(f"accuracy study: {description}; {width}x{height}, {len(variants)} variants x {len(samples)} "
-        f"samples-per-ray values, {frames} timed frame(s) each")
-    study = run_study(scene, baseline, name=stem, description=description, samples=samples, variants=variants,
-                      frames=frames, reference_factor=args.reference_factor, analytic=analytic, progress=say)
-    out = Path(args.out)
-    csv_path = write_csv(study, out / f"{stem}.csv")
-    png = None if args.no_plot else write_plot(study, out / f"{stem}.png", args.target_psnr)
-    md_path = write_markdown(study, out / f"{stem}.md", png.name if png else None)
-    print(f"wrote {csv_path}, {md_path}" + (f", {png}" if png else ""))
-    for line in summary_lines(study):
-        print(line.replace("**", ""))
-    if args.target_psnr is not None:
-        best = fastest_reaching(study.rows, args.target_psnr)
-        if best is None:
-            top = max(study.rows, key=lambda r: r["psnr"])
-            print(f"target {args.target_psnr:g} dB: no setting of the study reaches it; the best is "
-                  f"{_fmt_psnr(top['psnr'])} dB ({top['variant']}, {describe_settings(top)}); "
-                  f"try a longer --samples ladder")
-            return 1
-        print(f"target {args.target_psnr:g} dB: fastest is {best['variant']}: {describe_settings(best)} "
-              f"-> {_fmt_psnr(best['psnr'])} dB in {best['median_ms']:.1f} ms")
-    return 0
-
-
-def main(argv=None) -> int:
-    p = add_arguments(argparse.ArgumentParser(prog="vrwarp accuracy", description=CLI_DESCRIPTION))
-    p.add_argument("--traceback", action="store_true", help="show the Python traceback of a failure")
-    try:
-        args = p.parse_args(argv)
-    except SystemExit as exc:
-        return int(exc.code or 0)
-    try:
-        return run(args)
-    except VrwarpError as exc:
-        if args.traceback:
-            raise
-        print(f"vrwarp accuracy: error: {exc}", file=sys.stderr)
-        return 2
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())

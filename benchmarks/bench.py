@@ -5,7 +5,7 @@ empty kernel cache in a fresh process), the warm frames (median and min of
 ``--frames``), and samples per second, nominal (W*H*72) and actually taken
 (the live samples after the domain test and early termination).
 
-Command: python -m vrwarp.bench [--frames 20] [--cold] [--csv bench.csv]
+Command: python benchmarks/bench.py [--frames 20] [--cold] [--csv bench.csv] [--suite ...]
 """
 
 from __future__ import annotations
@@ -23,39 +23,13 @@ from pathlib import Path
 
 import numpy as np
 
-from . import scene as vs
-from .render import render
+import vrwarp as vr
+from vrwarp import scene as vs
+from vrwarp.renderer import Levers, Renderer
+from vrwarp.settings import RenderSettings
+from vrwarp.studies.scenes import effect_scenes, silicon_scene
 
-REPO = Path(__file__).resolve().parents[1]
-SILICON = REPO / "scenes" / "data" / "si_qe_density_cubic48.npy"
-
-
-def silicon_scene(view_dir=(1.0, 0.7, 0.4), data_path: Path | None = None) -> vs.Scene:
-    """The paper's picture: silicon valence density (Quantum ESPRESSO, GPL-2), ambient + one directional light.
-
-    Grid-node units centred on the origin (1 = one node spacing = 0.2125 bohr),
-    orthographic view along ``-view_dir``.
-    """
-    path = Path(data_path) if data_path is not None else SILICON
-    if not path.exists():
-        raise FileNotFoundError(f"{path}: the silicon density is shipped in the repository's scenes/data/")
-    density = np.load(path, allow_pickle=False)  # e/bohr^3, arr[i, j, k] at (x_i, y_j, z_k)
-    n = density.shape[0]
-    grid = vs.UniformGrid(origin=(-(n - 1) / 2,) * 3, spacing=(1.0, 1.0, 1.0))
-    transfer = vs.TransferFunction(
-        color_positions=[0.0, 0.03, 0.06, 0.087],
-        colors=[[0.05, 0.1, 0.6], [0.1, 0.7, 0.9], [0.95, 0.8, 0.2], [0.9, 0.2, 0.1]],
-        opacity_positions=[0.0, 0.04, 0.06, 0.087],
-        opacities=[0.0, 0.0, 0.1, 0.8],
-        unit_distance=1.0,
-    )
-    eye = 200.0 * np.asarray(view_dir, dtype=float) / np.linalg.norm(view_dir)
-    camera = vs.Camera.look_at(eye, (0.0, 0.0, 0.0), projection="orthographic",
-                               horizontal_aperture=850.0, vertical_aperture=850.0)
-    lights = (vs.AmbientLight(intensity=1.0), vs.DirectionalLight(direction=(-1.0, -1.0, -0.6), intensity=1.2))
-    return vs.Scene(volume=vs.Volume(density, grid), transfer=transfer, camera=camera,
-                    material=vs.Material(ka=0.3, kd=0.7, ks=0.3, shininess=20.0), lights=lights)
-
+render = vr.render
 
 def machine() -> str:
     import warp
@@ -81,30 +55,12 @@ def time_frames(scene, settings, frames: int, **render_kw) -> dict:
             "variant": stats["variant"]}
 
 
-def effect_scenes() -> dict:
-    """The silicon scene with growing effect sets (issue: simulate only what a scene calls for)."""
-    base = silicon_scene()
-    amb = vs.AmbientLight(intensity=1.0)
-    key = vs.DirectionalLight(direction=(-1.0, -1.0, -0.6), intensity=1.2)
-    point = vs.PointLight(position=(40.0, 50.0, 60.0), intensity=4000.0)
-    spot = vs.SpotLight(position=(0.0, 60.0, 0.0), axis=(0.0, -1.0, 0.0), cone_angle=25.0, softness=0.3,
-                        intensity=5000.0)
-    return {
-        "unshaded": base.replace(material=vs.Material(shading=False), lights=()),
-        "ambient only": base.replace(lights=(amb,)),
-        "+ directional": base.replace(lights=(amb, key)),
-        "+ point": base.replace(lights=(amb, point)),
-        "+ spot": base.replace(lights=(amb, spot)),
-        "all four": base.replace(lights=(amb, key, point, spot)),
-    }
-
-
 def suite_effects(frames: int) -> list[dict]:
     """Specialized variant vs the general kernel (every term, zero inputs), interleaved per scene.
 
     One thread: the comparison is about the kernels, and two threads on a VM add wake-up noise.
     """
-    settings = vs.RenderSettings(width=250, height=250, samples_per_ray=72, threads=1)
+    settings = RenderSettings(width=250, height=250, samples_per_ray=72, threads=1)
     rows = []
     for name, scene in effect_scenes().items():
         times = _interleaved({"specialized": lambda scene=scene: render(scene, settings),
@@ -154,7 +110,7 @@ def suite_rectilinear(frames: int) -> list[dict]:
     t = np.arange(n) / (n - 1)
     coords = -(n - 1) / 2 + (n - 1) * (t + 0.3 * t ** 3) / 1.3
     stretched = scene.replace(volume=vs.Volume(scene.volume.values, vs.RectilinearGrid(coords, coords, coords)))
-    settings = vs.RenderSettings(width=250, height=250, samples_per_ray=72)
+    settings = RenderSettings(width=250, height=250, samples_per_ray=72)
     configs = {"uniform": lambda: render(scene, settings)}
     for lookup in ("search", "table"):
         st = dataclasses.replace(settings, cell_lookup=lookup)
@@ -169,11 +125,9 @@ def suite_levers(frames: int) -> list[dict]:
     """The paper's work unit with each optimisation switched off in turn, in alternating blocks of frames."""
     import dataclasses
 
-    from .render import LEVERS
-
     scene = silicon_scene()
     # one thread for the levers (the second core of this VM adds noise that hides a few percent)
-    full = vs.RenderSettings(width=250, height=250, samples_per_ray=72, threads=1)
+    full = RenderSettings(width=250, height=250, samples_per_ray=72, threads=1)
     configs = {
         "all levers (1 thread)": (full, {}),
         "both cores (2 threads)": (dataclasses.replace(full, threads=2), {}),
@@ -182,15 +136,10 @@ def suite_levers(frames: int) -> list[dict]:
         "rays set up every frame (none kept from the last)": (full, {"keep_rays": False}),
         "one launch per process and plane (no tile launch)": (full, {"fused_sweep": False}),
     }
+
     def runner(settings, levers):
-        def run():
-            saved = dict(LEVERS)
-            LEVERS.update(levers)
-            try:
-                render(scene, settings)
-            finally:
-                LEVERS.update(saved)
-        return run
+        renderer = Renderer(Levers(**levers))  # each configuration with its own caches and buffers
+        return lambda: renderer.render(scene, settings)
 
     times = _in_blocks({name: runner(*cfg) for name, cfg in configs.items()}, frames)
     base = statistics.median(times["all levers (1 thread)"])
@@ -209,8 +158,8 @@ def _cold_first_frame() -> float:
     """First frame in a fresh process with an empty kernel cache (compile + render + process start)."""
     with tempfile.TemporaryDirectory() as cache:
         env = dict(os.environ, WARP_CACHE_PATH=cache)
-        code = ("import time; t=time.perf_counter(); import vrwarp.bench as b, vrwarp as vr; "
-                "vr.render(b.silicon_scene(), vr.RenderSettings(samples_per_ray=72)); "
+        code = ("import time; t=time.perf_counter(); import vrwarp as vr; from vrwarp.studies.scenes import "
+                "silicon_scene; vr.render(silicon_scene(), vr.RenderSettings(samples_per_ray=72)); "
                 "print(time.perf_counter()-t)")
         out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True)
         return float(out.stdout.strip().splitlines()[-1])
@@ -240,7 +189,7 @@ def main(argv=None) -> int:
         return 0
 
     scene = silicon_scene()
-    settings = vs.RenderSettings(width=250, height=250, samples_per_ray=72, precision=args.precision)
+    settings = RenderSettings(width=250, height=250, samples_per_ray=72, precision=args.precision)
     r = time_frames(scene, settings, args.frames)
     print(f"machine: {machine()}")
     print(f"scene: silicon 48^3, 250x250, 72 samples/ray, ambient + directional, {args.precision}, "

@@ -1,0 +1,187 @@
+"""Argument structs: scene dataclasses -> the kernels' Warp structs, in one precision.
+
+Pure builders (nothing cached here: :class:`vrwarp.device.cache.DeviceCache` keeps them).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import warp as wp
+
+from ..scene import Camera, Material, TransferFunction, Volume
+from .precision import Precision
+from .volume import DeviceVolume
+
+
+def search_step(n: int) -> int:
+    """First step of the binary search over n sorted coordinates: the largest power of two <= n - 2."""
+    return 1 << (n - 2).bit_length() - 1 if n > 2 else 0
+
+
+def grid_arg(volume: Volume, dv: DeviceVolume, p: Precision, no_boxes):
+    """The grid's struct; ``no_boxes``: the 1-cell visibility array standing in for absent bucket boxes."""
+    T = p.T
+    lo, hi = volume.bounds()
+    g = T.GridArg()
+    g.lo = T.vec3(*lo)
+    g.hi = T.vec3(*hi)
+    spacing = getattr(volume.grid, "spacing", (1.0, 1.0, 1.0))
+    g.inv_spacing = T.vec3(*(1.0 / s for s in spacing))
+    g.node_count = wp.vec3i(*volume.shape)
+    g.x, g.y, g.z = dv.axes
+    g.x_bucket, g.y_bucket, g.z_bucket = (b[0] for b in dv.buckets)
+    g.x_cell, g.y_cell, g.z_cell = dv.cells
+    g.bucket_inv_width = T.vec3(*(b[1].inv_width for b in dv.buckets))
+    g.bucket_count = wp.vec3i(*(b[0].shape[0] for b in dv.buckets))
+    g.bucket_shift = wp.vec3i(*(dv.bucket_boxes[0] if dv.bucket_boxes is not None else (0, 0, 0)))
+    g.bucket_visible = no_boxes
+    g.search_step = wp.vec3i(*(search_step(n) for n in volume.shape))
+    return g
+
+
+
+def _inverse_widths(x: np.ndarray, dt) -> np.ndarray:
+    """1 / (x[i+1] - x[i]) per knot interval, in float64 then rounded; 0 where it is not a finite normal
+    number in ``dt`` (the kernel then divides). One entry for a single knot."""
+    if x.size < 2:
+        return np.ones(1, dtype=dt)
+    with np.errstate(over="ignore", divide="ignore"):
+        inv = (1.0 / np.diff(x.astype(dt).astype(np.float64))).astype(dt)
+    inv[~(np.isfinite(inv) & (inv >= np.finfo(dt).tiny))] = 0
+    return inv
+
+
+def transfer_arg(tf: TransferFunction, p: Precision, device):
+    """The TF's device struct (knots rounded to the precision; merged colour/opacity knots)."""
+    T, dt = p.T, p.np
+    a = T.TransferArg()
+    a.opacity_x = wp.array(tf.opacity_positions.astype(dt), dtype=T.dtype, device=device)
+    a.opacity_a = wp.array(tf.opacities.astype(dt), dtype=T.dtype, device=device)
+    a.constant = 1 if tf.interpolation == "constant" else 0
+    a.opacity_step = search_step(tf.opacity_positions.size)
+    a.opacity_inv_width = wp.array(_inverse_widths(tf.opacity_positions, dt), dtype=T.dtype, device=device)
+    a.log10 = 1 if tf.scale == "log10" else 0
+    x, rgb, opacity, transparency = merged_knots(tf, dt)
+    a.merged_x = wp.array(x, dtype=T.dtype, device=device)
+    a.merged_inv_width = wp.array(_inverse_widths(x, dt), dtype=T.dtype, device=device)
+    a.merged_rgb = wp.array(rgb, dtype=T.vec3, device=device)
+    a.merged_a = wp.array(opacity, dtype=T.dtype, device=device)
+    a.merged_t = wp.array(transparency, dtype=T.dtype, device=device)
+    a.merged_step = search_step(x.size)
+    return a
+
+
+def merged_knots(tf: TransferFunction, dt) -> tuple:
+    """The colour and opacity knots merged: (positions, colours, opacities, 1 - opacities) at every knot
+    of either list, positions rounded to ``dt`` as the kernel's, values formed in float64 on those
+    rounded knots and then rounded. Between merged knots each function is linear (or constant)."""
+    cx = tf.color_positions.astype(dt).astype(np.float64)
+    ox = tf.opacity_positions.astype(dt).astype(np.float64)
+    x = np.unique(np.concatenate([cx, ox]).astype(dt)).astype(np.float64)
+
+    def at(knots, values):
+        if tf.interpolation == "constant" or knots.size == 1:
+            return values[np.clip(np.searchsorted(knots, x, side="right") - 1, 0, knots.size - 1)]
+        i = np.clip(np.searchsorted(knots, x, side="right") - 1, 0, knots.size - 2)
+        num, den = x - knots[i], knots[i + 1] - knots[i]
+        wide = ~(np.isfinite(num) & np.isfinite(den))  # knots near the float range's ends: halved first
+        num[wide] = x[wide] * 0.5 - knots[i][wide] * 0.5
+        den[wide] = knots[i + 1][wide] * 0.5 - knots[i][wide] * 0.5
+        w = np.clip(num / den, 0.0, 1.0)  # (np.interp's slope form overflows for subnormal knot gaps)
+        if values.ndim > 1:
+            w = w[:, None]
+        return values[i] * (1.0 - w) + values[i + 1] * w
+
+    opacities = np.asarray(tf.opacities, dtype=np.float64)
+    with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+        out = (x, at(cx, np.asarray(tf.colors, dtype=np.float64)), at(ox, opacities), at(ox, 1.0 - opacities))
+    return tuple(np.ascontiguousarray(v.astype(dt)) for v in out)
+
+
+def _arr(values, n_cols: int, dtype, vec, device):
+    """A device array with at least one row (absent kinds are compiled out, never read)."""
+    arr = np.asarray(values, dtype=np.float64).reshape(-1, n_cols) if len(values) else np.zeros((1, n_cols))
+    if n_cols == 1:
+        return wp.array(arr[:, 0], dtype=dtype, device=device)
+    return wp.array(arr, dtype=vec, device=device)
+
+
+
+def lights_arg(active: dict, p: Precision, device):
+    """The lights' device struct from ``active`` (effects.active_lights: kind -> lights)."""
+    T = p.T
+    dt, vec = T.dtype, T.vec3
+    a = T.LightsArg()
+    amb = np.zeros(3)
+    for light in active["ambient"]:
+        amb += light.strength
+    a.ambient_e = vec(*amb)
+
+    d = active["directional"]
+    a.dir_count = len(d)
+    a.dir_to_light = _arr([-np.asarray(l.direction) for l in d], 3, dt, vec, device)
+    a.dir_e = _arr([l.strength for l in d], 3, dt, vec, device)
+    a.dir_kd = _arr([l.diffuse for l in d], 1, dt, vec, device)
+    a.dir_ks = _arr([l.specular for l in d], 1, dt, vec, device)
+
+    for kind, prefix in (("point", "point"), ("spot", "spot")):
+        ls = active[kind]
+        setattr(a, f"{prefix}_count", len(ls))
+        setattr(a, f"{prefix}_pos", _arr([l.position for l in ls], 3, dt, vec, device))
+        setattr(a, f"{prefix}_e", _arr([l.strength for l in ls], 3, dt, vec, device))
+        setattr(a, f"{prefix}_rmin", _arr([max(l.radius, 1e-6) for l in ls], 1, dt, vec, device))
+        setattr(a, f"{prefix}_kd", _arr([l.diffuse for l in ls], 1, dt, vec, device))
+        setattr(a, f"{prefix}_ks", _arr([l.specular for l in ls], 1, dt, vec, device))
+    s = active["spot"]
+    a.spot_axis = _arr([l.axis for l in s], 3, dt, vec, device)
+    a.spot_cone = _arr([math.radians(l.cone_angle) for l in s], 1, dt, vec, device)
+    a.spot_softness = _arr([l.softness for l in s], 1, dt, vec, device)
+    # cosines of the cone and inner-cone angles as the kernel forms them (in its precision)
+    cones = np.asarray([math.radians(l.cone_angle) for l in s], dtype=p.np)
+    inner = cones * (p.np(1.0) - np.asarray([l.softness for l in s], dtype=p.np))
+    a.spot_cos_cone = _arr(np.cos(cones.astype(np.float64)), 1, dt, vec, device)
+    a.spot_cos_inner = _arr(np.cos(inner.astype(np.float64)), 1, dt, vec, device)
+    a.spot_focus = _arr([l.focus for l in s], 1, dt, vec, device)
+    a.spot_tint = _arr([l.focus_tint for l in s], 3, dt, vec, device)
+    return a
+
+
+def shade_arg(material: Material, volume: Volume, g_eps: float, eps_t: float, p: Precision):
+    T = p.T
+    s = T.ShadeArg()
+    s.ka, s.kd, s.ks, s.shininess = (T.dtype(v) for v in (material.ka, material.kd, material.ks, material.shininess))
+    n = material.shininess
+    s.shininess_int = int(n) if n == int(n) and 0 <= n <= 1024 else -1
+    normal_from_grid = np.linalg.inv(volume.world_from_grid[:3, :3]).T
+    s.normal_from_grid = T.mat33(*normal_from_grid.reshape(-1))
+    c = normal_from_grid[0, 0]
+    s.normal_map_scalar = 1 if c > 0 and np.array_equal(normal_from_grid, c * np.eye(3)) else 0
+    s.g_eps = T.dtype(g_eps)
+    s.g_eps_sq = T.dtype(g_eps * g_eps)
+    s.eps_t = T.dtype(eps_t)
+    return s
+
+
+def view_arg(camera: Camera, volume: Volume, width: int, height: int, t_near: float, dt: float,
+             plane_count: int, ref_length_world: float, p: Precision):
+    T = p.T
+    eye, right, up, forward = camera.basis()
+    hap, vap = camera.conformed_apertures(width, height)
+    grid_from_world = np.linalg.inv(volume.world_from_grid)
+    v = T.ViewArg()
+    v.eye, v.right, v.up, v.forward = (T.vec3(*a) for a in (eye, right, up, forward))
+    v.half_aperture = wp.types.vector(2, T.dtype)(hap / 2.0, vap / 2.0)
+    v.aperture_offset = wp.types.vector(2, T.dtype)(camera.horizontal_aperture_offset,
+                                                    camera.vertical_aperture_offset)
+    v.focal_length = T.dtype(camera.focal_length)
+    v.orthographic = 1 if camera.projection == "orthographic" else 0
+    v.width, v.height = width, height
+    v.grid_from_world = T.mat33(*grid_from_world[:3, :3].reshape(-1))
+    v.grid_from_world_t = T.vec3(*grid_from_world[:3, 3])
+    v.t_near = T.dtype(t_near)
+    v.dt = T.dtype(dt)
+    v.plane_count = plane_count
+    v.inv_ref_length = T.dtype(1.0 / ref_length_world)
+    return v

@@ -1,0 +1,115 @@
+"""The device arguments a Renderer keeps between frames, each keyed on what it is built from.
+
+Scenes are frozen values, so a volume's device copy, a transfer function's struct and a set of
+lights' struct are built once and reused; a volume whose data changed says so with
+``Volume.updated()`` (its version). Volumes and transfer functions are held weakly: dropping the
+scene object frees its device memory.
+"""
+
+from __future__ import annotations
+
+import threading
+import weakref
+
+import warp as wp
+
+from ..scene import TransferFunction, Volume
+from . import args as A
+from .precision import Precision
+from .volume import DeviceVolume, add_node_gradients, build_device_volume, build_visibility, visibility_key
+
+LIGHTS_ARGS_MAX = 32  # light sets kept (an animation moving its lights builds one a frame)
+
+
+class DeviceCache:
+    """Device volumes, visibility grids, TF and light structs and small placeholders, for one Renderer."""
+
+    def __init__(self):
+        self._lock = threading.RLock()
+        self._volumes: weakref.WeakKeyDictionary[Volume, dict] = weakref.WeakKeyDictionary()
+        self._transfers: weakref.WeakKeyDictionary[TransferFunction, dict] = weakref.WeakKeyDictionary()
+        self._lights: dict = {}  # (kinds and lights, precision, device) -> LightsArg; lights are frozen values
+        self._placeholders: dict = {}
+        self._checked: weakref.WeakKeyDictionary[Volume, int] = weakref.WeakKeyDictionary()
+
+    def clear(self) -> None:
+        """Drop everything (device memory is freed when no frame in flight holds it)."""
+        with self._lock:
+            self._volumes.clear()
+            self._transfers.clear()
+            self._lights.clear()
+            self._placeholders.clear()
+            self._checked.clear()
+
+    def values_checked(self, volume: Volume) -> bool:
+        """True when this volume's values at its current version passed the float32 scan."""
+        with self._lock:
+            return self._checked.get(volume) == volume.version
+
+    def mark_values_checked(self, volume: Volume) -> None:
+        with self._lock:
+            self._checked[volume] = volume.version
+
+    def volume(self, volume: Volume, p: Precision, device, need_gradients: bool) -> DeviceVolume:
+        """Values (and node gradients when asked) of ``volume`` on ``device``, per object and version."""
+        key = (p.name, str(device))
+        with self._lock:
+            per_volume = self._volumes.setdefault(volume, {})
+            dv = per_volume.get(key)
+            if dv is None or dv.version != volume.version:
+                dv = per_volume[key] = build_device_volume(volume, p, device)
+            if need_gradients and dv.gradients is None:
+                add_node_gradients(dv, volume, p, device)
+            return dv
+
+    def visibility(self, dv: DeviceVolume, tf: TransferFunction, tf_arg, p: Precision, device) -> tuple:
+        """(per cell, per bucket box) visibility of ``dv`` under ``tf``; rebuilt when the opacity knots change."""
+        key = visibility_key(tf)
+        with self._lock:
+            if dv.visible_key != key:
+                dv.visible, dv.visible_boxes = build_visibility(dv, tf_arg, p, device)
+                dv.visible_key = key
+            return dv.visible, dv.visible_boxes
+
+    def transfer(self, tf: TransferFunction, p: Precision, device):
+        """The TF's struct, built once per TransferFunction object, precision and device."""
+        with self._lock:
+            per_tf = self._transfers.setdefault(tf, {})
+            key = (p.name, str(device))
+            if key not in per_tf:
+                per_tf[key] = A.transfer_arg(tf, p, device)
+            return per_tf[key]
+
+    def lights(self, active: dict, p: Precision, device):
+        """The lights' struct, built once per set of light values (lights are frozen dataclasses)."""
+        key = (tuple((kind, tuple(ls)) for kind, ls in sorted(active.items())), p.name, str(device))
+        try:
+            hash(key)
+        except TypeError:  # a light built around an unhashable value: no caching
+            return A.lights_arg(active, p, device)
+        with self._lock:
+            arg = self._lights.get(key)
+            if arg is None:
+                if len(self._lights) >= LIGHTS_ARGS_MAX:
+                    self._lights.pop(next(iter(self._lights)))
+                arg = self._lights[key] = A.lights_arg(active, p, device)
+            return arg
+
+    def no_nodes(self, p: Precision, device) -> wp.array:
+        """A 1-node (gradient, value) volume for variants that never read it."""
+        return self._placeholder(("nodes", p.name, str(device)),
+                                 lambda: wp.zeros((1, 1, 1), dtype=p.T.vec4, device=device))
+
+    def no_visibility(self, device) -> wp.array:
+        """A 1-cell visibility grid for variants that do not skip empty space (never read)."""
+        return self._placeholder(("visibility", str(device)), lambda: wp.ones((1, 1, 1), dtype=wp.uint8, device=device))
+
+    def grid(self, volume: Volume, dv: DeviceVolume, p: Precision, device):
+        """A new GridArg for one frame (the frame may set its own bucket-box visibility)."""
+        return A.grid_arg(volume, dv, p, self.no_visibility(device))
+
+    def _placeholder(self, key, build):
+        with self._lock:
+            if key not in self._placeholders:
+                self._placeholders[key] = build()
+            return self._placeholders[key]

@@ -1,0 +1,16 @@
+"""Benchmark switches, as a value a Renderer holds (no Warp import: the package stays cheap to import)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class Levers:
+    """Each turns an optimisation off to measure what it buys (benchmarks/bench.py --suite levers).
+    None of them changes the image beyond rounding."""
+
+    empty_space_skipping: bool = True
+    fused_sweep: bool = True  # CPU: a whole tile in one launch
+    keep_rays: bool = True  # a frame with the tile's last view keeps its rays (process 1 skipped)
+    gpu_style_launches: bool = False  # with fused_sweep off: one worker per item, as on a GPU (tests)

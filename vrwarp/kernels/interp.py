@@ -1,0 +1,158 @@
+"""Reconstruction on the grid (SPEC 2): sample points, cell lookup per grid kind, trilinear and nearest.
+
+A sample at depth t on a ray is ``origin + t * step`` (ray setup and the plane sweep
+form it with the same function, so they agree bit for bit). Its cell is found by
+uniform arithmetic, the paper's per-axis binary search, or an O(1) bucket table; its
+fractions in the cell then weight the cell's 8 nodes (trilinear) or pick one (nearest).
+"""
+
+
+import functools
+from types import SimpleNamespace
+from typing import Any
+
+import warp as wp
+
+from .keys import GRID_RECTILINEAR_SEARCH, GRID_RECTILINEAR_TABLE, GRID_UNIFORM
+from .search import cell_search_func
+from .types import types_for
+
+
+@functools.cache
+def sample_funcs(dtype, grid_kind: str = GRID_UNIFORM):
+    """@wp.func building blocks for ``dtype`` and a grid kind (cell lookup differs per kind)."""
+    T = types_for(dtype)
+    vec3 = T.vec3
+    zero = dtype(0.0)
+    one = dtype(1.0)
+    half = dtype(0.5)
+
+    @wp.func
+    def sample_point(origin: vec3, t: dtype, step: vec3):
+        """A ray's sample at depth t; processes 1 and 2 both form it here, so they agree bit for bit."""
+        return origin + t * step
+
+    @wp.func
+    def inside_domain(p: vec3, grid: T.GridArg):
+        return (p[0] >= grid.lo[0] and p[0] <= grid.hi[0] and p[1] >= grid.lo[1] and p[1] <= grid.hi[1]
+                and p[2] >= grid.lo[2] and p[2] <= grid.hi[2])
+
+    @wp.func
+    def cell_uniform(p: vec3, grid: T.GridArg):
+        """Cell (i, j, k) with x[i] <= p.x < x[i+1] (the last cell takes x_last)."""
+        f = wp.cw_mul(p - grid.lo, grid.inv_spacing)
+        # max(min(., n - 2), 0): the compiler can see the index is >= 0 and drops negative-index wrapping
+        i = wp.max(wp.min(int(wp.floor(f[0])), grid.node_count[0] - 2), 0)
+        j = wp.max(wp.min(int(wp.floor(f[1])), grid.node_count[1] - 2), 0)
+        k = wp.max(wp.min(int(wp.floor(f[2])), grid.node_count[2] - 2), 0)
+        return wp.vec3i(i, j, k)
+
+    @wp.func
+    def fraction_uniform(p: vec3, cell: wp.vec3i, grid: T.GridArg):
+        """Fractions u, v, w of p in its cell (SPEC 2)."""
+        f = wp.cw_mul(p - grid.lo, grid.inv_spacing)
+        return vec3(wp.clamp(f[0] - dtype(cell[0]), zero, one), wp.clamp(f[1] - dtype(cell[1]), zero, one),
+                    wp.clamp(f[2] - dtype(cell[2]), zero, one))
+
+    search_axis = cell_search_func(dtype)  # the paper's search
+
+    @wp.func
+    def buckets_of(p: vec3, grid: T.GridArg):
+        """p's bucket on each rectilinear axis (device.BucketTable: the host uses the same arithmetic).
+
+        Written as the uniform cell lookup, so the compiler vectorizes it; for points in the domain."""
+        f = wp.cw_mul(p - grid.lo, grid.bucket_inv_width)
+        return wp.vec3i(wp.max(wp.min(int(wp.floor(f[0])), grid.bucket_count[0] - 1), 0),
+                        wp.max(wp.min(int(wp.floor(f[1])), grid.bucket_count[1] - 1), 0),
+                        wp.max(wp.min(int(wp.floor(f[2])), grid.bucket_count[2] - 1), 0))
+
+    @wp.func
+    def maybe_visible(b: wp.vec3i, grid: T.GridArg):
+        """Rectilinear empty-space pre-test on p's buckets b: False only if every cell their box touches is empty."""
+        return grid.bucket_visible[b[0] >> grid.bucket_shift[0], b[1] >> grid.bucket_shift[1],
+                                   b[2] >> grid.bucket_shift[2]] != wp.uint8(0)
+
+    @wp.func
+    def table_axis(buckets: wp.array(dtype=wp.types.vector(2, dtype)), b: int, x: wp.array(dtype=dtype), v: dtype):
+        """O(1) lookup (device.BucketTable): the bucket's base, plus one if v is at or past its node."""
+        rec = buckets[b]  # (split, base)
+        base = int(rec[1])
+        i = base + wp.where(v >= rec[0], 1, 0)
+        if base < -1:  # a bucket with several nodes (past the table's size cap): walk them
+            i = -2 - base - 1
+            while i < x.shape[0] - 2 and x[i + 1] <= v:
+                i = i + 1
+        return wp.max(i, 0)
+
+    @wp.func
+    def fraction(cells: wp.array(dtype=wp.types.vector(2, dtype)), i: int, v: dtype):
+        c = cells[i]  # (x[i], 1 / width)
+        return wp.clamp((v - c[0]) * c[1], zero, one)
+
+    @wp.func
+    def cell_search_b(p: vec3, b: wp.vec3i, grid: T.GridArg):
+        """The paper's search (the buckets b are not used)."""
+        return wp.vec3i(search_axis(grid.x, grid.search_step[0], p[0]), search_axis(grid.y, grid.search_step[1], p[1]),
+                        search_axis(grid.z, grid.search_step[2], p[2]))
+
+    @wp.func
+    def cell_table_b(p: vec3, b: wp.vec3i, grid: T.GridArg):
+        """The O(1) lookup from p's buckets b."""
+        return wp.vec3i(table_axis(grid.x_bucket, b[0], grid.x, p[0]), table_axis(grid.y_bucket, b[1], grid.y, p[1]),
+                        table_axis(grid.z_bucket, b[2], grid.z, p[2]))
+
+    @wp.func
+    def cell_search(p: vec3, grid: T.GridArg):
+        return cell_search_b(p, wp.vec3i(0, 0, 0), grid)
+
+    @wp.func
+    def cell_table(p: vec3, grid: T.GridArg):
+        return cell_table_b(p, buckets_of(p, grid), grid)
+
+    @wp.func
+    def fraction_rectilinear(p: vec3, cell: wp.vec3i, grid: T.GridArg):
+        return vec3(fraction(grid.x_cell, cell[0], p[0]), fraction(grid.y_cell, cell[1], p[1]),
+                    fraction(grid.z_cell, cell[2], p[2]))
+
+    cell_of = {GRID_UNIFORM: cell_uniform, GRID_RECTILINEAR_SEARCH: cell_search,
+               GRID_RECTILINEAR_TABLE: cell_table}[grid_kind]
+    cell_of_buckets = cell_table_b if grid_kind == GRID_RECTILINEAR_TABLE else cell_search_b
+    fraction_in = fraction_uniform if grid_kind == GRID_UNIFORM else fraction_rectilinear
+
+    @wp.func
+    def locate(p: vec3, grid: T.GridArg):
+        """The cell holding p and p's fractions in it (SPEC 2)."""
+        cell = cell_of(p, grid)
+        return cell, fraction_in(p, cell, grid)
+
+
+    @wp.func
+    def trilinear(values: wp.array3d(dtype=Any), cell: wp.vec3i, u: vec3):
+        """Trilinear interpolation of node data (scalars, or vec3 node gradients) in a cell."""
+        i, j, k = cell[0], cell[1], cell[2]
+        c00 = values[i, j, k] * (one - u[0]) + values[i + 1, j, k] * u[0]
+        c10 = values[i, j + 1, k] * (one - u[0]) + values[i + 1, j + 1, k] * u[0]
+        c01 = values[i, j, k + 1] * (one - u[0]) + values[i + 1, j, k + 1] * u[0]
+        c11 = values[i, j + 1, k + 1] * (one - u[0]) + values[i + 1, j + 1, k + 1] * u[0]
+        c0 = c00 * (one - u[1]) + c10 * u[1]
+        c1 = c01 * (one - u[1]) + c11 * u[1]
+        return c0 * (one - u[2]) + c1 * u[2]
+
+    @wp.func
+    def nearest_node(cell: wp.vec3i, u: vec3):
+        """The nearest node of the cell; ties go to the lower index."""
+        i = cell[0]
+        j = cell[1]
+        k = cell[2]
+        if u[0] > half:
+            i = i + 1
+        if u[1] > half:
+            j = j + 1
+        if u[2] > half:
+            k = k + 1
+        return wp.vec3i(i, j, k)
+
+    return SimpleNamespace(sample_point=sample_point, inside_domain=inside_domain, locate=locate, cell_of=cell_of, fraction_in=fraction_in,
+                           maybe_visible=maybe_visible, buckets_of=buckets_of, cell_of_buckets=cell_of_buckets,
+                           trilinear=trilinear,
+                           nearest_node=nearest_node)

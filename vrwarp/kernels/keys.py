@@ -1,0 +1,71 @@
+"""The keys the kernel factories are specialized on (SPEC 7). No Warp here: host code imports it freely.
+
+An :class:`EffectSet` holds kinds, never values, so moving a light or editing a
+transfer function reuses the compiled variant. The grid kind is a closed set of
+string-valued enum members: each compares and hashes equal to its string, so a
+key built from strings and one built from members are the same cache entry.
+"""
+
+from __future__ import annotations
+
+import enum
+from dataclasses import dataclass, fields
+
+
+class GridKey(enum.StrEnum):
+    """How a sample finds its cell (SPEC 2)."""
+
+    UNIFORM = "uniform"
+    RECTILINEAR_SEARCH = "rectilinear-search"  # the paper's per-axis binary search
+    RECTILINEAR_TABLE = "rectilinear-table"  # O(1) exact bucket table (device.BucketTable)
+
+
+GRID_UNIFORM = GridKey.UNIFORM
+GRID_RECTILINEAR_SEARCH = GridKey.RECTILINEAR_SEARCH
+GRID_RECTILINEAR_TABLE = GridKey.RECTILINEAR_TABLE
+
+
+@dataclass(frozen=True)
+class EffectSet:
+    precision: str = "float32"
+    grid: str = GRID_UNIFORM
+    interpolation: str = "trilinear"
+    compositing: str = "physical"
+    projection: str = "perspective"  # orthographic: every ray has the same direction, step and segment ratio
+    gradient: str = "paper"  # paper | analytic | central (SPEC 3; only when normals are needed)
+    shading: bool = True  # False: emission-absorption only (I = c)
+    ambient: bool = False
+    diffuse: bool = False
+    specular: bool = False
+    directional: bool = False
+    point: bool = False
+    spot: bool = False
+
+    @property
+    def normals(self) -> bool:
+        """Gradients and normals are needed only by diffuse or specular terms."""
+        return self.shading and (self.diffuse or self.specular)
+
+    @property
+    def node_gradients(self) -> bool:
+        """The precomputed node-gradient volume is read (paper gradients, or nearest interpolation)."""
+        return self.normals and (self.gradient == "paper" or self.interpolation == "nearest")
+
+    def describe(self) -> str:
+        on = [f.name for f in fields(self) if isinstance(getattr(self, f.name), bool) and getattr(self, f.name)]
+        if self.normals:
+            on.append("normals")
+        gradient = f" gradient={self.gradient}" if self.normals else ""
+        return (f"precision={self.precision} grid={self.grid} interpolation={self.interpolation} "
+                f"compositing={self.compositing} projection={self.projection}{gradient} effects=[{', '.join(on) or 'emission-absorption only'}] "
+                f"variant={self.variant_name()}")
+
+    def variant_name(self) -> str:
+        """A short stable name for the compiled variant."""
+        bits = "".join(c for c, on in zip("sadpPDS", (self.shading, self.ambient, self.diffuse, self.specular,
+                                                      self.point, self.directional, self.spot)) if on)
+        grid = {GRID_UNIFORM: "u", GRID_RECTILINEAR_SEARCH: "rs", GRID_RECTILINEAR_TABLE: "rt"}[self.grid]
+        gradient = f"-g{self.gradient[0]}" if self.normals and self.gradient != "paper" else ""
+        ortho = "-o" if self.projection == "orthographic" else ""
+        return (f"{self.precision[-2:]}-{grid}-{self.interpolation[0]}-{self.compositing[:2]}-{bits or 'ea'}"
+                f"{gradient}{ortho}")

@@ -1,0 +1,164 @@
+"""Lighting (SPEC 5): Phong terms per light kind and the shaded colour of one sample.
+
+Specialized on the scene's :class:`~vrwarp.kernels.keys.EffectSet`: code for absent
+light kinds, specular or diffuse terms does not exist in the compiled variant.
+"""
+
+
+import functools
+from types import SimpleNamespace
+
+import warp as wp
+
+from .keys import EffectSet
+from .types import DTYPES, types_for
+
+
+@functools.cache
+def light_funcs(dtype, diffuse: bool, specular: bool):
+    """Phong terms per light kind (SPEC 5); diffuse/specular parts exist only if called for."""
+    T = types_for(dtype)
+    vec3 = T.vec3
+    big = dtype(3.4028234663852886e38 if dtype is wp.float32 else 1.7976931348623157e308)
+    zero = dtype(0.0)
+    one = dtype(1.0)
+    two = dtype(2.0)
+
+    @wp.func
+    def saturate(v: vec3):
+        """Clamp to the largest finite value: a light next to a sample is bright, never inf (SPEC 5)."""
+        return vec3(wp.min(v[0], big), wp.min(v[1], big), wp.min(v[2], big))
+
+    @wp.func
+    def power(x: dtype, shade: T.ShadeArg):
+        """x^shininess: by repeated squaring for whole exponents up to 2^10 (no libm call), else wp.pow."""
+        if shade.shininess_int < 0:
+            return wp.pow(x, shade.shininess)
+        result = one
+        base = x
+        e = shade.shininess_int
+        while e > 0:
+            if e % 2 == 1:
+                result = result * base
+            base = base * base
+            e = e / 2
+        return result
+
+    @wp.func
+    def phong(n: vec3, to_light: vec3, view_dir: vec3, c: vec3, e: vec3, kd_l: dtype, ks_l: dtype,
+              shade: T.ShadeArg):
+        """E * (kd kd_l c max(N.L, 0) + ks ks_l max(R.V, 0)^n [N.L > 0]); zero when N.L <= 0."""
+        ndl = wp.dot(n, to_light)
+        out = vec3(zero, zero, zero)
+        if ndl > zero:
+            # each factor saturates before it meets a zero channel of e (inf * 0 would be NaN)
+            if wp.static(diffuse):
+                out = saturate(wp.min(shade.kd * kd_l, big) * ndl * c)
+            if wp.static(specular):
+                rv = wp.dot(two * ndl * n - to_light, view_dir)
+                if rv > zero or shade.shininess == zero:  # else max(R.V, 0)^n = 0: no pow call
+                    spec = wp.min(wp.min(shade.ks * ks_l, big) * power(wp.max(rv, zero), shade), big)
+                    out = saturate(out + vec3(spec, spec, spec))
+            out = saturate(wp.cw_mul(out, e))
+        return out
+
+    @wp.func
+    def smoothstep(e0: dtype, e1: dtype, x: dtype):
+        if e0 == e1:
+            if x <= e0:
+                return zero
+            return one
+        t = wp.clamp((x - e0) / (e1 - e0), zero, one)
+        return t * t * (dtype(3.0) - two * t)
+
+    @wp.func
+    def directional_lights(lights: T.LightsArg, n: vec3, view_dir: vec3, c: vec3, shade: T.ShadeArg):
+        out = vec3(zero, zero, zero)
+        for light in range(lights.dir_count):
+            l = wp.max(light, 0)  # an index the compiler sees is >= 0: no negative-index wrapping
+            out = out + phong(n, lights.dir_to_light[l], view_dir, c, lights.dir_e[l], lights.dir_kd[l],
+                              lights.dir_ks[l], shade)
+        return out
+
+    @wp.func
+    def point_lights(lights: T.LightsArg, p: vec3, n: vec3, view_dir: vec3, c: vec3, shade: T.ShadeArg):
+        out = vec3(zero, zero, zero)
+        for light in range(lights.point_count):
+            l = wp.max(light, 0)
+            d = lights.point_pos[l] - p
+            r = wp.length(d)
+            to_light = vec3(zero, zero, zero)
+            if r > zero:
+                to_light = d / r
+            rr = wp.max(r, lights.point_rmin[l])
+            e = saturate(lights.point_e[l] / (rr * rr))
+            out = out + phong(n, to_light, view_dir, c, e, lights.point_kd[l], lights.point_ks[l], shade)
+        return out
+
+    @wp.func
+    def spot_factor(to_light: vec3, axis: vec3, cone: dtype, softness: dtype, focus: dtype, tint: vec3,
+                    cos_cone: dtype, cos_inner: dtype):
+        """Cone (1 inside, smooth edge of width softness) times focus (per channel) at this direction.
+
+        cos_cone, cos_inner: cos(cone) and cos(cone (1 - softness)), so that only a sample in the
+        soft edge needs its angle (acos is monotonic: theta > cone where cos theta < cos cone)."""
+        cos_t = wp.clamp(wp.dot(-to_light, axis), -one, one)
+        if cos_t < cos_cone:
+            return vec3(zero, zero, zero)
+        cone_f = one
+        if cos_t < cos_inner:
+            cone_f = one - smoothstep(cone * (one - softness), cone, wp.acos(cos_t))
+        f = one  # max(cos, 0)^0 = 1: no pow call for the default focus
+        if focus != zero:
+            f = wp.pow(wp.max(cos_t, zero), focus)
+        return cone_f * (tint + (vec3(one, one, one) - tint) * f)
+
+    @wp.func
+    def spot_lights(lights: T.LightsArg, p: vec3, n: vec3, view_dir: vec3, c: vec3, shade: T.ShadeArg):
+        out = vec3(zero, zero, zero)
+        for light in range(lights.spot_count):
+            l = wp.max(light, 0)
+            d = lights.spot_pos[l] - p
+            r = wp.length(d)
+            if r > zero:  # r == 0: L = 0, so no diffuse or specular (SPEC 5)
+                to_light = d / r
+                if wp.dot(n, to_light) > zero:
+                    s = spot_factor(to_light, lights.spot_axis[l], lights.spot_cone[l], lights.spot_softness[l],
+                                    lights.spot_focus[l], lights.spot_tint[l], lights.spot_cos_cone[l],
+                                    lights.spot_cos_inner[l])
+                    rr = wp.max(r, lights.spot_rmin[l])
+                    e = saturate(wp.cw_mul(lights.spot_e[l], s) / (rr * rr))
+                    out = out + phong(n, to_light, view_dir, c, e, lights.spot_kd[l], lights.spot_ks[l], shade)
+        return out
+
+    return SimpleNamespace(saturate=saturate, phong=phong, smoothstep=smoothstep, spot_factor=spot_factor,
+                           directional_lights=directional_lights, point_lights=point_lights,
+                           spot_lights=spot_lights)
+
+
+@functools.cache
+def shade_funcs(effects: EffectSet):
+    """The shaded colour I of one sample (SPEC 5), specialized on the effect set."""
+    dtype = DTYPES[effects.precision]
+    T = types_for(dtype)
+    vec3 = T.vec3
+    zero = dtype(0.0)
+    L = light_funcs(dtype, effects.diffuse, effects.specular)
+
+    @wp.func
+    def shade_sample(c: vec3, p_world: vec3, n: vec3, view_dir: vec3, lights: T.LightsArg, shade: T.ShadeArg):
+        """n is a unit normal or zero (no normal: only the ambient term remains)."""
+        if wp.static(not effects.shading):
+            return c
+        out = vec3(zero, zero, zero)
+        if wp.static(effects.ambient):
+            out = shade.ka * wp.cw_mul(c, lights.ambient_e)
+        if wp.static(effects.directional):
+            out = out + L.directional_lights(lights, n, view_dir, c, shade)
+        if wp.static(effects.point):
+            out = out + L.point_lights(lights, p_world, n, view_dir, c, shade)
+        if wp.static(effects.spot):
+            out = out + L.spot_lights(lights, p_world, n, view_dir, c, shade)
+        return L.saturate(out)
+
+    return shade_sample

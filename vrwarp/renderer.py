@@ -1,0 +1,253 @@
+"""The Renderer: one object that owns everything kept between frames.
+
+It holds the prepared frames (checks, plan, device arguments and kernels of a (scene, settings)
+pair), the tile buffers, the tile threads, the device copies of volumes and structs, and the
+benchmark :class:`Levers`. ``vrwarp.render(scene, settings)`` uses a default Renderer made on
+first use; a program that wants the memory back, or two independent sets of caches, makes its own:
+
+    with vr.Renderer() as renderer:
+        image = renderer.render(scene, settings)
+
+Images do not depend on which Renderer renders them, nor on what it rendered before.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import threading
+import time
+import warnings
+import weakref
+from concurrent.futures import ThreadPoolExecutor
+
+import numpy as np
+
+from .errors import InputError, PaperClampWarning
+from .scene import Scene
+from .driver.levers import Levers
+from .settings import RenderSettings
+
+__all__ = ["Renderer", "Levers", "render", "default_renderer"]
+
+PREPARED_PER_SCENE = 4  # (settings, ...) variants kept per scene object
+
+
+class Renderer:
+    """Renders scenes; owns the caches, tile buffers and threads that make repeated frames fast.
+
+    ``levers``: a :class:`Levers` value (benchmark switches; default: all on).
+    Thread-safe: several threads may render with one Renderer (their frames share its caches).
+    """
+
+    def __init__(self, levers=None):
+        from .device import DeviceCache
+        from .driver.frame import BufferPool
+
+        self.levers = levers if levers is not None else Levers()
+        if not isinstance(self.levers, Levers):
+            raise InputError(f"Renderer: levers must be a vrwarp.Levers, got {type(levers).__name__}",
+                             field="Renderer.levers")
+        self.device_cache = DeviceCache()
+        self.pool = BufferPool()
+        self._prepared: weakref.WeakKeyDictionary[Scene, dict] = weakref.WeakKeyDictionary()
+        self._lock = threading.Lock()
+        self._executor: ThreadPoolExecutor | None = None
+        self._executor_workers = 0
+        self._closed = False
+
+    # ------------------------------------------------------------------ lifetime
+
+    def close(self) -> None:
+        """Free the caches and buffers and stop the tile threads. A closed Renderer can still render:
+        it starts afresh."""
+        with self._lock:
+            executor, self._executor, self._executor_workers = self._executor, None, 0
+            self._prepared.clear()
+        if executor is not None:
+            executor.shutdown(wait=True)
+        self.pool.clear()
+        self.device_cache.clear()
+
+    def __enter__(self) -> "Renderer":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    # ------------------------------------------------------------------ rendering
+
+    def render(self, scene: Scene, settings: RenderSettings | None = None, stats: dict | None = None, *,
+               general: bool = False) -> np.ndarray:
+        """Render to float32 ``(H, W, 4)``: linear RGB and alpha, row 0 at the top (docs/rendering-model.md).
+
+        ``stats``, when given, is filled with ``planes``, ``samples_nominal`` (W*H*planes),
+        ``samples_taken`` (listed samples processed: live, and not in empty space), ``seconds`` and
+        ``variant``. ``general=True`` runs the general kernel (every term, zero-valued inputs; see
+        :func:`vrwarp.effects.general_form`) instead of the scene's specialized variant: same image.
+        """
+        settings = settings if settings is not None else RenderSettings()
+        if not isinstance(scene, Scene):
+            raise InputError(f"render: expected a vrwarp.Scene, got {type(scene).__name__}", field="scene")
+        if not isinstance(settings, RenderSettings):
+            raise InputError(f"render: expected vrwarp.RenderSettings, got {type(settings).__name__}",
+                             field="settings")
+        start = time.perf_counter()
+        if settings.threads != 1:
+            self._wake_workers()  # while this thread prepares the frame: a CPU idle since the last frame is slow
+        prep = self._prepare(scene, settings, general)
+        plan = prep.plan
+        if plan is None:
+            image = np.zeros((settings.height, settings.width, 4), dtype=np.float32)
+            # saturate at the float32 maximum rather than overflow to inf
+            image[..., :3] = np.minimum(prep.exposure * np.asarray(settings.background, dtype=np.float64),
+                                        float(np.finfo(np.float32).max))
+            _fill_stats(stats, 0, 0, 0, start, prep.effects)
+            return image
+        image, samples_taken, clamped = self._run_tiles(prep, settings)
+        if clamped:
+            _warn_paper_clamp()
+        _fill_stats(stats, plan.plane_count, settings.width * settings.height * plan.plane_count, samples_taken,
+                    start, prep.effects)
+        return image
+
+    def _prepare(self, scene: Scene, settings: RenderSettings, general: bool):
+        """The prepared frame of (scene, settings), reused while the volume's version is the same."""
+        from .driver.frame import prepare
+
+        key = (settings, general, scene.volume.version)
+        try:
+            hash(key)
+        except TypeError:  # settings holding an unhashable value: prepared afresh
+            return prepare(scene, settings, general, self.levers, self.device_cache)
+        with self._lock:
+            per_scene = self._prepared.get(scene)
+            prep = per_scene.get(key) if per_scene is not None else None
+        if prep is None:
+            prep = prepare(scene, settings, general, self.levers, self.device_cache)
+            with self._lock:
+                per_scene = self._prepared.setdefault(scene, {})
+                if len(per_scene) >= PREPARED_PER_SCENE:
+                    per_scene.pop(next(iter(per_scene)))
+                per_scene[key] = prep
+        return prep
+
+    def _run_tiles(self, prep, settings: RenderSettings) -> tuple[np.ndarray, int, bool]:
+        """Every tile of the frame on ``prep.workers`` threads (the calling one included)."""
+        import warp as wp
+
+        from .driver.frame import render_tile
+        from .driver.plan import bytes_per_pixel
+
+        frame, tiles, workers = dataclasses.replace(prep.frame), prep.tiles, prep.workers
+        device = frame.device
+        pool = self.pool
+        with wp.ScopedDevice(device):
+            frame.rgba = wp.empty((settings.height, settings.width), dtype=wp.vec4f)  # a new one a frame
+            max_pixels = max(t.pixel_count for t in tiles)
+            # the automatic bands (no tile size, no budget) each keep buffers of their own while that is
+            # no more than a frame's state (then a band keeps its rays for the next frame); else each
+            # worker reuses one set for its tiles
+            per_tile = (len(tiles) > workers and settings.tile_size is None and settings.max_memory is None
+                        and len(tiles) * max_pixels * bytes_per_pixel(settings.precision) <= pool.latest_max)
+            held, lock = [], threading.Lock()
+
+            def buffers_for(tile, current):
+                if current is not None and not per_tile:
+                    return current
+                b = pool.take(frame, max_pixels, tile)
+                with lock:
+                    held.append(b)
+                return b
+
+            queue = list(reversed(tiles))
+            cancel = threading.Event()  # Ctrl-C in the calling thread: the others take no new tile
+
+            def work(own=None):
+                """``own``: this worker's one tile (as many tiles as workers: each keeps its tile and the
+                buffers holding its rays), else tiles from the queue."""
+                with wp.ScopedDevice(device):
+                    if own is not None:
+                        return [render_tile(frame, own, buffers_for(own, None))]
+                    done, buffers = [], None
+                    while True:
+                        with lock:
+                            if not queue or cancel.is_set():
+                                return done
+                            tile = queue.pop()
+                        keep = per_tile or len(tiles) == 1 or workers > 1
+                        buffers = buffers_for(tile if keep else None, buffers)
+                        done.append(render_tile(frame, tile, buffers))
+
+            try:
+                if workers <= 1:
+                    results = work()
+                else:
+                    # each worker owns its buffers and counters: CPU atomics are plain read-modify-writes
+                    own = tiles if len(tiles) == workers else [None] * workers
+                    # the calling thread works too: one thread fewer to wake (a woken thread can start late)
+                    executor = self._tile_threads(workers - 1)
+                    futures = [executor.submit(work, own[i]) for i in range(1, workers)]
+                    try:
+                        results = work(own[0])
+                    except BaseException:
+                        cancel.set()
+                        for f in futures:  # their tiles in flight finish; the buffers must come back
+                            f.exception()
+                        raise
+                    results += [r for f in futures for r in f.result()]
+            finally:
+                pool.give_back(frame, max_pixels, held)
+            image = frame.rgba.numpy()
+        return image, sum(r[0] for r in results), any(r[1] for r in results)
+
+    # ------------------------------------------------------------------ tile threads
+
+    def _tile_threads(self, workers: int) -> ThreadPoolExecutor:
+        """The tile threads, kept between frames (starting threads every frame costs time)."""
+        with self._lock:
+            if self._executor is None or self._executor_workers < workers:
+                old = self._executor
+                self._executor = ThreadPoolExecutor(max_workers=workers, thread_name_prefix="vrwarp-tile")
+                self._executor_workers = workers
+                if old is not None:
+                    old.shutdown(wait=False)
+            return self._executor
+
+    def _wake_workers(self) -> None:
+        """Give the (idle) tile threads something to do now, so they are running when the tiles come."""
+        executor, n = self._executor, self._executor_workers
+        if executor is not None:
+            for _ in range(n):
+                executor.submit(time.sleep, 0)
+
+
+def _warn_paper_clamp() -> None:
+    """Once per render call (a fresh registry each time), whatever the host's filters' 'default' action."""
+    warnings.warn_explicit("paper compositing: T * A * LEN / L_ref exceeded T for some samples; "
+                           "transmittance was clamped so it never grows (docs/rendering-model.md, section 6)",
+                           PaperClampWarning, __file__, 0, module="vrwarp.renderer", registry={})
+
+
+def _fill_stats(stats, planes, nominal, taken, start, effects) -> None:
+    if stats is None:
+        return
+    stats.update(planes=planes, samples_nominal=nominal, samples_taken=taken,
+                 seconds=time.perf_counter() - start, variant=effects.variant_name())
+
+
+_default_lock = threading.Lock()
+_default: list = []  # the default Renderer, made on first use (a list: no rebinding of a global)
+
+
+def default_renderer() -> Renderer:
+    """The Renderer that :func:`vrwarp.render` uses."""
+    with _default_lock:
+        if not _default:
+            _default.append(Renderer())
+        return _default[0]
+
+
+def render(scene: Scene, settings: RenderSettings | None = None, stats: dict | None = None, *,
+           general: bool = False) -> np.ndarray:
+    """Render ``scene`` with the default Renderer: see :meth:`Renderer.render`."""
+    return default_renderer().render(scene, settings, stats, general=general)

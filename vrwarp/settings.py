@@ -1,0 +1,131 @@
+"""How to render: :class:`RenderSettings` (image size, sampling, compositing, precision, device,
+tiling), the byte sizes it accepts, and the limits the renderer modules share.
+
+Imports only :mod:`vrwarp.errors` and the argument checks in :mod:`vrwarp._validate`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ._validate import choice, positive_int, scalar, vec
+from .errors import InputError
+
+MAX_PLANES = 10_000_000  # slab planes per ray: a sampling this fine is a mistake, not a render
+MAX_PIXELS = 2**31 - 1  # kernels index pixels with int32
+
+COMPOSITING_MODES = ("physical", "paper")
+PRECISIONS = ("float32", "float64")
+INTERPOLATIONS = ("trilinear", "nearest")
+CELL_LOOKUPS = ("table", "search")
+GRADIENTS = ("paper", "analytic", "central")
+
+
+@dataclass(frozen=True)
+class RenderSettings:
+    """How to render: image size, sampling, termination, compositing, precision, device.
+
+    ``sampling_distance`` is in the volume's local units (None: L_ref);
+    ``samples_per_ray`` (exactly that many planes over the volume's depth) wins over it.
+    ``cell_lookup`` picks how rectilinear grids find a sample's cell: "table" (O(1)
+    bucket table + short walk) or "search" (the paper's per-axis search); both are exact.
+    ``gradient`` is how a sample's gradient is estimated (SPEC 3): "paper" (interpolated
+    node gradients), "analytic" (of the trilinear interpolant) or "central" (central
+    differences of the reconstructed field at the sample).
+    The screen is split into tiles (the paper's screen split): ``tile_size`` (w, h) pixels,
+    or interleaved row groups sized so each tile's per-pixel state fits ``max_memory``
+    (bytes, or a string such as "256MB"); ``threads`` workers (None: all cores) render
+    tiles concurrently. The image is bit-identical for every split and thread count.
+    """
+
+    width: int = 250
+    height: int = 250
+    samples_per_ray: int | None = None
+    sampling_distance: float | None = None
+    early_termination: float = 1e-4
+    compositing: str = "physical"
+    precision: str = "float32"
+    interpolation: str = "trilinear"
+    background: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    device: str = "cpu"
+    cell_lookup: str = "table"
+    gradient: str = "paper"
+    threads: int | None = None
+    tile_size: tuple[int, int] | None = None
+    max_memory: int | str | None = None
+
+    def __post_init__(self):
+        for name in ("width", "height"):
+            object.__setattr__(self, name, positive_int(getattr(self, name), f"RenderSettings.{name}"))
+        if self.width * self.height > MAX_PIXELS:
+            raise InputError(f"RenderSettings.width x height: {self.width} x {self.height} pixels exceeds the "
+                             f"limit of {MAX_PIXELS} (pixel indices are 32-bit)", field="RenderSettings.width")
+        spr = positive_int(self.samples_per_ray, "RenderSettings.samples_per_ray", optional=True)
+        if spr is not None and spr > MAX_PLANES:
+            raise InputError(f"RenderSettings.samples_per_ray: {spr} planes per ray exceeds the limit of "
+                             f"{MAX_PLANES}", field="RenderSettings.samples_per_ray")
+        object.__setattr__(self, "samples_per_ray", spr)
+        if self.sampling_distance is not None:
+            object.__setattr__(self, "sampling_distance",
+                               scalar(self.sampling_distance, "RenderSettings.sampling_distance", positive=True))
+        object.__setattr__(self, "early_termination",
+                           scalar(self.early_termination, "RenderSettings.early_termination", minimum=0.0, maximum=1.0))
+        choice(self.compositing, "RenderSettings.compositing", COMPOSITING_MODES)
+        choice(self.precision, "RenderSettings.precision", PRECISIONS)
+        choice(self.interpolation, "RenderSettings.interpolation", INTERPOLATIONS)
+        choice(self.cell_lookup, "RenderSettings.cell_lookup", CELL_LOOKUPS)
+        choice(self.gradient, "RenderSettings.gradient", GRADIENTS)
+        object.__setattr__(self, "background", vec(self.background, 3, "RenderSettings.background", nonnegative=True))
+        object.__setattr__(self, "threads", positive_int(self.threads, "RenderSettings.threads", optional=True))
+        if self.tile_size is not None:
+            object.__setattr__(self, "tile_size", _tile_size(self.tile_size))
+        if self.max_memory is not None:
+            object.__setattr__(self, "max_memory", parse_bytes(self.max_memory, "RenderSettings.max_memory"))
+        if not isinstance(self.device, str) or not (self.device == "cpu" or self.device.startswith("cuda")):
+            raise InputError(f"RenderSettings.device: expected 'cpu' or 'cuda[:N]', got {self.device!r}",
+                             field="RenderSettings.device")
+
+
+def _tile_size(value) -> tuple[int, int]:
+    name = "RenderSettings.tile_size"
+    ts = (value, value) if isinstance(value, (int, np.integer)) else value
+    try:
+        tw, th = ts
+        if any(isinstance(v, (bool, np.bool_)) or int(v) != v for v in (tw, th)):
+            raise ValueError("not whole numbers")
+        tw, th = int(tw), int(th)
+    except (TypeError, ValueError, OverflowError) as exc:
+        raise InputError(f"{name}: expected (width, height) in whole pixels, got {value!r}", field=name) from exc
+    if tw < 1 or th < 1:
+        raise InputError(f"{name}: must be >= 1 pixel, got {value!r}", field=name)
+    return tw, th
+
+
+_UNITS = {"": 1, "B": 1, "KB": 10**3, "MB": 10**6, "GB": 10**9, "TB": 10**12,
+          "KIB": 2**10, "MIB": 2**20, "GIB": 2**30, "TIB": 2**40}
+
+
+def parse_bytes(value, name: str) -> int:
+    """Bytes from an int or a string such as "256MB", "1.5 GiB"; errors name ``name`` (their ``field``)."""
+    if isinstance(value, (int, np.integer)) and not isinstance(value, bool):
+        n = int(value)
+    elif isinstance(value, str):
+        text = value.strip().upper().replace(" ", "")
+        num = text.rstrip("KMGTIB")
+        unit = text[len(num):]
+        try:
+            n = int(float(num) * _UNITS[unit])
+        except (ValueError, KeyError, OverflowError) as exc:
+            raise InputError(f"{name}: expected bytes such as 268435456 or '256MB', got {value!r}",
+                             field=name) from exc
+    else:
+        raise InputError(f"{name}: expected bytes such as 268435456 or '256MB', got {value!r}", field=name)
+    if n < 1:
+        raise InputError(f"{name}: must be positive, got {value!r}", field=name)
+    return n
+
+
+__all__ = ["CELL_LOOKUPS", "COMPOSITING_MODES", "GRADIENTS", "INTERPOLATIONS", "MAX_PIXELS", "MAX_PLANES",
+           "PRECISIONS", "RenderSettings", "parse_bytes"]
