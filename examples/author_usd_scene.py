@@ -15,8 +15,6 @@ from pathlib import Path
 import numpy as np
 
 import vrwarp as vr
-from vrwarp.jobs import parse_frames
-from vrwarp.io.names import expand_pattern
 from vrwarp.usd import register_schema
 
 register_schema()  # optional: gives the vrwarp prims their schema (docs, fallbacks) while authoring
@@ -135,10 +133,10 @@ def main(argv=None) -> int:
 
     path = author(args.out, args.width, args.height)
     print(f"wrote {path}")
-    for frame in parse_frames(args.frames):
+    for frame in vr.parse_frames(args.frames):
         scene, settings = vr.load_usd(path, frame)  # everything at this frame's time code
         image = vr.render(scene, settings)
-        out = vr.write_image(expand_pattern(str(args.out / "torus.png"), frame), image, {"frame": frame})
+        out = vr.write_image(vr.expand_pattern(str(args.out / "torus.png"), frame), image, {"frame": frame})
         print(f"frame {frame}: {out}")
     return 0
 

@@ -28,7 +28,6 @@ import time
 from typing import Any
 
 import vrwarp as vr
-from vrwarp.io.names import expand_pattern
 
 import warp as wp  # noqa: E402
 
@@ -300,7 +299,7 @@ def main(argv=None) -> int:
         image = vr.render(base.replace(camera=camera_at(angle)), settings)
         render_seconds = time.perf_counter() - t1
         t2 = time.perf_counter()
-        path = vr.write_image(expand_pattern(args.out, frame), image,
+        path = vr.write_image(vr.expand_pattern(args.out, frame), image,
                            {"frame": frame, "scene": "examples/insitu_smoke.py", "step": s,
                             "sim_time": round(sim.time, 6)})
         write_seconds = time.perf_counter() - t2

@@ -16,8 +16,6 @@ from pathlib import Path
 import numpy as np
 
 import vrwarp as vr
-from vrwarp.jobs import parse_frames
-from vrwarp.io.names import expand_pattern
 
 DATA = Path(__file__).resolve().parents[1] / "scenes" / "data" / "si_qe_density_cubic48.npy"
 FRAMES = 48
@@ -71,10 +69,10 @@ def main(argv=None) -> int:
     base = base_scene()
     settings = vr.RenderSettings(width=args.width, height=args.height, samples_per_ray=args.samples_per_ray)
     start = time.perf_counter()
-    frames = parse_frames(args.frames)
+    frames = vr.parse_frames(args.frames)
     for frame in frames:
         image = vr.render(scene_at(base, frame), settings)
-        path = vr.write_image(expand_pattern(args.out, frame), image, {"frame": frame, "scene": "orbit_animation.py"})
+        path = vr.write_image(vr.expand_pattern(args.out, frame), image, {"frame": frame, "scene": "orbit_animation.py"})
         print(f"frame {frame}: {path}")
     print(f"{len(frames)} frames in {time.perf_counter() - start:.2f} s")
     return 0

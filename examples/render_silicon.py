@@ -1,7 +1,7 @@
 """The paper's picture: silicon valence density, ambient + one directional light.
 
 Shows: a scene built in plain Python (no USD; see vrwarp.studies.scenes.silicon_scene) from the
-real Quantum ESPRESSO density shipped in scenes/data (GPL-2, see scenes/LICENSES), rendering it with
+real Quantum ESPRESSO density shipped in vrwarp/data (GPL-2, see vrwarp/data/LICENSES), rendering it with
 the slab sweep at the paper's 250x250 pixels x 72 samples per ray, and writing
 an sRGB PNG (or EXR, from the extension).
 Command: python examples/render_silicon.py --out out/silicon.png

@@ -1,4 +1,5 @@
-"""scenes/gallery: every scene loads from ../shared/real-data and renders (24 x 24); docs/gallery.md shows each."""
+"""scenes/gallery: every scene reads its public data from scenes/gallery/data/ and renders (24 x 24); docs/gallery.md
+shows each. The tests lay the gallery out in tmp with data/ linked to the local mirror (../shared/real-data)."""
 
 import dataclasses
 import json
@@ -21,6 +22,16 @@ REAL = SHARED / "real-data"
 needs_data = pytest.mark.skipif(not REAL.is_dir(), reason=f"{REAL} not present")
 
 
+@pytest.fixture(scope="module")
+def gallery(tmp_path_factory):
+    """The gallery scenes in a folder of their own, with data/ pointing at the local mirror."""
+    folder = tmp_path_factory.mktemp("gallery")
+    for p in SCENES:
+        (folder / p.name).write_text(p.read_text())
+    (folder / "data").symlink_to(REAL, target_is_directory=True)
+    return folder
+
+
 def data_file(path: Path) -> str:
     m = re.search(r"asset filePath = @([^@]+)@", path.read_text())
     assert m, f"{path.name}: no filePath"
@@ -34,9 +45,9 @@ def test_gallery_has_the_scenes_the_docs_show():
     for p in SCENES:
         text = p.read_text()
         assert text.startswith("#usda 1.0\n# vrwarp gallery: "), f"{p.name}: opens with a comment saying what it shows"
-        assert "../shared/real-data/" in text.split("\n(\n", 1)[0]  # ... and where its data comes from
+        assert "scenes/gallery/data/" in text.split("\n(\n", 1)[0]  # ... and where its data comes from
         rel = data_file(p)
-        assert rel.startswith("../../../shared/real-data/"), rel  # read in place, never copied into the repo
+        assert rel.startswith("data/") and "shared" not in text, rel  # never a path outside the repository
         assert f"scenes/gallery/{p.name}" in doc and f"img/gallery_{p.stem}.png" in doc
         assert (ROOT / "docs" / "img" / f"gallery_{p.stem}.png").is_file()
     assert not list((ROOT / "scenes" / "gallery").glob("*.npy"))
@@ -44,7 +55,8 @@ def test_gallery_has_the_scenes_the_docs_show():
 
 @needs_data
 @pytest.mark.parametrize("path", SCENES, ids=[p.stem for p in SCENES])
-def test_gallery_scene_renders(path):
+def test_gallery_scene_renders(path, gallery):
+    path = gallery / path.name
     with warnings.catch_warnings():
         warnings.simplefilter("error")  # clean authoring: nothing ignored or defaulted
         scene, settings = vr.load_usd(path, 1)
@@ -58,15 +70,15 @@ def test_gallery_scene_renders(path):
 
 
 @needs_data
-def test_gallery_scenes_use_the_data_as_described():
-    head, _ = vr.load_usd(GALLERY / "ct_head.usda", 1)
+def test_gallery_scenes_use_the_data_as_described(gallery):
+    head, _ = vr.load_usd(gallery / "ct_head.usda", 1)
     meta = json.loads((REAL / "headsq_ct_64x64x93_int16.json").read_text())
     assert head.volume.grid.spacing == tuple(meta["spacing"]) and head.volume.shape == tuple(meta["shape"])
-    chi, _ = vr.load_usd(GALLERY / "chi_combustion.usda", 1)
+    chi, _ = vr.load_usd(gallery / "chi_combustion.usda", 1)
     assert chi.transfer.scale == "log10"
     lo, hi = np.log10(chi.volume.values.min()), np.log10(chi.volume.values.max())
     assert hi - lo > 6 and chi.transfer.opacity_positions[0] <= lo and chi.transfer.opacity_positions[-1] >= hi
-    cth, _ = vr.load_usd(GALLERY / "cth_armor.usda", 1)
+    cth, _ = vr.load_usd(gallery / "cth_armor.usda", 1)
     meta = json.loads((REAL / "cth_vf_armor_128x64x64_rectilinear.json").read_text())
     assert isinstance(cth.volume.grid, vr.RectilinearGrid)
     for axis in "xyz":  # cell data: the nodes are the cell centres

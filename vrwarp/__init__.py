@@ -9,6 +9,8 @@ filter, no Warp, pxr or OpenImageIO import): Warp loads on the first render, pxr
 from ._version import __version__
 from .effects import EffectSet, effect_set
 from .errors import InputError, PaperClampWarning, RenderError, SceneFileError, VrwarpError
+from .io.names import expand_pattern
+from .jobs import parse_frames
 from .renderer import Levers, Renderer, render
 from .scene import (
     AmbientLight,
@@ -47,5 +49,5 @@ __all__ = [
     "AmbientLight", "Camera", "DirectionalLight", "EffectSet", "GridKind", "InputError", "Levers", "Material",
     "PaperClampWarning", "PointLight", "RectilinearGrid", "RenderError", "RenderSettings", "Renderer", "Scene",
     "SceneFileError", "SpotLight", "TransferFunction", "UniformGrid", "Volume", "VrwarpError", "__version__",
-    "effect_set", "load_usd", "render", "write_image",
+    "effect_set", "expand_pattern", "load_usd", "parse_frames", "render", "write_image",
 ]

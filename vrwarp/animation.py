@@ -1,7 +1,7 @@
 """Time series of volumes and frame-by-frame animation rendering, from Python (no USD).
 
 NumPy and the public vrwarp API only: no pxr; OpenImageIO only through
-:mod:`vrwarp.p5_frames` (imported when the first frame is written).
+:mod:`vrwarp.io.frames` (imported when the first frame is written).
 
 A :class:`TimeSeries` is a sequence of :class:`vrwarp.Volume` objects, one per frame, from
 
@@ -23,7 +23,7 @@ once and every one of those frames gets the same ``Volume`` object. That also le
 keep its device copy and gradients. ``series.reads`` counts the reads done.
 
 :func:`render_animation` renders ``scene_for_frame(frame)`` for each frame and writes each
-image atomically with :func:`vrwarp.p5_frames.write_frame`::
+image atomically with :func:`vrwarp.jobs.write_rendered`::
 
     series = TimeSeries(sorted(glob.glob("run/density.*.npy")), grid=vr.UniformGrid(spacing=(0.5,) * 3))
     base = vr.Scene(volume=series[0], transfer=tf, camera=camera, lights=lights)
@@ -233,7 +233,7 @@ class TimeSeries:
             except (OSError, ValueError) as exc:
                 raise InputError(f"{path}: cannot read as .npy: {exc}") from None
             return self._wrap(values, str(path))
-        from .readers import read_volume
+        from .io.readers import read_volume
 
         vol = read_volume(path, self.format, **self.reader_options)
         return self._wrap(vol, str(path))

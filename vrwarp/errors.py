@@ -37,7 +37,7 @@ class RenderError(VrwarpError, RuntimeError):
 
 
 class PaperClampWarning(UserWarning):
-    """'paper' compositing would have made a transmittance grow; it was clamped (SPEC 6)."""
+    """'paper' compositing would have made a transmittance grow; it was clamped (rendering model §6)."""
 
 
 @contextmanager

@@ -29,8 +29,8 @@ Design (docs/scale.md has the user's side):
   Whatever a killed worker left under a temporary name is removed by the
   client at the end; a final name only ever holds a complete frame.
 - **Resume.** ``--resume`` is checked by the worker that gets the frame, exactly
-  as in a serial run: a frame whose file is a readable image of the frame's
-  size is skipped (and counted as finished by the progress bar).
+  as in a serial run: a frame whose file passes the writer's verification (its
+  sidecar's size and SHA-256, a whole decode at the frame's size) is skipped (and counted as finished by the progress bar).
 - **Threads per frame.** Unless ``--threads`` is given, a frame uses
   ``cores // (Dask worker threads on that host)`` threads, at least 1: with
   ``--workers 2`` on a 2-core machine each process renders its frame with one
@@ -79,32 +79,51 @@ def check_address(address) -> str:
 def connect(address: str, timeout: float):
     """A Dask Client for the scheduler at ``address``, within ``timeout`` seconds or an InputError.
 
-    distributed's own timeout does not bound a handshake with a peer that accepts and never answers,
-    so the connection is made on a daemon thread and abandoned at the deadline."""
+    distributed's own timeout does not bound a handshake with a peer that accepts and never
+    answers, so the scheduler is first asked who it is (``identity``) under a hard deadline: a
+    silent peer, garbage or another kind of server is refused before any Client exists."""
     address = check_address(address)
     if not timeout > 0:
         raise InputError(f"--timeout: expected a number of seconds > 0, got {timeout!r}", field="--timeout")
+    import asyncio
+
     from distributed import Client
+    from distributed.comm import connect as comm_connect
+
+    async def identity():
+        comm = await comm_connect(address, timeout=timeout)
+        try:
+            await comm.write({"op": "identity"})
+            return await comm.read()
+        finally:
+            await comm.close()
 
     box: dict = {}
 
-    def attempt():
+    def probe():  # its own event loop, on a daemon thread that may be abandoned
         try:
-            box["client"] = Client(address, timeout=timeout, set_as_default=False)
+            # a little past the connect timeout: a refused port reports itself as such first
+            box["reply"] = asyncio.run(asyncio.wait_for(identity(), timeout + 0.5))
         except BaseException as exc:  # noqa: BLE001 - reported below, in the caller's thread
             box["error"] = exc
 
-    thread = threading.Thread(target=attempt, name="vrwarp-dask-connect", daemon=True)
+    thread = threading.Thread(target=probe, name="vrwarp-dask-probe", daemon=True)
     thread.start()
-    thread.join(timeout + 1.0)
-    if "client" in box:
-        return box["client"]
-    if thread.is_alive():
+    thread.join(timeout + 1.5)
+    reply, exc = box.get("reply"), box.get("error")
+    if thread.is_alive() or isinstance(exc, (TimeoutError, asyncio.TimeoutError)):
         raise InputError(f"--scheduler {address}: no answer from a Dask scheduler within {timeout:g} s "
                          f"(--timeout); is it a Dask scheduler, and reachable?", field="--scheduler")
-    exc = box.get("error")
-    raise InputError(f"--scheduler {address}: cannot connect to a Dask scheduler there "
-                     f"({type(exc).__name__}: {str(exc)[:200]})", field="--scheduler") from None
+    if exc is not None:
+        raise InputError(f"--scheduler {address}: cannot connect to a Dask scheduler there "
+                         f"({type(exc).__name__}: {str(exc)[:200]})", field="--scheduler") from None
+    if not (isinstance(reply, dict) and reply.get("type") == "Scheduler"):
+        raise InputError(f"--scheduler {address}: the server there is not a Dask scheduler", field="--scheduler")
+    try:
+        return Client(address, timeout=timeout, set_as_default=False)
+    except (OSError, TimeoutError) as exc:
+        raise InputError(f"--scheduler {address}: cannot connect to a Dask scheduler there "
+                         f"({type(exc).__name__}: {exc})", field="--scheduler") from None
 
 
 def require(flag: str = "--workers") -> None:
@@ -120,7 +139,7 @@ class FrameJob:
 
     ``scene`` is an absolute path that must name the same file on every worker;
     ``overrides`` are the CLI's changes to the scene's render settings (see
-    :func:`vrwarp.cli.overrides_from_args`); ``host_threads`` maps a worker host
+    :func:`vrwarp.cli.render.overrides_from_args`); ``host_threads`` maps a worker host
     to the Dask worker threads on it (for the default threads per frame).
     """
 

@@ -1,7 +1,7 @@
 """Scene description: plain frozen dataclasses over NumPy, validated on construction.
 
 This layer imports neither Warp, nor pxr, nor OpenImageIO. Everything the
-renderer needs is here, in the units of SPEC.md: lengths in world units unless
+renderer needs is here, in the units of docs/rendering-model.md: lengths in world units unless
 a docstring says "local" (the volume's grid-local units), angles in degrees,
 4x4 matrices in the column-vector convention ``p_world = M @ [p, 1]``. How to
 render it (:class:`RenderSettings`) is :mod:`vrwarp.settings`.
@@ -204,7 +204,7 @@ class Volume:
         return float(min(np.min(np.diff(a)) for a in self.axes()))
 
     def world_scale(self) -> float:
-        """``s = |det(linear part)|^(1/3)``: local lengths times s are world lengths (SPEC 4)."""
+        """``s = |det(linear part)|^(1/3)``: local lengths times s are world lengths (rendering model §4)."""
         return float(abs(np.linalg.det(self.world_from_grid[:3, :3])) ** (1.0 / 3.0))
 
     def corners_world(self) -> np.ndarray:
@@ -238,7 +238,7 @@ def _knots(positions, name: str) -> np.ndarray:
 
 @dataclass(frozen=True, eq=False)
 class TransferFunction:
-    """Colour and opacity knots over data values (SPEC 4).
+    """Colour and opacity knots over data values (rendering model §4).
 
     ``opacities`` hold for a ray segment of length ``unit_distance`` (local units;
     None: the volume's smallest node spacing). Between knots: "linear" or
@@ -356,11 +356,14 @@ def _light_common(self, kind: str) -> None:
 
 
 def _unit(v, name: str) -> tuple[float, float, float]:
+    """``v / |v|``, scaled by its largest component first so that neither |v|^2 overflows (1e300)
+    nor underflows (1e-320)."""
     a = np.array(_vec(v, 3, name))
-    n = float(np.linalg.norm(a))
-    if not n > 0:
+    m = float(np.max(np.abs(a)))
+    if not m > 0:
         raise InputError(f"{name}: must be a non-zero vector", field=name)
-    return tuple(float(x) for x in a / n)
+    a = a / m
+    return tuple(float(x) for x in a / float(np.linalg.norm(a)))
 
 
 @dataclass(frozen=True)
@@ -420,7 +423,7 @@ class PointLight:
 
 @dataclass(frozen=True)
 class SpotLight(PointLight):
-    """A point light shaped by a cone around ``axis`` (world; UsdLux ShapingAPI semantics, SPEC 5).
+    """A point light shaped by a cone around ``axis`` (world; UsdLux ShapingAPI semantics, rendering model §5).
 
     ``cone_angle`` is the half-angle in degrees, ``softness`` in [0, 1], ``focus`` >= 0.
     """
@@ -446,7 +449,7 @@ class SpotLight(PointLight):
 
 @dataclass(frozen=True, eq=False)
 class Camera:
-    """A UsdGeom.Camera: looks down its local -Z with +Y up (SPEC 6).
+    """A UsdGeom.Camera: looks down its local -Z with +Y up (rendering model §6).
 
     Focal length, apertures and offsets are in tenths of a scene unit (USD's
     convention); ``clipping_range`` is (near, far) depth in world units.
@@ -608,7 +611,7 @@ def check_values_float32(volume: Volume) -> None:
 
 
 def check_precision(scene: Scene, precision: str, *, check_values: bool = True) -> None:
-    """Refuse a scene that ``precision`` cannot represent (SPEC 8): an InputError naming the field.
+    """Refuse a scene that ``precision`` cannot represent (rendering model §8): an InputError naming the field.
 
     float64 holds every valid scene. float32 cannot hold values beyond +-3.4e38, and rounding to it
     can merge grid coordinates or transfer-function knots that are distinct in float64 (a silently

@@ -31,7 +31,7 @@ class RenderSettings:
     ``samples_per_ray`` (exactly that many planes over the volume's depth) wins over it.
     ``cell_lookup`` picks how rectilinear grids find a sample's cell: "table" (O(1)
     bucket table + short walk) or "search" (the paper's per-axis search); both are exact.
-    ``gradient`` is how a sample's gradient is estimated (SPEC 3): "paper" (interpolated
+    ``gradient`` is how a sample's gradient is estimated (rendering model §3): "paper" (interpolated
     node gradients), "analytic" (of the trilinear interpolant) or "central" (central
     differences of the reconstructed field at the sample).
     The screen is split into tiles (the paper's screen split): ``tile_size`` (w, h) pixels,

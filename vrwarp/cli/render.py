@@ -123,6 +123,9 @@ def cmd_render(args, console) -> int:
     t_open = time.perf_counter()
     usd = UsdScene(scene_path)
     open_seconds = time.perf_counter() - t_open
+    if not args.frames and len(usd.frames) > jobs.MAX_FRAMES:
+        raise InputError(f"{args.scene}: the stage's time range holds {len(usd.frames):,} frames; at most "
+                         f"{jobs.MAX_FRAMES:,} in one run (pick some with --frames)", field="--frames")
     frames = jobs.parse_frames(args.frames) if args.frames else list(usd.frames)
     if usd.has_time_range:
         outside = [f for f in frames if not usd.frames[0] <= f <= usd.frames[-1]]

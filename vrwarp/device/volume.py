@@ -29,7 +29,7 @@ BUCKETS_PER_NODE_MAX = 16  # bounds the rectilinear lookup table at 16 buckets (
 
 @dataclass(frozen=True)
 class BucketTable:
-    """O(1) exact cell lookup on one axis (SPEC 2), built in the device's precision.
+    """O(1) exact cell lookup on one axis (rendering model §2), built in the device's precision.
 
     Uniform buckets over [x0, x_last]; a point's bucket is ``floor((v - x0) * inv_width)``
     clamped to [0, count - 1], computed on the host with the same float arithmetic as on
@@ -77,7 +77,7 @@ def bucket_table(coords: np.ndarray, precision: str = "float64") -> BucketTable:
     base = (before - 1).astype(np.int64)
     first = np.minimum(before, n - 1)
     split = np.where((before < n) & (b[first] == np.arange(count)), x[first], dt(np.inf)).astype(dt)
-    split[before == n - 1] = np.inf  # the last node's bucket: the last cell also takes x_last (SPEC 2)
+    split[before == n - 1] = np.inf  # the last node's bucket: the last cell also takes x_last (rendering model §2)
     multi = per_bucket > 1
     base[multi] = -2 - before[multi]
     cell_lo = np.clip(before - 1, 0, max(n - 2, 0))
@@ -123,7 +123,7 @@ class DeviceVolume:
     cells: tuple  # per axis: wp.array of vec2 (x[i], 1 / (x[i+1] - x[i])) per cell
     cell_min: wp.array  # per cell: its 8 nodes' value range, for empty-space skipping
     cell_max: wp.array
-    nodes: wp.array | None = None  # vec4 per node: (gx, gy, gz, value), node gradients of SPEC 3
+    nodes: wp.array | None = None  # vec4 per node: (gx, gy, gz, value), node gradients of rendering model §3
     gradients: wp.array | None = None  # vec3 view of nodes' gradient part
     g_eps: float = 0.0
     version: int = 0  # Volume.version these were computed from
@@ -188,7 +188,7 @@ def build_device_volume(volume: Volume, p: Precision, device) -> DeviceVolume:
 
 
 def add_node_gradients(dv: DeviceVolume, volume: Volume, p: Precision, device) -> None:
-    """The node gradients of SPEC 3 beside the values (one vec4 per node) and g_eps from their largest norm."""
+    """The node gradients of rendering model §3 beside the values (one vec4 per node) and g_eps from their largest norm."""
     dtype, T = p.dtype, p.T
     nodes = wp.empty(volume.shape, dtype=T.vec4, device=device)
     wp.launch(node_gradient_kernel(dtype), dim=volume.shape, inputs=[dv.values, *dv.axes], outputs=[nodes],

@@ -15,7 +15,7 @@ __all__ = ["SlabPlan", "plan_slabs", "Tile", "split_tiles", "bytes_per_pixel", "
 
 @dataclass(frozen=True)
 class SlabPlan:
-    """The planes of a frame (SPEC 6), world units along the camera's forward axis."""
+    """The planes of a frame (rendering model §6), world units along the camera's forward axis."""
 
     t_near: float
     t_far: float

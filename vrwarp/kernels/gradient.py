@@ -1,4 +1,4 @@
-"""Gradients and normals (SPEC 3): node gradients once per volume, the gradient and normal at a sample.
+"""Gradients and normals (rendering model §3): node gradients once per volume, the gradient and normal at a sample.
 
 Node gradients are computed once per volume, on its device, by central differences
 with the per-axis denominators ``x[i+1] - x[i-1]`` (one-sided at the ends), so the same
@@ -135,7 +135,7 @@ def normal_funcs(dtype):
 
 @functools.cache
 def sample_gradient_func(dtype, grid_kind: str, mode: str):
-    """The grid-local gradient at a sample, by mode (SPEC 3; the accuracy study compares them).
+    """The grid-local gradient at a sample, by mode (rendering model §3; the accuracy study compares them).
 
     paper:    trilinear interpolation of the 8 node gradients of the cell (the paper's; the shading
               kernel fetches them together with the values, see sweep.shade_func)

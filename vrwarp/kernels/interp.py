@@ -1,4 +1,4 @@
-"""Reconstruction on the grid (SPEC 2): sample points, cell lookup per grid kind, trilinear and nearest.
+"""Reconstruction on the grid (rendering model §2): sample points, cell lookup per grid kind, trilinear and nearest.
 
 A sample at depth t on a ray is ``origin + t * step`` (ray setup and the plane sweep
 form it with the same function, so they agree bit for bit). Its cell is found by
@@ -49,7 +49,7 @@ def sample_funcs(dtype, grid_kind: str = GRID_UNIFORM):
 
     @wp.func
     def fraction_uniform(p: vec3, cell: wp.vec3i, grid: T.GridArg):
-        """Fractions u, v, w of p in its cell (SPEC 2)."""
+        """Fractions u, v, w of p in its cell (rendering model §2)."""
         f = wp.cw_mul(p - grid.lo, grid.inv_spacing)
         return vec3(wp.clamp(f[0] - dtype(cell[0]), zero, one), wp.clamp(f[1] - dtype(cell[1]), zero, one),
                     wp.clamp(f[2] - dtype(cell[2]), zero, one))
@@ -121,7 +121,7 @@ def sample_funcs(dtype, grid_kind: str = GRID_UNIFORM):
 
     @wp.func
     def locate(p: vec3, grid: T.GridArg):
-        """The cell holding p and p's fractions in it (SPEC 2)."""
+        """The cell holding p and p's fractions in it (rendering model §2)."""
         cell = cell_of(p, grid)
         return cell, fraction_in(p, cell, grid)
 

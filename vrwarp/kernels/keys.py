@@ -1,4 +1,4 @@
-"""The keys the kernel factories are specialized on (SPEC 7). No Warp here: host code imports it freely.
+"""The keys the kernel factories are specialized on (rendering model §7). No Warp here: host code imports it freely.
 
 An :class:`EffectSet` holds kinds, never values, so moving a light or editing a
 transfer function reuses the compiled variant. The grid kind is a closed set of
@@ -13,7 +13,7 @@ from dataclasses import dataclass, fields
 
 
 class GridKey(enum.StrEnum):
-    """How a sample finds its cell (SPEC 2)."""
+    """How a sample finds its cell (rendering model §2)."""
 
     UNIFORM = "uniform"
     RECTILINEAR_SEARCH = "rectilinear-search"  # the paper's per-axis binary search
@@ -32,7 +32,7 @@ class EffectSet:
     interpolation: str = "trilinear"
     compositing: str = "physical"
     projection: str = "perspective"  # orthographic: every ray has the same direction, step and segment ratio
-    gradient: str = "paper"  # paper | analytic | central (SPEC 3; only when normals are needed)
+    gradient: str = "paper"  # paper | analytic | central (rendering model §3; only when normals are needed)
     shading: bool = True  # False: emission-absorption only (I = c)
     ambient: bool = False
     diffuse: bool = False

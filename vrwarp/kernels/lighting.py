@@ -1,4 +1,4 @@
-"""Lighting (SPEC 5): Phong terms per light kind and the shaded colour of one sample.
+"""Lighting (rendering model §5): Phong terms per light kind and the shaded colour of one sample.
 
 Specialized on the scene's :class:`~vrwarp.kernels.keys.EffectSet`: code for absent
 light kinds, specular or diffuse terms does not exist in the compiled variant.
@@ -16,7 +16,7 @@ from .types import DTYPES, types_for
 
 @functools.cache
 def light_funcs(dtype, diffuse: bool, specular: bool):
-    """Phong terms per light kind (SPEC 5); diffuse/specular parts exist only if called for."""
+    """Phong terms per light kind (rendering model §5); diffuse/specular parts exist only if called for."""
     T = types_for(dtype)
     vec3 = T.vec3
     big = dtype(3.4028234663852886e38 if dtype is wp.float32 else 1.7976931348623157e308)
@@ -26,7 +26,7 @@ def light_funcs(dtype, diffuse: bool, specular: bool):
 
     @wp.func
     def saturate(v: vec3):
-        """Clamp to the largest finite value: a light next to a sample is bright, never inf (SPEC 5)."""
+        """Clamp to the largest finite value: a light next to a sample is bright, never inf (rendering model §5)."""
         return vec3(wp.min(v[0], big), wp.min(v[1], big), wp.min(v[2], big))
 
     @wp.func
@@ -120,7 +120,7 @@ def light_funcs(dtype, diffuse: bool, specular: bool):
             l = wp.max(light, 0)
             d = lights.spot_pos[l] - p
             r = wp.length(d)
-            if r > zero:  # r == 0: L = 0, so no diffuse or specular (SPEC 5)
+            if r > zero:  # r == 0: L = 0, so no diffuse or specular (rendering model §5)
                 to_light = d / r
                 if wp.dot(n, to_light) > zero:
                     s = spot_factor(to_light, lights.spot_axis[l], lights.spot_cone[l], lights.spot_softness[l],
@@ -138,7 +138,7 @@ def light_funcs(dtype, diffuse: bool, specular: bool):
 
 @functools.cache
 def shade_funcs(effects: EffectSet):
-    """The shaded colour I of one sample (SPEC 5), specialized on the effect set."""
+    """The shaded colour I of one sample (rendering model §5), specialized on the effect set."""
     dtype = DTYPES[effects.precision]
     T = types_for(dtype)
     vec3 = T.vec3

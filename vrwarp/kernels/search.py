@@ -14,7 +14,7 @@ def cell_search_func(dtype):
 
     @wp.func
     def search_cell(x: wp.array(dtype=dtype), top_step: int, v: dtype):
-        """The largest i in [0, n-2] with x[i] <= v (0 if none): SPEC 2's cell, the last one taking x_last.
+        """The largest i in [0, n-2] with x[i] <= v (0 if none): rendering model §2's cell, the last one taking x_last.
 
         A binary search by halving steps (top_step: the largest power of two <= n - 2), two
         steps at a time: the three probes of a double step do not depend on each other (the

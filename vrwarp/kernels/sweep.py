@@ -1,6 +1,6 @@
 """The plane sweep: the per-process @wp.func bodies, and a whole tile in one CPU launch.
 
-Per tile: process 1 sets up each pixel's ray (SPEC 6: its sample position per unit
+Per tile: process 1 sets up each pixel's ray (rendering model §6: its sample position per unit
 depth in world and grid-local space, the view vector, the opacity-correction exponent
 ``LEN / (s * L_ref)``, the range of planes whose samples lie in the closed domain,
 C = 0 and T = 1) and the pixels are listed by first plane (the entrants of each plane).
@@ -87,7 +87,7 @@ def ray_setup_func(dtype):
 
     @wp.func
     def pixel_ray(view: T.ViewArg, tile: wp.vec4i, pixel: int):
-        """(origin, direction) of a tile pixel's ray (SPEC 6); tile = (row0, row step, col0, col count)."""
+        """(origin, direction) of a tile pixel's ray (rendering model §6); tile = (row0, row step, col0, col count)."""
         col = tile[2] + pixel % tile[3]
         row = tile[0] + tile[1] * (pixel / tile[3])
         ndc_x = dtype(2.0) * (dtype(col) + half) / dtype(view.width) - one
@@ -179,7 +179,7 @@ def advance_func(dtype, grid_kind: str = GRID_UNIFORM, skip_empty: bool = True, 
     with ``skip_empty``, it lies in a cell the transfer function does not make fully
     transparent (such a sample changes neither C nor T). Process 1 made the plane range
     exactly the planes whose sample lies in the closed domain, so none is tested here. Each live
-    sample's cell and fractions (SPEC 2) go into the list beside it.
+    sample's cell and fractions (rendering model §2) go into the list beside it.
 
     A worker loop: worker w of ``stride`` takes candidates w, w + stride, ... (one worker
     on the CPU, where the arguments are then read once per launch; one per candidate on a GPU).

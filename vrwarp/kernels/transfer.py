@@ -1,4 +1,4 @@
-"""The transfer function on the device (SPEC 4): colour and opacity knots, linear or constant."""
+"""The transfer function on the device (rendering model §4): colour and opacity knots, linear or constant."""
 
 import functools
 from types import SimpleNamespace
@@ -33,7 +33,7 @@ def transfer_funcs(dtype):
     def knot_interval(x: wp.array(dtype=dtype), inv_width: wp.array(dtype=dtype), constant: int, top_step: int,
                       v: dtype):
         """(i, w): the knots' interval at v and the weight in it (constant: w = 0), so that the function
-        is y[i] (1 - w) + y[i + 1] w (``at_knots``); linear or constant, clamped outside (SPEC 4).
+        is y[i] (1 - w) + y[i + 1] w (``at_knots``); linear or constant, clamped outside (rendering model §4).
 
         Branch-free in the common case: the interval is found by the grid's binary search
         (top_step: the largest power of two <= n - 2) and the ends fall out of a clamped

@@ -66,7 +66,7 @@ def _grid_struct(dtype, vec3):
 def _view_struct(dtype, vec3, mat33):
     @wp.struct
     class ViewArg:
-        """Camera (world), the world->grid map and the slab planes (SPEC 6)."""
+        """Camera (world), the world->grid map and the slab planes (rendering model §6)."""
 
         eye: vec3
         right: vec3
@@ -184,7 +184,7 @@ def _tile_structs(dtype, vec3):
         counts: wp.array2d(dtype=wp.int32)  # per plane: (live samples, active pixels after it)
         live: wp.array(dtype=wp.int32)  # the live samples' pixels,
         live_cell: wp.array(dtype=wp.vec3i)  # their cells
-        live_fraction: wp.array(dtype=vec3)  # and fractions (SPEC 2)
+        live_fraction: wp.array(dtype=vec3)  # and fractions (rendering model §2)
         clamp_flag: wp.array(dtype=wp.int32)  # paper compositing: set when T was clamped
 
     return RayArg, ListArg

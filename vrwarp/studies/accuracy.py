@@ -33,7 +33,7 @@ image of the renderer's model, so the interpolation and gradient variants measur
 they move the image from the baseline model. The **Marschner–Lobb** signal (the standard
 volume-reconstruction benchmark) has a closed form: its reference is a float64 NumPy ray
 marcher here that samples the analytic function and its analytic gradient, with the same
-camera, planes, transfer function, lights and compositing as SPEC.md, so its error measures
+camera, planes, transfer function, lights and compositing as docs/rendering-model.md, so its error measures
 reconstruction and sampling together, and the gradient variants are judged against the
 true gradient.
 
@@ -141,7 +141,7 @@ def marschner_lobb_reference(scene: vs.Scene, settings: RenderSettings, planes: 
     """Float64 reference image of a Marschner–Lobb scene from the analytic signal and gradient.
 
     Same camera, planes (``planes`` of them over the volume's depth), domain box, transfer
-    function, lights, material and compositing as the renderer (SPEC 4-6); only the field
+    function, lights, material and compositing as the renderer (rendering model §4-6); only the field
     and its gradient come from the closed form instead of the grid. ``settings`` gives the
     image size, compositing, early termination and background (use ``early_termination=0``
     for a reference). Returns linear RGBA, float64 ``(H, W, 4)``.
@@ -244,7 +244,7 @@ def analytic_reference(scene: vs.Scene, settings: RenderSettings, planes: int, *
                 A = (1.0 - a) ** ratio
                 C[idx] += shaded * ((1.0 - A) * t_old)[:, None]
                 T[idx] = t_old * A
-            else:  # "paper" (SPEC 6): A = 1 - a, T *= A * LEN / (s L_ref), never growing
+            else:  # "paper" (rendering model §6): A = 1 - a, T *= A * LEN / (s L_ref), never growing
                 C[idx] += shaded * (a * t_old)[:, None]
                 T[idx] = t_old * np.minimum((1.0 - a) * ratio, 1.0)
     rgb = cam.exposure_scale * (C + T[:, None] * background)
@@ -252,7 +252,7 @@ def analytic_reference(scene: vs.Scene, settings: RenderSettings, planes: int, *
 
 
 def _light_vectors(light, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(L, S) of a non-ambient light at world points p (SPEC 5): unit vectors to the light and the
+    """(L, S) of a non-ambient light at world points p (rendering model §5): unit vectors to the light and the
     attenuation x shaping factor per channel, (M, 3) each."""
     m = p.shape[0]
     if isinstance(light, vs.DirectionalLight):

@@ -1,4 +1,4 @@
-"""USD scene reader (SPEC section 9): the only package of vrwarp that imports ``pxr``.
+"""USD scene reader (rendering model §9): the only package of vrwarp that imports ``pxr``.
 
 ``UsdScene(path)`` opens a stage once and turns any integer frame into the plain
 dataclasses of :mod:`vrwarp.scene` (``frame(f) -> (Scene, RenderSettings)``);

@@ -28,7 +28,7 @@ SETTINGS_API = "VrwarpRenderSettingsAPI"
 
 #: field formats read whole by vrwarp.readers (grid included); npy/npz/raw are bare arrays
 FILE_FORMATS = ("cube", "chgcar", "vtk", "json")
-DEFAULT_RESOLUTION = (640, 480)  # when the stage has no RenderSettings prim (SPEC 9)
+DEFAULT_RESOLUTION = (640, 480)  # when the stage has no RenderSettings prim (rendering model §9)
 
 
 class UsdSceneWarning(UserWarning):
@@ -156,7 +156,11 @@ def detail(exc: BaseException) -> str:
 
 def first_line(exc) -> str:
     """The first non-empty line of an exception's text (Tf messages run over several)."""
-    for line in str(exc).strip().splitlines():
+    try:
+        text = str(exc)
+    except UnicodeError:  # a Tf error quoting bytes that are not UTF-8
+        return f"{type(exc).__name__} (its message is not UTF-8 text)"
+    for line in text.strip().splitlines():
         if line.strip():
             return line.strip()
     return type(exc).__name__

@@ -181,7 +181,9 @@ def _light(at: Attrs, prim, kind: str, t):
         angle = float(_value(at, prim, UsdLux.DistantLight(prim).GetAngleAttr(), "inputs:angle", t))
         if not normalize and angle != 0.0:
             strength *= 2.0 * math.pi * (1.0 - math.cos(math.radians(angle) / 2.0))
-        if not np.linalg.norm(minus_z) > 0:
+        if not np.all(np.isfinite(minus_z)):
+            raise at.error(prim, "xformOp", "the light's transform is not finite (an overflowing scale?)")
+        if not np.any(np.asarray(minus_z) != 0):
             raise at.error(prim, "xformOp", "the light's transform collapses its -Z axis")
         return DirectionalLight(direction=minus_z, color=color, intensity=strength, diffuse=diffuse,
                                 specular=specular)

@@ -18,6 +18,7 @@ from ..scene import Scene
 from ..settings import RenderSettings
 from . import convert
 from .attrs import FIELD_TYPE, MALFORMED, VOLUME_API, Attrs, detail, first_line
+from .layers import check_layers, usd_stderr_dropped
 from .volume import FieldReader
 
 
@@ -51,10 +52,12 @@ class UsdScene:
     def __init__(self, path):
         self.path = Path(path)
         self.name = str(path)
-        if not self.path.is_file():
+        if not self.path.exists():
             raise SceneFileError(f"{self.name}: scene file not found")
+        self._layer_warnings = check_layers(self.path)  # before USD can block on a FIFO
         try:
-            self.stage = Usd.Stage.Open(str(self.path))
+            with usd_stderr_dropped(bool(self._layer_warnings)):
+                self.stage = Usd.Stage.Open(str(self.path))
         except Tf.ErrorException as exc:
             raise SceneFileError(f"{self.name}: cannot open the USD stage: {first_line(exc)}") from None
         if self.stage is None:
@@ -81,10 +84,13 @@ class UsdScene:
         """Everything static over the frames: time range, prims, warnings."""
         self.attrs = at = Attrs(self.name)
         stage = self.stage
-        start, end = stage.GetStartTimeCode(), stage.GetEndTimeCode()
-        frames = list(range(math.ceil(start), math.floor(end) + 1))
-        self.frames = frames or [int(math.floor(start))]
+        for text in getattr(self, "_layer_warnings", ()):
+            at.warn(text)
+        self.frames = _frame_range(self.name, stage)
         self.fps = float(stage.GetTimeCodesPerSecond())
+        if not (math.isfinite(self.fps) and self.fps > 0):
+            raise SceneFileError(f"{self.name}: timeCodesPerSecond = {self.fps!r}; expected a finite number > 0",
+                                 field="timeCodesPerSecond")
         self.has_time_range = bool(stage.HasAuthoredTimeCodeRange())
         prims = list(stage.Traverse())
         self.settings_prim = find_settings(at, stage, prims)
@@ -128,6 +134,9 @@ class UsdScene:
 
     def _frame(self, frame=None) -> tuple[Scene, RenderSettings]:
         t = self.time(self.frames[0] if frame is None else frame)
+        if self.has_time_range and int(t.GetValue()) not in self.frames:
+            raise InputError(f"frame: {frame!r} is outside the scene's frame range {self.frames[0]}-{self.frames[-1]} "
+                             f"({self.name})", field="frame")
         at = self.attrs
         camera = convert.camera(at, self.camera_prim, t)
         volume, _ = self.field.volume(t)
@@ -183,6 +192,16 @@ class UsdScene:
                 if attr.GetNumTimeSamples() > 1:
                     out.append(f"{prim.GetPath()}.{attr.GetName()}")
         return out
+
+
+def _frame_range(name: str, stage) -> range:
+    """The stage's integer frames, start..end (a range: a huge one costs nothing until used)."""
+    start, end = stage.GetStartTimeCode(), stage.GetEndTimeCode()
+    if not (math.isfinite(start) and math.isfinite(end)):
+        raise SceneFileError(f"{name}: startTimeCode {start!r} .. endTimeCode {end!r}: expected finite time codes",
+                             field="startTimeCode")
+    first, last = math.ceil(start), math.floor(end)
+    return range(first, last + 1) if last >= first else range(math.floor(start), math.floor(start) + 1)
 
 
 def load_usd(path, frame=None) -> tuple[Scene, RenderSettings]:

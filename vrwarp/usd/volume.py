@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 from pxr import UsdGeom
 
-from .. import readers
+from ..io import readers
 from ..errors import InputError
 from ..scene import NONFINITE_HINT, RectilinearGrid, UniformGrid, Volume
 from .attrs import BY_NAME, FIELD_ATTRS, FILE_FORMATS, Attrs, gf_to_np

@@ -1,0 +1,117 @@
+"""Readers for the volume formats simulation codes write, each returning a :class:`vrwarp.Volume`.
+
+NumPy only (no Warp, pxr or OpenImageIO). ``docs/formats.md`` is the user-facing page;
+in short:
+
+=============  ==============================  ===========================================
+format token   files                           reader
+=============  ==============================  ===========================================
+``cube``       Gaussian cube ``.cube``/``.cub``  :func:`read_cube` (lengths in bohr, or Å
+                                               when the voxel counts are negative)
+``chgcar``     VASP ``CHGCAR``, ``CHG``,        :func:`read_chgcar` (Å; values divided by
+               ``AECCAR*``, ``PARCHG*``,        the cell volume)
+               ``LOCPOT``, ``ELFCAR``
+``vtk``        VTK legacy ``.vtk`` (ASCII or    :func:`read_vtk` (STRUCTURED_POINTS,
+               big-endian BINARY)               RECTILINEAR_GRID, axis-aligned
+                                               STRUCTURED_GRID; point or cell data)
+``json``       raw binary + JSON sidecar        :func:`read_raw_json`
+=============  ==============================  ===========================================
+
+Every reader returns ``values[i, j, k]`` = the value at ``(x[i], y[j], z[k])`` (rendering model §1),
+keeps the file's length units (grid origin, spacing and coordinates are in them; nothing
+is rescaled unless a ``units=`` argument asks for it) and the stored element type
+(binary formats) or float64 (text formats). Files may be gzip-compressed (detected from
+the content). ``with_info=True`` returns ``(volume, info)`` with what the file says
+besides the field (atoms, comments, units, array names, ...).
+
+Problems with a file raise :class:`vrwarp.errors.SceneFileError` naming the file and,
+where there is one, the line (text formats), byte offset (binary data) or JSON field.
+
+One module per format: :mod:`.cube`, :mod:`.chgcar`, :mod:`.vtk` (+ :mod:`._vtk_arrays`),
+:mod:`.raw` (raw + JSON sidecar and :func:`read_array`, with the one element-type table of
+:func:`raw_dtype`) and :mod:`.npy`; shared: :mod:`._files` (reading a file, gzip), :mod:`._text`
+(token scanning and its messages), :mod:`._grid` (lattice placement, the Volume), :mod:`._args`.
+``vrwarp.readers`` re-exports the public names.
+"""
+
+from __future__ import annotations
+
+import inspect
+import os
+from pathlib import Path
+
+from ...errors import InputError
+from ._files import _err
+from .chgcar import _vasp_kind, read_chgcar
+from .cube import BOHR_IN_ANGSTROM, read_cube
+from .raw import raw_dtype, read_array, read_raw_json
+from .vtk import read_vtk
+
+__all__ = [
+    "BOHR_IN_ANGSTROM", "READERS", "format_for", "raw_dtype", "read_array", "read_chgcar", "read_cube",
+    "read_raw_json", "read_vtk", "read_volume",
+]
+
+
+#: Format token (the USD field asset's ``vrwarp:fileFormat``) -> reader.
+READERS = {
+    "cube": read_cube,
+    "chgcar": read_chgcar,
+    "vtk": read_vtk,
+    "json": read_raw_json,
+}
+
+_EXTENSIONS = {".cube": "cube", ".cub": "cube", ".vtk": "vtk", ".json": "json", ".chgcar": "chgcar"}
+
+
+def format_for(path) -> str | None:
+    """The reader token for a file name, or None when no reader here knows it.
+
+    ``.cube``/``.cub`` -> "cube"; ``.vtk`` -> "vtk"; ``.json`` -> "json"; VASP names
+    (``CHGCAR``, ``CHG``, ``AECCAR0..2``, ``PARCHG``, ``LOCPOT``, ``ELFCAR``, also with a
+    prefix/suffix such as ``Si.CHGCAR`` or ``CHGCAR_sum``, and ``*.chgcar``) -> "chgcar";
+    a trailing ``.gz`` is ignored. A ``.raw`` file maps to "json" only when its sidecar
+    (``name.raw.json`` or ``name.json``) exists; without one it is None, so a caller with
+    its own description of the raw layout (the USD field asset) keeps reading it.
+    ``.npy``/``.npz`` are None (read directly with NumPy).
+    """
+    p = Path(path)
+    name = p.name
+    if name.lower().endswith(".gz"):
+        name = name[:-3]
+    ext = os.path.splitext(name)[1].lower()
+    if ext in _EXTENSIONS:
+        return _EXTENSIONS[ext]
+    if ext == ".raw":
+        q = p.with_name(name)
+        if q.with_name(q.name + ".json").is_file() or q.with_suffix(".json").is_file():
+            return "json"
+        return None
+    if _vasp_kind(p) is not None:
+        return "chgcar"
+    return None
+
+
+def read_volume(path, format: str = "auto", **kw):
+    """Read any supported file: ``format`` is a :data:`READERS` token (``"raw"`` = ``"json"``) or
+    ``"auto"`` (from the file name, :func:`format_for`). Keyword arguments go to the reader."""
+    if not isinstance(format, str):
+        raise InputError(f"read_volume format: expected a string, got {format!r}")
+    fmt = format.lower()
+    if fmt == "raw":
+        fmt = "json"
+    if fmt == "auto":
+        fmt = format_for(path)
+        if fmt is None:
+            raise _err(path, f"unknown volume file type (known: .cube/.cub, .vtk, .json (+ .raw), VASP CHGCAR-"
+                             f"style names); pass format= one of {', '.join(READERS)}")
+    if fmt not in READERS:
+        raise InputError(f"read_volume format: expected 'auto' or one of {', '.join(READERS)}; got {format!r}")
+    reader = READERS[fmt]
+    params = inspect.signature(reader).parameters
+    unknown = [k for k in kw if k not in params or k == "path"]
+    if unknown:
+        allowed = [k for k in params if k != "path"]
+        raise InputError(f"read_volume: the {fmt!r} reader takes no argument(s) {', '.join(unknown)} "
+                         f"(it takes {', '.join(allowed)})")
+    return reader(path, **kw)
