@@ -9,7 +9,7 @@ import pytest
 from files import listing  # tests/files.py
 
 import vrwarp as vr
-from vrwarp import readers
+from vrwarp.io import readers
 from vrwarp.animation import AnimationResult, TimeSeries, render_animation
 from vrwarp.io.frames import read_image, write_frame
 

@@ -22,6 +22,7 @@ from files import listing  # tests/files.py
 from test_cli import SCENE, clean_env, run, write_scene
 
 import vrwarp as vr
+import vrwarp.readers  # noqa: F401 (vr.readers)
 from vrwarp import jobs
 from vrwarp.errors import InputError, RenderError, SceneFileError
 from vrwarp.io import frames as frames_io
@@ -346,3 +347,83 @@ def test_ctrl_c_ends_a_long_frame_between_tiles(tmp_path):
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == 130 and "interrupted" in err, err
     assert not (tmp_path / "o").exists() or listing(tmp_path / "o") == []
+
+
+# ----------------------------------------------------------------------------- readers: FIFOs, bombs, lies
+
+def _limited(code: str, address_space_bytes: int = 2**30) -> subprocess.CompletedProcess:
+    """Python ``code`` in a child under an address-space limit (a reader that allocates what a
+    small file promises would die of MemoryError there)."""
+    prelude = ("import resource, sys; resource.setrlimit(resource.RLIMIT_AS, "
+               f"({address_space_bytes}, {address_space_bytes}));\n")
+    return subprocess.run([sys.executable, "-c", prelude + code], capture_output=True, text=True, timeout=120,
+                          env=clean_env())
+
+
+@pytest.mark.parametrize("suffix", [".npy", ".cube", ".json", ".vtk"])
+def test_fifo_data_files_are_refused_not_waited_on(tmp_path, suffix):
+    fifo = tmp_path / f"data{suffix}"
+    os.mkfifo(fifo)
+    call = f"r.read_array({str(fifo)!r}, 'npy')" if suffix == ".npy" else f"r.read_volume({str(fifo)!r})"
+    code = f"import vrwarp.readers as r\ntry:\n    {call}\nexcept Exception as e:\n    print(type(e).__name__, e)\n"
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60, env=clean_env())
+    assert "SceneFileError" in res.stdout and "not a regular file" in res.stdout and str(fifo) in res.stdout, res
+
+
+def test_dev_zero_as_a_data_file_is_refused():
+    for fmt in ("cube", "vtk"):
+        with pytest.raises(SceneFileError, match="not a regular file"):
+            vr.readers.read_volume("/dev/zero", fmt)
+
+
+def test_gzip_bomb_is_refused_under_a_memory_limit(tmp_path):
+    import gzip
+
+    bomb = tmp_path / "bomb.cube.gz"
+    with gzip.open(bomb, "wb", compresslevel=1) as f:
+        f.write(b"comment\ncomment\n    1    0.0 0.0 0.0\n 1000 0.1 0 0\n 1000 0 0.1 0\n 1000 0 0 0.1\n 1 0 0 0 0\n")
+        chunk = b"0.0 " * 2**18
+        for _ in range(2**10):  # 1 GiB of text inflated (the limit: a GiB of address space), MBs on disk
+            f.write(chunk)
+    assert bomb.stat().st_size < 20 * 2**20
+    res = _limited(f"import vrwarp.readers as r\ntry:\n    r.read_cube({str(bomb)!r})\n"
+                   "except Exception as e:\n    print(type(e).__name__, e)\n")
+    assert "SceneFileError" in res.stdout and "bomb.cube.gz" in res.stdout, res.stdout + res.stderr
+    assert "MemoryError" not in res.stdout + res.stderr
+
+
+def test_npz_bomb_and_lying_npz_headers_are_refused(tmp_path):
+    import zipfile
+
+    bomb = tmp_path / "bomb.npz"
+    with zipfile.ZipFile(bomb, "w", compression=zipfile.ZIP_DEFLATED, compresslevel=1) as z:
+        with z.open("density.npy", "w", force_zip64=True) as f:
+            np.lib.format.write_array_header_1_0(f, {"descr": "<f4", "fortran_order": False,
+                                                     "shape": (512, 512, 1024)})
+            zero = bytes(2**24)
+            for _ in range(64):  # 1 GiB of zeros
+                f.write(zero)
+    assert bomb.stat().st_size < 20 * 2**20
+    code = (f"import vrwarp.readers as r\ntry:\n    r.read_array({str(bomb)!r}, 'npz')\n"
+            "except Exception as e:\n    print(type(e).__name__, e)\n")
+    res = _limited(code)
+    assert "SceneFileError" in res.stdout and "bomb.npz" in res.stdout, res.stdout + res.stderr
+    assert "MemoryError" not in res.stdout + res.stderr
+    liar = tmp_path / "liar.npz"
+    with zipfile.ZipFile(liar, "w", compression=zipfile.ZIP_DEFLATED) as z:
+        with z.open("density.npy", "w") as f:
+            np.lib.format.write_array_header_1_0(f, {"descr": "<f8", "fortran_order": False,
+                                                     "shape": (2**40, 2**20, 8)})
+            f.write(bytes(64))
+    res = _limited(code.replace(str(bomb), str(liar)))
+    assert "SceneFileError" in res.stdout and "liar.npz" in res.stdout, res.stdout + res.stderr
+    assert "MemoryError" not in res.stdout + res.stderr
+
+
+def test_vtk_dimensions_whose_product_overflows_are_refused(tmp_path):
+    path = tmp_path / "big.vtk"
+    path.write_text("# vtk DataFile Version 3.0\nbig\nASCII\nDATASET STRUCTURED_POINTS\n"
+                    "DIMENSIONS 4294967296 4294967296 4\nORIGIN 0 0 0\nSPACING 1 1 1\n"
+                    "POINT_DATA 0\nSCALARS d float 1\nLOOKUP_TABLE default\n0 0 0\n")
+    with pytest.raises(SceneFileError, match="big.vtk"):
+        vr.readers.read_vtk(path)

@@ -355,7 +355,7 @@ def test_static_volume_is_read_once_and_reused(b):
 
 def test_frame_range_and_default_frame(b):
     sc = b.scene()
-    assert sc.frames == [1, 2, 3] and sc.fps == 24 and sc.has_time_range
+    assert list(sc.frames) == [1, 2, 3] and sc.fps == 24 and sc.has_time_range
     with pytest.raises(InputError, match="integer"):
         sc.frame(1.5)
 
@@ -676,7 +676,7 @@ def test_field_transform_warns(b):
 
 def test_silicon_scene_contents():
     sc = UsdScene(SILICON)
-    assert sc.frames == list(range(1, 49)) and sc.fps == 24
+    assert list(sc.frames) == list(range(1, 49)) and sc.fps == 24
     scene, settings = sc.frame(24)
     assert scene.volume.shape == (48, 48, 48)
     assert [type(l).__name__ for l in scene.lights] == ["AmbientLight", "DirectionalLight", "PointLight", "SpotLight"]

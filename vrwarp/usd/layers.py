@@ -42,12 +42,13 @@ def check_layers(root: Path) -> list[str]:
         if not stat.S_ISREG(st.st_mode):
             raise SceneFileError(f"{what}: not a regular file (a FIFO, device or folder); USD layers must be files")
         _check_text(path, st.st_size, what)
+        cannot = "cannot open the USD stage" if referrer is None else "cannot read the USD layer"
         try:
             layer = Sdf.Layer.FindOrOpen(str(path))
         except Tf.ErrorException as exc:
-            raise SceneFileError(f"{what}: cannot read the USD layer: {first_line(exc)}") from None
+            raise SceneFileError(f"{what}: {cannot}: {first_line(exc)}") from None
         if layer is None:
-            raise SceneFileError(f"{what}: cannot read the USD layer")
+            raise SceneFileError(f"{what}: {cannot}")
         for dep in layer.GetCompositionAssetDependencies():
             if not dep or "://" in dep or dep.startswith("anon:"):
                 continue

@@ -42,7 +42,7 @@ def _is_integral(frame) -> bool:
 class UsdScene:
     """A USD stage opened once; ``frame(f)`` gives that frame's ``(Scene, RenderSettings)``.
 
-    Attributes useful to callers: ``path``, ``frames`` (list of integer time
+    Attributes useful to callers: ``path``, ``frames`` (a ``range`` of the integer time
     codes from the stage's start to end), ``fps`` (timeCodesPerSecond),
     ``camera_path``, ``settings_path`` (or None), ``volume_path``,
     ``field_path``, ``lights`` (:class:`LightInfo` per light prim) and

@@ -7,7 +7,7 @@ from __future__ import annotations
 import numpy as np
 
 from ...errors import SceneFileError
-from ._files import _err
+from ._files import _err, check_promise
 
 
 def _is_text(token: str) -> bool:
@@ -69,6 +69,7 @@ class _Reader:
         The numbers must end at a line end; a line starting with text (a keyword) or the
         end of the file before n numbers is "truncated". dtype None: count only.
         """
+        check_promise(self.path, n, what, self.line)
         tokens: list[str] = []
         spans: list[tuple[int, int]] = []  # (line number, index of its first token)
         while len(tokens) < n:

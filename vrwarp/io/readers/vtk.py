@@ -9,6 +9,8 @@ array (:mod:`._vtk_arrays`) and places it at the nodes or the cell centres.
 
 from __future__ import annotations
 
+import math
+
 from pathlib import Path
 from typing import NamedTuple
 
@@ -275,8 +277,8 @@ class _VtkParser:
         (n,) = _args(self.r, kl, "i", "N")
         if dims is None:
             raise self.r.err(f"{kw} before DIMENSIONS", line=lineno)
-        expect = (int(np.prod(dims)) if kw == "POINT_DATA"
-                  else int(np.prod([max(d - 1, 1) for d in dims])))
+        expect = (math.prod(dims) if kw == "POINT_DATA"
+                  else math.prod(max(d - 1, 1) for d in dims))
         if n != expect:
             what = "points" if kw == "POINT_DATA" else "cells"
             raise self.r.err(f"{kw} {n}, but DIMENSIONS {dims[0]} {dims[1]} {dims[2]} (line {self.dims_line}) "
@@ -463,8 +465,8 @@ def _structured_grid_axes(vf: _VtkParser):
     if vf.points is None:
         raise r.err("STRUCTURED_GRID without POINTS")
     pts, npts, pl = vf.points
-    if npts != int(np.prod(dims)):
-        raise r.err(f"POINTS {npts}, but DIMENSIONS {dims} (line {vf.dims_line}) has {int(np.prod(dims))} points",
+    if npts != math.prod(dims):
+        raise r.err(f"POINTS {npts}, but DIMENSIONS {dims} (line {vf.dims_line}) has {math.prod(dims)} points",
                     line=pl)
     return _tensor_axes(r, pts.reshape(dims[2], dims[1], dims[0], 3), pl)
 
