@@ -6,7 +6,7 @@ Scenes
   1  paper     the paper's work unit: silicon 48^3, 250x250, 72 samples per ray, ambient + 1 directional
   2  lights4   scene 1 with all four light kinds (ambient, directional, point, spot)
   3  large-img scene 1 at 1024x1024, 256 samples per ray
-  4  ct-256    CT head (../shared/real-data/headsq_ct_64x64x93_int16.npy, 3.2 x 3.2 x 1.5 mm) resampled
+  4  ct-256    CT head (scenes/gallery/data/headsq_ct_64x64x93_int16.npy, 3.2 x 3.2 x 1.5 mm) resampled
                trilinearly to 256^3 over the same physical box (a 256^3 synthetic field when the folder
                is absent), 512x512, 256 samples per ray, ambient + 1 directional
 
@@ -46,7 +46,8 @@ sys.path.insert(0, str(REPO))
 
 import numpy as np  # noqa: E402
 
-REAL_DATA = REPO.parent / "shared" / "real-data"
+# the public CT head, where the gallery keeps its data (docs/gallery.md); else a synthetic stand-in
+REAL_DATA = Path(os.environ.get("VRWARP_REAL_DATA", REPO / "scenes" / "gallery" / "data"))
 CT_FILE = "headsq_ct_64x64x93_int16"
 
 SCENES = {

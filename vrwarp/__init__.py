@@ -7,6 +7,7 @@ filter, no Warp, pxr or OpenImageIO import): Warp loads on the first render, pxr
 """
 
 from ._version import __version__
+from .defaults import default_scene
 from .effects import EffectSet, effect_set
 from .errors import InputError, PaperClampWarning, RenderError, SceneFileError, VrwarpError
 from .io.names import expand_pattern
@@ -49,5 +50,5 @@ __all__ = [
     "AmbientLight", "Camera", "DirectionalLight", "EffectSet", "GridKind", "InputError", "Levers", "Material",
     "PaperClampWarning", "PointLight", "RectilinearGrid", "RenderError", "RenderSettings", "Renderer", "Scene",
     "SceneFileError", "SpotLight", "TransferFunction", "UniformGrid", "Volume", "VrwarpError", "__version__",
-    "effect_set", "expand_pattern", "load_usd", "parse_frames", "render", "write_image",
+    "default_scene", "effect_set", "expand_pattern", "load_usd", "parse_frames", "render", "write_image",
 ]

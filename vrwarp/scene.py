@@ -316,6 +316,28 @@ class TransferFunction:
     def opacity_at(self, values) -> np.ndarray:
         return _piecewise(self.lookup_position(values), self.opacity_positions, self.opacities, self.interpolation)
 
+    def opacity_at_position(self, positions) -> np.ndarray:
+        """Opacity at knot-space positions (the value, or its log10 for ``scale="log10"``)."""
+        return _piecewise(positions, self.opacity_positions, self.opacities, self.interpolation)
+
+    @classmethod
+    def from_colormap(cls, cmap, value_range=None, opacity="ramp", volume=None,
+                      scale: str = "linear") -> "TransferFunction":
+        """A transfer function from a named colormap of the ``cmap`` package (SPEC 11.1).
+
+        ``cmap``: any name ``cmap.Colormap`` knows ("viridis", "inferno", "gray", ...), sampled at
+        32 knots and decoded from sRGB to linear RGB. ``value_range``: ``(lo, hi)`` in data units
+        (for ``scale="log10"`` both > 0; the knots are placed at their log10); None takes the
+        robust range of ``volume`` (:func:`robust_range`). ``opacity``: "ramp" (0 to 0.8 over the
+        range), "sigmoid" (a smooth step from 0 to 0.8 centred in the range), "flat" (0.3, but 0 at
+        the lowest knot), or a list of opacities in [0, 1] spread evenly over the range.
+        """
+        _choice(scale, "TransferFunction.from_colormap scale", ("linear", "log10"))
+        lo, hi = _tf_range(value_range, volume, scale)
+        colors = _colormap_linear_rgb(cmap, COLORMAP_KNOTS)
+        op_pos, ops = _opacity_knots(opacity, lo, hi)
+        return cls(np.linspace(lo, hi, COLORMAP_KNOTS), colors, op_pos, ops, scale=scale)
+
 
 def _piecewise(v, xp, fp, interpolation):
     v = np.asarray(v, dtype=np.float64)
@@ -323,6 +345,126 @@ def _piecewise(v, xp, fp, interpolation):
         return np.interp(v, xp, fp)
     i = np.clip(np.searchsorted(xp, v, side="right") - 1, 0, xp.size - 1)
     return fp[i]
+
+
+# ----------------------------------------------------------------------------- colormaps and ranges (SPEC 11.1)
+
+COLORMAP_KNOTS = 32  # colour knots sampled from a colormap
+ROBUST_PERCENTILES = (0.5, 99.5)  # the robust range: these percentiles of the finite values
+OPACITY_PRESETS = ("ramp", "sigmoid", "flat")
+
+
+def robust_range(volume: "Volume", scale: str = "linear") -> tuple[float, float]:
+    """The volume's robust value range: the 0.5th and 99.5th percentiles of its finite values.
+
+    ``scale="log10"``: the same percentiles of log10 of its positive values (in decades, where a
+    log10 transfer function's knots lie). A constant field gets a small symmetric range around
+    its value. An InputError when nothing is left to take percentiles of.
+    """
+    if not isinstance(volume, Volume):
+        raise InputError(f"TransferFunction.from_colormap volume: expected vrwarp.Volume (needed when "
+                         f"value_range is None), got {type(volume).__name__}",
+                         field="TransferFunction.from_colormap.volume")
+    v = np.asarray(volume.host_values(), dtype=np.float64).reshape(-1)
+    v = v[np.isfinite(v)]
+    if scale == "log10":
+        v = v[v > 0]
+        if not v.size:
+            raise InputError("TransferFunction.from_colormap volume: scale='log10' needs positive values, "
+                             "and the volume has none", field="TransferFunction.from_colormap.volume")
+        v = np.log10(v)
+    if not v.size:
+        raise InputError("TransferFunction.from_colormap volume: no finite values",
+                         field="TransferFunction.from_colormap.volume")
+    lo, hi = (float(x) for x in np.percentile(v, ROBUST_PERCENTILES))
+    if not hi > lo:
+        lo, hi = (float(v.min()), float(v.max())) if v.max() > v.min() else (lo, hi)
+    if not hi > lo:
+        half = max(abs(lo) * 1e-3, 1e-6)
+        lo, hi = lo - half, hi + half
+    return lo, hi
+
+
+def _tf_range(value_range, volume, scale: str) -> tuple[float, float]:
+    """(lo, hi) where the knots go: in data units, or in decades for log10."""
+    if value_range is None:
+        if volume is None:
+            raise InputError("TransferFunction.from_colormap value_range: None takes the volume's robust "
+                             "range, so pass volume=, or give value_range=(lo, hi)",
+                             field="TransferFunction.from_colormap.value_range")
+        return robust_range(volume, scale)
+    name = "TransferFunction.from_colormap value_range"
+    lo, hi = _vec(value_range, 2, name)
+    if not hi > lo:
+        raise InputError(f"{name}: expected lo < hi, got ({lo}, {hi})", field=name)
+    if scale == "log10":
+        if not lo > 0:
+            raise InputError(f"{name}: scale='log10' needs a positive range (data units), got ({lo}, {hi})",
+                             field=name)
+        lo, hi = float(np.log10(lo)), float(np.log10(hi))
+    return lo, hi
+
+
+def srgb_to_linear(c) -> np.ndarray:
+    """The sRGB decoding curve (IEC 61966-2-1), elementwise."""
+    c = np.clip(np.asarray(c, dtype=np.float64), 0.0, 1.0)
+    return np.where(c <= 0.04045, c / 12.92, ((c + 0.055) / 1.055) ** 2.4)
+
+
+def _colormap_linear_rgb(name, n: int) -> np.ndarray:
+    """n colours of the ``cmap`` package's colormap ``name``, evenly over it, as linear RGB."""
+    import cmap as _cmap  # lazily: only colormap transfer functions need it
+
+    field_name = "TransferFunction.from_colormap cmap"
+    if not isinstance(name, str) or not name:
+        raise InputError(f"{field_name}: expected a colormap name such as 'viridis', got {name!r}",
+                         field=field_name)
+    try:
+        cm = _cmap.Colormap(name)
+    except Exception as exc:  # noqa: BLE001 - cmap raises ValueError/KeyError for unknown names
+        import difflib
+
+        try:
+            known = [k.split(":")[-1] for k in _cmap.Colormap.catalog().unique_keys()]
+        except Exception:  # noqa: BLE001 - suggestions are a courtesy
+            known = []
+        close = difflib.get_close_matches(name.lower(), sorted(set(known)), n=3, cutoff=0.6)
+        hint = f"; did you mean {', '.join(repr(c) for c in close)}?" if close else ""
+        raise InputError(f"{field_name}: unknown colormap {name!r} (any name the cmap package knows, "
+                         f"e.g. 'viridis', 'inferno', 'gray'){hint}", field=field_name) from exc
+    rgba = np.asarray(cm(np.linspace(0.0, 1.0, n)), dtype=np.float64).reshape(n, -1)
+    return srgb_to_linear(rgba[:, :3])
+
+
+def _opacity_knots(opacity, lo: float, hi: float) -> tuple[np.ndarray, np.ndarray]:
+    """Opacity knots over [lo, hi] for a preset name or a list of opacities."""
+    name = "TransferFunction.from_colormap opacity"
+    if isinstance(opacity, str):
+        if opacity == "ramp":
+            return np.array([lo, hi]), np.array([0.0, 0.8])
+        if opacity == "sigmoid":
+            t = np.linspace(0.0, 1.0, 9)
+            s = 1.0 / (1.0 + np.exp(-10.0 * (t - 0.5)))
+            s = (s - s[0]) / (s[-1] - s[0])
+            return lo + t * (hi - lo), 0.8 * s
+        if opacity == "flat":
+            return np.array([lo, lo + (hi - lo) / COLORMAP_KNOTS, hi]), np.array([0.0, 0.3, 0.3])
+        raise InputError(f"{name}: expected one of {', '.join(OPACITY_PRESETS)} or a list of opacities; "
+                         f"got {opacity!r}", field=name)
+    try:
+        o = np.array(opacity, dtype=np.float64).reshape(-1)
+    except (TypeError, ValueError) as exc:
+        raise InputError(f"{name}: expected a preset name ({', '.join(OPACITY_PRESETS)}) or a list of "
+                         f"opacities in [0, 1], got {opacity!r}", field=name) from exc
+    if not o.size:
+        raise InputError(f"{name}: the list of opacities is empty", field=name)
+    bad = np.nonzero(~(np.isfinite(o) & (o >= 0) & (o <= 1)))[0]
+    if bad.size:
+        i = int(bad[0])
+        raise InputError(f"{name}[{i}] = {float(o[i])!r}: opacities must be in [0, 1]", field=name)
+    if o.size == 1:
+        return np.array([0.5 * (lo + hi)]), o
+    return np.linspace(lo, hi, o.size), o
 
 
 @dataclass(frozen=True)
@@ -504,6 +646,18 @@ class Camera:
         return cls(m, projection=projection, focal_length=focal_length,
                    horizontal_aperture=horizontal_aperture, vertical_aperture=vertical_aperture, **kwargs)
 
+    @classmethod
+    def frame(cls, volume, direction=(1.0, 0.7, 0.4), up=None, projection: str = "perspective",
+              margin: float = 0.05, aspect: float = 1.0, focal_length: float = 50.0) -> "Camera":
+        """A camera that looks at the centre of ``volume``'s world box from ``direction`` (SPEC 11.1).
+
+        ``direction``: from the target toward the eye (world). ``up``: world +Y, or +Z when the
+        direction is nearly parallel to +Y. The whole box is in view for an image of ``aspect``
+        (W/H) with ``margin`` (a fraction of the frame's half-extent) left free on the tighter
+        axis: the outermost corner projects at ``1 / (1 + margin)`` of the half-frame.
+        """
+        return _framed_camera(cls, volume, direction, up, projection, margin, aspect, focal_length)
+
     def basis(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """(eye, right, up, forward) in world space; the three axes are unit vectors."""
         m = self.world_from_camera
@@ -518,6 +672,58 @@ class Camera:
         else:
             vap = hap * height / width
         return hap, vap
+
+
+FRAME_APERTURE = 20.955  # the perspective frame's longer aperture side (tenths of a unit)
+
+
+def _frame_basis(direction, up):
+    """(back, right, true_up): ``back`` from the target toward the eye."""
+    back = np.array(_unit(direction, "Camera.frame direction"))
+    if up is None:
+        up = (0.0, 0.0, 1.0) if abs(back[1]) > 0.99 else (0.0, 1.0, 0.0)
+    up = np.array(_unit(up, "Camera.frame up"))
+    right = np.cross(-back, up)
+    if not np.linalg.norm(right) > 1e-6:
+        raise InputError("Camera.frame up: parallel to the view direction", field="Camera.frame.up")
+    right /= np.linalg.norm(right)
+    return back, right, np.cross(right, -back), up
+
+
+def _framed_camera(cls, volume, direction, up, projection, margin, aspect, focal_length):
+    if not isinstance(volume, Volume):
+        raise InputError(f"Camera.frame volume: expected vrwarp.Volume, got {type(volume).__name__}",
+                         field="Camera.frame.volume")
+    _choice(projection, "Camera.frame projection", ("perspective", "orthographic"))
+    margin = _scalar(margin, "Camera.frame margin", minimum=0.0, maximum=10.0)
+    aspect = _scalar(aspect, "Camera.frame aspect", positive=True)
+    focal = _scalar(focal_length, "Camera.frame focal_length", positive=True)
+    back, right, true_up, up = _frame_basis(direction, up)
+    corners = volume.corners_world()
+    lo, hi = corners.min(axis=0), corners.max(axis=0)
+    centre = 0.5 * (lo + hi)
+    rel = corners - centre
+    x, y, w = np.abs(rel @ right), np.abs(rel @ true_up), rel @ back
+    radius = float(np.max(np.linalg.norm(rel, axis=1)))
+    fill = 1.0 / (1.0 + margin)  # the outermost corner's place, as a fraction of the half-frame
+    if projection == "perspective":
+        hap, vap = (FRAME_APERTURE, FRAME_APERTURE / aspect) if aspect >= 1 else (FRAME_APERTURE * aspect,
+                                                                                  FRAME_APERTURE)
+        tx, ty = 0.5 * hap / focal, 0.5 * vap / focal  # half-frame tangents
+        # a corner at depth D - w projects at x / ((D - w) tx) of the half-frame: solve for D
+        dist = float(np.max(np.maximum(w + x / (tx * fill), w + y / (ty * fill))))
+        dist = max(dist, float(np.max(w)) + 1e-6 * radius)
+        depth_near, depth_far = dist - float(np.max(w)), dist - float(np.min(w))
+        clip = (0.5 * depth_near, 2.0 * depth_far)
+    else:
+        half_w, half_h = float(np.max(x)) / fill, float(np.max(y)) / fill
+        half_w, half_h = max(half_w, half_h * aspect), max(half_h, half_w / aspect)
+        hap, vap = 20.0 * half_w, 20.0 * half_h  # world half-width = 0.1 * hap / 2
+        dist = 2.0 * radius
+        clip = (0.5 * radius, 3.5 * radius)
+    eye = centre + dist * back
+    return cls.look_at(eye, centre, up=tuple(up), projection=projection, focal_length=focal,
+                       horizontal_aperture=hap, vertical_aperture=vap, clipping_range=clip)
 
 
 # ----------------------------------------------------------------------------- scene and precision

@@ -12,6 +12,7 @@ errors that name the file, the prim and the attribute, and warnings issued once 
 
 from __future__ import annotations
 
+import difflib
 import math
 import warnings
 from dataclasses import dataclass
@@ -68,6 +69,10 @@ ATTRIBUTES: tuple[Attr, ...] = (
     Attr("vrwarp:byteOffset", FIELD_TYPE, "int", 0, uniform=True, fields=("read_array.byte_offset",)),
     Attr("vrwarp:byteOrder", FIELD_TYPE, "token", "little", ("little", "big"), True),
     Attr("vrwarp:timeIndex", FIELD_TYPE, "int", -1, fields=("read_array.time_index",)),
+    Attr("vrwarp:field:skewed", FIELD_TYPE, "token", "error", ("error", "affine"), True,
+         ("read_cube.skewed", "read_chgcar.skewed")),
+    Attr("vrwarp:field:periodic", FIELD_TYPE, "bool", False, uniform=True,
+         fields=("read_cube.periodic", "read_chgcar.periodic")),
     Attr("vrwarp:grid:type", FIELD_TYPE, "token", "uniform", ("uniform", "rectilinear"), True),
     Attr("vrwarp:grid:origin", FIELD_TYPE, "double3", (0.0, 0.0, 0.0), fields=("UniformGrid.origin",)),
     Attr("vrwarp:grid:spacing", FIELD_TYPE, "double3", (1.0, 1.0, 1.0), fields=("UniformGrid.spacing",)),
@@ -132,6 +137,29 @@ def _fallbacks(schema: str) -> dict:
 FIELD_DEFAULTS = _fallbacks(FIELD_TYPE)
 VOLUME_DEFAULTS = _fallbacks(VOLUME_API)
 SETTINGS_DEFAULTS = _fallbacks(SETTINGS_API)
+
+#: the prims vrwarp's own attributes belong on, per schema (for warnings about names)
+WHERE = {FIELD_TYPE: f"the field asset ({FIELD_TYPE})", VOLUME_API: f"the Volume ({VOLUME_API})",
+         SETTINGS_API: f"the RenderSettings prim ({SETTINGS_API})"}
+
+
+def name_problem(name: str, schema: str | None, prim_type: str = "") -> str | None:
+    """Why an authored ``vrwarp:`` attribute ``name`` is not read on a prim of ``schema`` (None: a prim,
+    of type ``prim_type``, that vrwarp reads nothing from), with the nearest valid name; None when it is
+    read there. The text follows ``<prim>.<name> ``."""
+    here = WHERE[schema] if schema else f"a {prim_type or 'typeless'} prim (vrwarp reads no attributes there)"
+    a = BY_NAME.get(name)
+    if a is not None and a.schema in WHERE:
+        return None if a.schema == schema else f"is ignored: it belongs on {WHERE[a.schema]}, not on {here}"
+    ours = [n for n, x in BY_NAME.items() if n.startswith("vrwarp:") and x.schema == schema]
+    others = [n for n, x in BY_NAME.items() if n.startswith("vrwarp:") and x.schema in WHERE and x.schema != schema]
+    close = difflib.get_close_matches(name, ours, n=1) or difflib.get_close_matches(name, others, n=1)
+    text = "is not a vrwarp attribute and is ignored" + ("" if schema else f" (on {here})")
+    if close:
+        on = "" if BY_NAME[close[0]].schema == schema else f", on {WHERE[BY_NAME[close[0]].schema]}"
+        text += f"; did you mean {close[0]}{on}?"
+    return text
+
 
 #: vrwarp argument -> the USD attribute (or the transform) it is read from
 FIELD_ATTRS = {f: a.name for a in ATTRIBUTES for f in a.fields}

@@ -17,7 +17,7 @@ from ..errors import InputError, SceneFileError, VrwarpError
 from ..scene import Scene
 from ..settings import RenderSettings
 from . import convert
-from .attrs import FIELD_TYPE, MALFORMED, VOLUME_API, Attrs, detail, first_line
+from .attrs import FIELD_TYPE, MALFORMED, SETTINGS_API, VOLUME_API, Attrs, detail, first_line, name_problem
 from .layers import check_layers, usd_stderr_dropped
 from .volume import FieldReader
 
@@ -102,6 +102,7 @@ class UsdScene:
         self.volume_prim, self.field_prim, self.has_render_api = find_volume(at, stage, prims)
         self.volume_path, self.field_path = str(self.volume_prim.GetPath()), str(self.field_prim.GetPath())
         self.lights = find_lights(at, prims, self.volume_prim.GetPath())
+        check_names(at, prims)  # after the checks that can refuse the stage: a refusal is one line
         self.field = FieldReader(at, self.volume_prim, self.field_prim)
         self.stats = self.field.stats
 
@@ -156,6 +157,13 @@ class UsdScene:
         return self._light_report(self.time(frame if frame is not None else self.frames[0]))
 
     def _light_report(self, t) -> list:
+        out = self._lights_at(t)
+        if not getattr(self, "_balance_checked", False):  # once per stage, at the first frame read
+            self._balance_checked = True
+            check_balance(self.attrs, out)
+        return out
+
+    def _lights_at(self, t) -> list:
         out = []
         for info in self.lights:
             if info.kind == "skipped":
@@ -210,6 +218,31 @@ def load_usd(path, frame=None) -> tuple[Scene, RenderSettings]:
 
 
 # ----------------------------------------------------------------------------- discovery and static checks
+
+
+def _schema_of(prim) -> str | None:
+    """Which of vrwarp's schemas a prim's vrwarp: attributes belong to (None: vrwarp reads none there)."""
+    if prim.IsA(UsdRender.Settings):
+        return SETTINGS_API
+    if prim.IsA(UsdVol.Volume):
+        return VOLUME_API
+    if prim.GetTypeName() == FIELD_TYPE:
+        return FIELD_TYPE
+    return None
+
+
+def check_names(at: Attrs, prims) -> None:
+    """A warning for every authored vrwarp: attribute the schema does not define on its prim's kind
+    (a typo: with the nearest valid name; a name of another prim kind: where it belongs)."""
+    for prim in prims:
+        names = [a.GetName() for a in prim.GetAuthoredAttributes() if a.GetName().startswith("vrwarp:")]
+        if not names:
+            continue
+        schema = _schema_of(prim)
+        for name in names:
+            problem = name_problem(name, schema, prim.GetTypeName())
+            if problem is not None:
+                at.warn(f"{prim.GetPath()}.{name} {problem}")
 
 
 def find_settings(at: Attrs, stage, prims):
@@ -364,9 +397,37 @@ def find_lights(at: Attrs, prims, volume_path) -> list[LightInfo]:
     return lights
 
 
+BALANCE = 100.0  # a light whose E is more than this times (or less than 1/this of) the others' median warns
+
+
+def _strength(light) -> float:
+    """A light's E as the renderer gets it: its brightest colour channel times its (folded) intensity."""
+    return float(max(light.color)) * float(light.intensity)
+
+
+def check_balance(at: Attrs, report) -> None:
+    """A warning for each rendered light whose E is far outside the median E of the scene's other lights."""
+    on = [(info.path, _strength(light)) for info, status, light in report if status == "on"]
+    on = [(path, e) for path, e in on if math.isfinite(e) and e > 0]
+    for i, (path, e) in enumerate(on):
+        others = sorted(x for j, (_, x) in enumerate(on) if j != i)
+        if not others:
+            continue
+        n = len(others)
+        median = others[n // 2] if n % 2 else 0.5 * (others[n // 2 - 1] + others[n // 2])
+        if not BALANCE ** -1 <= e / median <= BALANCE:
+            at.warn(f"{path}: its E = color x intensity = {e:.4g} (after exposure and the size factors) is "
+                    f"{e / median:.3g} times the median E of the scene's other lights ({median:.4g}); check its "
+                    f"inputs:intensity, inputs:exposure and inputs:normalize")
+
+
 def check_light(at: Attrs, p, kind: str) -> None:
-    """Warnings for what a supported light prim says that is not rendered."""
+    """Warnings for what a supported light prim says that is not rendered, or that it leaves to UsdLux."""
     path = p.GetPath()
+    if kind == "directional" and not UsdLux.LightAPI(p).GetIntensityAttr().HasAuthoredValue():
+        fallback = UsdLux.LightAPI(p).GetIntensityAttr().Get()
+        at.warn(f"{path}.inputs:intensity is not authored: UsdLux's fallback for a DistantLight, {fallback:g}, "
+                f"is used (the frame is likely blown out; author inputs:intensity, e.g. 1)")
     if UsdLux.LightAPI(p).GetFiltersRel().GetTargets():
         at.warn(f"{path}.light:filters: light filters are ignored")
     if p.HasAPI(UsdLux.ShadowAPI):

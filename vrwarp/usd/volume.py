@@ -26,6 +26,9 @@ from .attrs import BY_NAME, FIELD_ATTRS, FILE_FORMATS, Attrs, gf_to_np
 _GRID_ATTRS = ("vrwarp:grid:type", "vrwarp:grid:origin", "vrwarp:grid:spacing", "vrwarp:grid:xCoords",
                "vrwarp:grid:yCoords", "vrwarp:grid:zCoords")
 
+_CELL_FORMATS = ("cube", "chgcar")  # the formats that take skewed= and periodic=
+_CELL_ATTRS = ("vrwarp:field:skewed", "vrwarp:field:periodic")
+
 
 @dataclass(frozen=True)
 class FieldSource:
@@ -41,6 +44,8 @@ class FieldSource:
     byte_offset: int
     byte_order: str
     time_index: int      # < 0: no time axis
+    skewed: str          # cube / CHGCAR: "error" | "affine" (vrwarp:field:skewed)
+    periodic: bool       # cube / CHGCAR: close the periodic cell (vrwarp:field:periodic)
     stamp: tuple         # (mtime_ns, size): a file changed on disk is read again
 
 
@@ -109,6 +114,8 @@ class FieldReader:
             byte_offset=at.integer(f, "vrwarp:byteOffset", t),
             byte_order=at.token(f, "vrwarp:byteOrder", t),
             time_index=at.integer(f, "vrwarp:timeIndex", t),
+            skewed=at.token(f, "vrwarp:field:skewed", t),
+            periodic=bool(at.get(f, "vrwarp:field:periodic", t)),
             stamp=(st.st_mtime_ns, st.st_size),
         )
 
@@ -117,6 +124,11 @@ class FieldReader:
     def volume(self, t) -> tuple[Volume, FieldSource]:
         src = self.source(t)
         world = gf_to_np(UsdGeom.Xformable(self.volume_prim).ComputeLocalToWorldTransform(t))
+        if src.fmt not in _CELL_FORMATS:
+            for n in _CELL_ATTRS:
+                if self.at.authored(self.field_prim, n):
+                    self.at.warn(f"{self.field_prim.GetPath()}.{n} is ignored: it applies to cube and CHGCAR "
+                                 f"files, not {src.fmt}")
         if src.fmt in FILE_FORMATS:
             # the file carries its own grid (and placement, for rotated cells): it wins over vrwarp:grid:*
             file_volume = self._cached(self._file_volumes, src, lambda: self._read_file(src))
@@ -151,10 +163,15 @@ class FieldReader:
         kw = {}
         if src.key:
             kw = {"array": src.key} if src.fmt == "vtk" else {"field": src.key} if src.fmt in ("cube", "chgcar") else {}
+        if src.fmt in _CELL_FORMATS:
+            kw.update(skewed=src.skewed, periodic=src.periodic)
         try:
             return readers.READERS[src.fmt](src.file, **kw)
         except InputError as exc:
-            raise self.at.error(self.field_prim, "filePath", f"data file {src.authored!r}: {exc}") from None
+            # the readers' advice names their keyword; from USD it is the field prim's attribute
+            msg = str(exc).replace("Pass skewed='affine'", f'Author vrwarp:field:skewed = "affine" on '
+                                                            f'{self.field_prim.GetPath()}')
+            raise self.at.error(self.field_prim, "filePath", f"data file {src.authored!r}: {msg}") from None
 
     def _read_array(self, src: FieldSource) -> np.ndarray:
         """The (nx, ny, nz) array of a bare .npy, .npz or .raw field source (read-only)."""
