@@ -358,3 +358,17 @@ def test_ignored_scene_content_warns_once_on_stderr(tmp_path, capsys):
     assert cli.main(["render", str(scene), "-o", str(tmp_path / "f.####.exr")]) == 0
     err = capsys.readouterr().err
     assert err.count("vrwarp: warning: ") == 1 and "/World/Panel: RectLight lights are not supported" in err
+
+
+def test_flag_typos_get_the_nearest_flag(scene, capsys):
+    assert cli.main(["render", str(scene), "--sampels-per-ray", "4"]) == 2
+    assert "did you mean --samples-per-ray?" in capsys.readouterr().err
+    assert cli.main(["info", str(scene), "--frmae", "2"]) == 2
+    assert "did you mean --frame?" in capsys.readouterr().err
+
+
+def test_opaque_pngs(scene, tmp_path):
+    assert cli.main(["render", str(scene), "--frames", "1", "-o", str(tmp_path / "f.####.png"), "-q",
+                     "--opaque"]) == 0
+    px, _ = read_image(tmp_path / "f.0001.png")
+    assert np.all(px[..., 3] == 255) and px[0, 0, :3].max() == 0  # over black, where nothing was in front

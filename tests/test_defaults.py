@@ -308,3 +308,20 @@ def test_check_transfer_covers():
     with pytest.warns(EmptyTransferWarning, match="whole value range"):
         warnings.warn(check_transfer_covers(vol, outside), EmptyTransferWarning, stacklevel=1)
     assert issubclass(EmptyTransferWarning, UserWarning)
+
+
+def test_render_warns_when_the_transfer_function_hides_the_whole_volume():
+    """The frictions' worst: a TF outside the data's range gave an empty image with no word."""
+    import warnings
+
+    values = np.linspace(0.0, 1.0, 6 * 7 * 8).reshape(6, 7, 8)
+    volume = vr.Volume(values, vr.UniformGrid(origin=(0, 0, 0), spacing=(1, 1, 1)))
+    off = vr.TransferFunction(color_positions=[0.0], colors=[[1, 1, 1]], opacity_positions=[5.0, 6.0],
+                              opacities=[0.0, 1.0])
+    scene = vr.default_scene(volume).replace(transfer=off)
+    with pytest.warns(vr.EmptyTransferWarning, match=r"value range \[0.0, 1.0\].*knots lie in \[6.0, 6.0\]"):
+        image = vr.render(scene, vr.RenderSettings(width=16, height=16, samples_per_ray=8))
+    assert image[..., 3].max() == 0.0
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", vr.EmptyTransferWarning)  # a TF that shows something: no warning
+        vr.render(vr.default_scene(volume), vr.RenderSettings(width=16, height=16, samples_per_ray=8))

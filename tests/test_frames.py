@@ -106,10 +106,27 @@ def test_tiff_is_16_bit_srgb_unassociated(tmp_path):
     assert attrs["Software"].startswith("vrwarp ")
 
 
-def test_background_images_are_not_unpremultiplied(tmp_path):
+def test_background_images_are_not_unpremultiplied_and_are_opaque(tmp_path):
     img = np.full((2, 2, 4), 0.5, np.float32)  # RGB already over a grey background
     px, _ = read_image(write_frame(tmp_path / "a.png", img, premultiplied=False))
-    assert px[0, 0, 0] == 188 and px[0, 0, 3] == 128
+    assert px[0, 0, 0] == 188 and px[0, 0, 3] == 255  # the background colour is kept: an opaque picture
+    px, _ = read_image(write_frame(tmp_path / "b.png", img, premultiplied=False, opaque=False))
+    assert px[0, 0, 0] == 188 and px[0, 0, 3] == 128  # asked for: the render's alpha kept
+    px, _ = read_image(write_frame(tmp_path / "c.tif", sample_image(), opaque=True))
+    assert px.dtype == np.uint16 and np.all(px[..., 3] == 65535)  # over black, opaque
+
+
+def test_png_of_a_render_over_a_white_background_is_white_and_opaque(tmp_path):
+    """Issue 16, friction 9: background=(1, 1, 1) + PNG stored background pixels as (0, 0, 0, 0)."""
+    import vrwarp as vr
+
+    values = np.zeros((4, 4, 4))
+    values[1:3, 1:3, 1:3] = 1.0
+    volume = vr.Volume(values, vr.UniformGrid(origin=(0, 0, 0), spacing=(1, 1, 1)))
+    settings = vr.RenderSettings(width=24, height=24, samples_per_ray=16, background=(1.0, 1.0, 1.0))
+    image = vr.render(vr.default_scene(volume, direction=(1, 0.3, 0.2)), settings)
+    px, _ = read_image(vr.write_image(tmp_path / "w.png", image, premultiplied=False))
+    assert tuple(px[0, 0]) == (255, 255, 255, 255) and np.all(px[..., 3] == 255)
 
 
 def test_read_linear_inverts_the_8bit_encoding(tmp_path):

@@ -19,7 +19,7 @@ LAYERS = [
     (0, ("vrwarp.errors", "vrwarp._version", "vrwarp._validate")),
     (1, ("vrwarp.scene", "vrwarp.settings")),
     (1, ("vrwarp.kernels",)),  # imports only warp and itself (checked below)
-    (2, ("vrwarp.effects", "vrwarp.io")),
+    (2, ("vrwarp.effects", "vrwarp.io", "vrwarp.defaults")),
     (3, ("vrwarp.device", "vrwarp.usd", "vrwarp.readers")),  # vrwarp.readers: the public face of io.readers
     (4, ("vrwarp.driver",)),
     (5, ("vrwarp.renderer",)),

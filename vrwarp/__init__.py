@@ -7,7 +7,7 @@ filter, no Warp, pxr or OpenImageIO import): Warp loads on the first render, pxr
 """
 
 from ._version import __version__
-from .defaults import default_scene
+from .defaults import EmptyTransferWarning, default_scene
 from .effects import EffectSet, effect_set
 from .errors import InputError, PaperClampWarning, RenderError, SceneFileError, VrwarpError
 from .io.names import expand_pattern
@@ -30,13 +30,15 @@ from .scene import (
 from .settings import RenderSettings
 
 
-def write_image(path, image, metadata=None, *, premultiplied: bool = True, **options):
+def write_image(path, image, metadata=None, *, premultiplied: bool = True, opaque: bool | None = None,
+                **options):
     """Write a linear RGBA frame ``(H, W, 4)`` to ``path`` (EXR, PNG, JPEG or TIFF by extension),
-    atomically; returns the final path. ``premultiplied``: RGB is premultiplied by alpha (a render
-    over a black background). Options: see :func:`vrwarp.io.frames.write_frame`."""
+    verified and atomically; returns the final path. ``premultiplied``: RGB is premultiplied by
+    alpha (a render over a black background); False: RGB is already over a background, and 8-bit
+    files are then opaque unless ``opaque=False``. Options: see :func:`vrwarp.io.frames.write_frame`."""
     from .io.frames import write_frame
 
-    return write_frame(path, image, metadata, premultiplied=premultiplied, **options)
+    return write_frame(path, image, metadata, premultiplied=premultiplied, opaque=opaque, **options)
 
 
 def load_usd(path, frame=None):
@@ -47,7 +49,7 @@ def load_usd(path, frame=None):
 
 
 __all__ = [
-    "AmbientLight", "Camera", "DirectionalLight", "EffectSet", "GridKind", "InputError", "Levers", "Material",
+    "AmbientLight", "Camera", "DirectionalLight", "EffectSet", "EmptyTransferWarning", "GridKind", "InputError", "Levers", "Material",
     "PaperClampWarning", "PointLight", "RectilinearGrid", "RenderError", "RenderSettings", "Renderer", "Scene",
     "SceneFileError", "SpotLight", "TransferFunction", "UniformGrid", "Volume", "VrwarpError", "__version__",
     "default_scene", "effect_set", "expand_pattern", "load_usd", "parse_frames", "render", "write_image",

@@ -146,6 +146,7 @@ class FrameJob:
     scene: str
     overrides: dict
     resume: bool = False
+    opaque: bool | None = None  # 8-bit files opaque (None: when the render has a background)
     host_threads: dict = dataclasses.field(default_factory=dict)
 
 
@@ -231,7 +232,7 @@ def render_frame(job: FrameJob, frame: int, path: str) -> dict:
             rendered = jobs.render_frame(scene, settings, frame, state.renderer, keep_cause=False)
             t2 = time.perf_counter()
             meta = jobs.frame_metadata(frame, rendered, settings, jobs.scene_metadata(job.scene, usd))
-            jobs.write_rendered(path, rendered, meta, settings)
+            jobs.write_rendered(path, rendered, meta, settings, opaque=job.opaque)
             result.update(status="rendered", render=rendered.seconds, write=time.perf_counter() - t2,
                           samples_taken=rendered.samples_taken, samples_nominal=rendered.samples_nominal)
     result["warnings"] = [str(w.message) for w in caught]

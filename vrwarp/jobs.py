@@ -193,11 +193,15 @@ def premultiplied(settings: RenderSettings) -> bool:
     return not any(settings.background)
 
 
-def write_rendered(path, rendered: RenderedFrame, meta: dict, settings: RenderSettings) -> Path:
-    """Write a rendered frame to ``path`` (atomically: under a temporary name, then renamed)."""
+def write_rendered(path, rendered: RenderedFrame, meta: dict, settings: RenderSettings,
+                   opaque: bool | None = None) -> Path:
+    """Write a rendered frame to ``path``, verified (see :func:`vrwarp.io.frames.write_frame`).
+
+    8/16-bit files are opaque when the render has a background (or ``opaque=True``), else they keep
+    the render's alpha."""
     from .io.frames import write_frame
 
-    return write_frame(path, rendered.image, meta, premultiplied=premultiplied(settings))
+    return write_frame(path, rendered.image, meta, premultiplied=premultiplied(settings), opaque=opaque)
 
 
 def frame_done(path, settings: RenderSettings) -> bool:

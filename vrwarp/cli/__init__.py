@@ -14,8 +14,9 @@ import warnings
 
 from ..errors import RenderError, VrwarpError
 from .accuracy import register as register_accuracy
-from .args import _bytes, _nonnegative_int, _positive_float, _positive_int, _tile_size
+from .args import SuggestingParser, _bytes, _nonnegative_int, _positive_float, _positive_int, _tile_size
 from .info import cmd_info
+from .quicklook import add_arguments as add_quicklook_arguments
 from .render import FORMAT_CHOICES, PROG, cmd_render
 
 __all__ = ["main"]
@@ -45,7 +46,7 @@ class _Console:
 def _parser() -> argparse.ArgumentParser:
     from .._version import __version__
 
-    p = argparse.ArgumentParser(prog=PROG, description="Takei's slab-sweep volume renderer on NVIDIA Warp, "
+    p = SuggestingParser(prog=PROG, description="Takei's slab-sweep volume renderer on NVIDIA Warp, "
                                                        "driven by USD scenes.")
     p.add_argument("--version", action="version", version=f"{PROG} {__version__}")
     p.add_argument("--traceback", action="store_true", help="show the Python traceback of a failure")
@@ -54,7 +55,7 @@ def _parser() -> argparse.ArgumentParser:
 
     r = sub.add_parser("render", help="render frames of a USD scene to image files",
                        description="Render frames of a USD scene to image files (EXR by default).")
-    r.add_argument("scene", metavar="SCENE.usda")
+    r.add_argument("scene", metavar="SCENE.usda|DATAFILE")
     r.add_argument("--frames", metavar="LIST", help="frames to render: 1-48, 5, 1,3,7-9 or 1-48x4 "
                                                     "(default: the stage's start..end time codes)")
     r.add_argument("-o", "--output", metavar="PATTERN",
@@ -70,6 +71,9 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--precision", choices=("float32", "float64"))
     r.add_argument("--device", help="cpu or cuda[:N] (default: the scene's, cpu)")
     r.add_argument("--resume", action="store_true", help="skip frames whose files are already complete")
+    r.add_argument("--opaque", action="store_true",
+                   help="PNG/TIFF without transparency (the image over black, or over the scene's background; "
+                        "with a background set they are opaque anyway)")
     r.add_argument("--movie", metavar="OUT.mp4", help="also encode the frames into a movie (needs PyAV)")
     r.add_argument("-q", "--quiet", action="store_true", help="no progress bar and no summary")
     sg = r.add_argument_group("screen split (the image is bit-identical for every choice)")
@@ -89,10 +93,11 @@ def _parser() -> argparse.ArgumentParser:
                          "at the same paths on every worker")
     fg.add_argument("--timeout", type=_positive_float, default=30.0, metavar="SECONDS",
                     help="give up connecting to --scheduler after this long (default 30)")
+    add_quicklook_arguments(r)
     r.set_defaults(func=cmd_render)
 
     i = sub.add_parser("info", help="print what a scene contains and which effects it calls for")
-    i.add_argument("scene", metavar="SCENE.usda")
+    i.add_argument("scene", metavar="SCENE.usda|DATAFILE")
     i.add_argument("--frame", type=int, help="frame to describe (default: the first)")
     i.set_defaults(func=cmd_info)
 

@@ -65,3 +65,25 @@ def _finite_float(text: str) -> float:
     if v != v or v in (float("inf"), float("-inf")):
         raise argparse.ArgumentTypeError(f"expected a finite number, got {text!r}")
     return v
+
+
+class SuggestingParser(argparse.ArgumentParser):
+    """An ArgumentParser whose "unrecognized arguments" error names the nearest flag of the command."""
+
+    def error(self, message: str):
+        import difflib
+
+        if "unrecognized arguments:" in message:
+            flags = [o for a in self._actions for o in a.option_strings if o.startswith("--")]
+            for sub in (a for a in self._actions if isinstance(a, argparse._SubParsersAction)):
+                for parser in sub.choices.values():
+                    flags += [o for a in parser._actions for o in a.option_strings if o.startswith("--")]
+            hints = []
+            for word in message.split("unrecognized arguments:", 1)[1].split():
+                if word.startswith("--"):
+                    near = difflib.get_close_matches(word.split("=", 1)[0], sorted(set(flags)), n=1, cutoff=0.6)
+                    if near:
+                        hints.append(f"{word}: did you mean {near[0]}?")
+            if hints:
+                message = f"{message} ({'; '.join(hints)})"
+        super().error(message)

@@ -2,11 +2,18 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 from ..effects import effect_set
 from ..scene import AmbientLight, DirectionalLight, SpotLight
 
 
 def cmd_info(args, console) -> int:
+    from .quicklook import describe_data, is_usd
+
+    if not is_usd(args.scene) and Path(args.scene).exists():
+        print(describe_data(args.scene))
+        return 0
     from ..usd import UsdScene
 
     usd = UsdScene(args.scene)

@@ -112,6 +112,14 @@ def _progress_bar(console, total: int, quiet: bool):
 
 
 def cmd_render(args, console) -> int:
+    from .quicklook import cmd_render_data, is_usd
+
+    if not is_usd(args.scene) and Path(args.scene).exists():
+        return cmd_render_data(args, console)
+    quick = [f for f in ("colormap", "opacity", "range", "view", "projection") if getattr(args, f, None)]
+    if quick or getattr(args, "unshaded", False):
+        raise InputError(f"--{(quick or ['unshaded'])[0]} is for data files; a USD scene sets its transfer function, "
+                         f"camera and lights itself")
     from ..io.movie import movie_available
     from ..usd import UsdScene
 
@@ -156,7 +164,7 @@ def _render_here(args, console, usd, scene_path, frames, paths, open_seconds) ->
     def write_job(path, rendered, meta, settings, movie_image):
         t0 = time.perf_counter()
         if rendered is not None:
-            jobs.write_rendered(path, rendered, meta, settings)
+            jobs.write_rendered(path, rendered, meta, settings, opaque=True if args.opaque else None)
         if movie is not None:
             movie.add(movie_image if movie_image is not None else rendered.image)
         totals.write += time.perf_counter() - t0
@@ -226,7 +234,8 @@ def _render_farm(args, console, usd, scene_path, frames, paths, open_seconds) ->
     warnings.filterwarnings("ignore", category=ResourceWarning)  # Dask's sockets, not the user's business
     if args.max_memory is not None:  # fail before a cluster starts (the workers check it exactly)
         jobs.check_budget(SimpleNamespace(max_memory=args.max_memory, precision=args.precision or "float32"))
-    job = farm.FrameJob(scene=os.path.abspath(scene_path), overrides=overrides_from_args(args), resume=args.resume)
+    job = farm.FrameJob(scene=os.path.abspath(scene_path), overrides=overrides_from_args(args), resume=args.resume,
+                        opaque=True if args.opaque else None)
     abs_paths = {f: Path(os.path.abspath(paths[f])) for f in frames}
     totals, threads_used = _Totals(), set()
     bar, movie_done = None, None

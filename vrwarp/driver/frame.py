@@ -17,6 +17,7 @@ Nothing here holds state between frames: the Renderer passes in its DeviceCache,
 from __future__ import annotations
 
 import threading
+import warnings
 import weakref
 from dataclasses import dataclass
 
@@ -125,11 +126,21 @@ def prepare(scene: Scene, settings: RenderSettings, general: bool, levers: Lever
             frame.cell_visible, boxes = cache.visibility(dv, scene.transfer, frame.tf, p, device)
             if boxes is not None:
                 frame.grid.bucket_visible = boxes  # this frame's own GridArg
+            if not frame.cell_visible.numpy().any():  # no cell can show: say why the image is empty
+                _warn_empty_transfer(scene)
         else:
             frame.cell_visible = cache.no_visibility(device)
         for kernel in frame.kernels:  # every kernel loaded before any worker thread launches one
             wp.load_module(kernel.module, device=device)
     return Prepared(effects=effects, plan=plan, exposure=exposure, frame=frame, tiles=tiles, workers=workers)
+
+
+def _warn_empty_transfer(scene: Scene) -> None:
+    from ..defaults import EmptyTransferWarning, check_transfer_covers
+
+    text = check_transfer_covers(scene.volume, scene.transfer)
+    if text:
+        warnings.warn(text, EmptyTransferWarning, stacklevel=5)
 
 
 def _view(scene: Scene, settings: RenderSettings, plan: SlabPlan, p: Precision):

@@ -39,13 +39,19 @@ def display_rgb8(rgba) -> np.ndarray:
     return quantize(srgb_encode(rgb), 8)
 
 
-def encode_8bit_or_16bit(rgba, fmt: str, premultiplied: bool = True) -> np.ndarray:
-    """The stored pixels of a PNG (uint8 RGBA), TIFF (uint16 RGBA) or JPEG (uint8 RGB) frame."""
+def encode_8bit_or_16bit(rgba, fmt: str, premultiplied: bool = True, opaque: bool = False) -> np.ndarray:
+    """The stored pixels of a PNG (uint8 RGBA), TIFF (uint16 RGBA) or JPEG (uint8 RGB) frame.
+
+    ``opaque``: alpha 1 everywhere, RGB as rendered (the image over black, or over the render's
+    background when one was set): what a viewer should show for a render over a background."""
     rgba = np.asarray(rgba, dtype=np.float64)
     if fmt == "jpeg":
         return quantize(srgb_encode(rgba[..., :3]), 8)
-    straight = unpremultiply(rgba) if premultiplied else np.concatenate(
-        [rgba[..., :3], np.clip(rgba[..., 3:4], 0, 1)], axis=-1)
+    if opaque:
+        straight = np.concatenate([rgba[..., :3], np.ones(rgba.shape[:-1] + (1,))], axis=-1)
+    else:
+        straight = unpremultiply(rgba) if premultiplied else np.concatenate(
+            [rgba[..., :3], np.clip(rgba[..., 3:4], 0, 1)], axis=-1)
     enc = np.concatenate([srgb_encode(straight[..., :3]), straight[..., 3:4]], axis=-1)
     return quantize(enc, 16 if fmt == "tiff" else 8)
 

@@ -88,7 +88,8 @@ def _set_attributes(spec, metadata: dict, fmt: str) -> None:
 
 
 def write_frame(path, rgba, metadata: dict | None = None, format: str | None = None, *,
-                premultiplied: bool = True, exr_pixel_type: str = "half", compression: str | None = None) -> Path:
+                premultiplied: bool = True, exr_pixel_type: str = "half", compression: str | None = None,
+                opaque: bool | None = None) -> Path:
     """Write a linear float RGBA frame ``(H, W, 4)`` atomically; returns the final path.
 
     ``format`` (exr, png, jpeg, tiff) defaults to the path's extension.
@@ -113,7 +114,8 @@ def write_frame(path, rgba, metadata: dict | None = None, format: str | None = N
         spec.attribute("compression", compression or "zip")
         spec.attribute("oiio:ColorSpace", "lin_rec709")
     else:
-        pixels = encode_8bit_or_16bit(img, fmt, premultiplied)
+        # a render over an authored background is an opaque picture (None: opaque exactly then)
+        pixels = encode_8bit_or_16bit(img, fmt, premultiplied, (not premultiplied) if opaque is None else opaque)
         channels = 3 if fmt == "jpeg" else 4
         spec = oiio.ImageSpec(w, h, channels, "uint16" if fmt == "tiff" else "uint8")
         spec.attribute("oiio:ColorSpace", "sRGB")

@@ -12,7 +12,10 @@ Rules the reader follows (documented for users in ``scenes/README.md``):
   So a scene reads the same with and without the schema plugin registered.
 - Everything the file says that vrwarp does not render (light filters, IES
   profiles, textured domes, unsupported light types, ...) is reported once per
-  stage as a :class:`UsdSceneWarning`; nothing is dropped silently.
+  stage as a :class:`UsdSceneWarning`; nothing is dropped silently. So is every authored
+  ``vrwarp:`` attribute the table does not define for its prim's kind (with the nearest valid
+  name, or the prim it belongs on), an unauthored DistantLight intensity (UsdLux's 50000), and
+  a light whose E is more than 100x off the median of the scene's other lights.
 - Bad scenes raise :class:`vrwarp.errors.SceneFileError` naming the file, the
   prim, the attribute and what was expected.
 - Data files are cached across frames: an animation of a static volume reads

@@ -11,6 +11,8 @@ import math
 from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
+
 from pxr import Tf, Usd, UsdGeom, UsdLux, UsdRender, UsdVol
 
 from ..errors import InputError, SceneFileError, VrwarpError
@@ -143,7 +145,11 @@ class UsdScene:
         volume, _ = self.field.volume(t)
         transfer = convert.transfer_function(at, self.volume_prim, t, volume)
         material = convert.material(at, self.volume_prim, t)
-        lights = tuple(light for _, status, light in self._light_report(t) if status == "on")
+        report = self._light_report(t)
+        lights = tuple(light for _, status, light in report if status == "on")
+        if not getattr(self, "_balance_checked", False):  # once per stage, at the first frame read
+            self._balance_checked = True
+            check_balance(at, report, volume.corners_world().mean(axis=0))
         settings = convert.render_settings(at, self.settings_prim, self.volume_prim, t)
         try:
             scene = Scene(volume=volume, transfer=transfer, camera=camera, material=material, lights=lights)
@@ -157,13 +163,6 @@ class UsdScene:
         return self._light_report(self.time(frame if frame is not None else self.frames[0]))
 
     def _light_report(self, t) -> list:
-        out = self._lights_at(t)
-        if not getattr(self, "_balance_checked", False):  # once per stage, at the first frame read
-            self._balance_checked = True
-            check_balance(self.attrs, out)
-        return out
-
-    def _lights_at(self, t) -> list:
         out = []
         for info in self.lights:
             if info.kind == "skipped":
@@ -400,14 +399,21 @@ def find_lights(at: Attrs, prims, volume_path) -> list[LightInfo]:
 BALANCE = 100.0  # a light whose E is more than this times (or less than 1/this of) the others' median warns
 
 
-def _strength(light) -> float:
-    """A light's E as the renderer gets it: its brightest colour channel times its (folded) intensity."""
-    return float(max(light.color)) * float(light.intensity)
+def _strength(light, centre) -> float:
+    """A light's E at the volume's centre: its brightest colour channel times its (folded) intensity,
+    over the squared distance for a point or spot light."""
+    e = float(max(light.color)) * float(light.intensity)
+    position = getattr(light, "position", None)
+    if position is None:
+        return e
+    d2 = float(np.sum((np.asarray(position, dtype=np.float64) - centre) ** 2))
+    return e / d2 if d2 > 0 else math.nan
 
 
-def check_balance(at: Attrs, report) -> None:
-    """A warning for each rendered light whose E is far outside the median E of the scene's other lights."""
-    on = [(info.path, _strength(light)) for info, status, light in report if status == "on"]
+def check_balance(at: Attrs, report, centre) -> None:
+    """A warning for each rendered light whose E at the volume (``centre``, world) is far outside the
+    median E of the scene's other lights."""
+    on = [(info.path, _strength(light, centre)) for info, status, light in report if status == "on"]
     on = [(path, e) for path, e in on if math.isfinite(e) and e > 0]
     for i, (path, e) in enumerate(on):
         others = sorted(x for j, (_, x) in enumerate(on) if j != i)
@@ -416,7 +422,8 @@ def check_balance(at: Attrs, report) -> None:
         n = len(others)
         median = others[n // 2] if n % 2 else 0.5 * (others[n // 2 - 1] + others[n // 2])
         if not BALANCE ** -1 <= e / median <= BALANCE:
-            at.warn(f"{path}: its E = color x intensity = {e:.4g} (after exposure and the size factors) is "
+            at.warn(f"{path}: its E = color x intensity = {e:.4g} at the volume's centre (after exposure, the "
+                    f"size factors and a point light's 1/d^2) is "
                     f"{e / median:.3g} times the median E of the scene's other lights ({median:.4g}); check its "
                     f"inputs:intensity, inputs:exposure and inputs:normalize")
 
@@ -425,9 +432,15 @@ def check_light(at: Attrs, p, kind: str) -> None:
     """Warnings for what a supported light prim says that is not rendered, or that it leaves to UsdLux."""
     path = p.GetPath()
     if kind == "directional" and not UsdLux.LightAPI(p).GetIntensityAttr().HasAuthoredValue():
-        fallback = UsdLux.LightAPI(p).GetIntensityAttr().Get()
+        fallback = float(UsdLux.LightAPI(p).GetIntensityAttr().Get())
+        angle = float(UsdLux.DistantLight(p).GetAngleAttr().Get() or 0.0)
+        if bool(UsdLux.LightAPI(p).GetNormalizeAttr().Get()) or angle == 0.0:
+            effect = "with normalize (or angle 0) that is its E: the frame is likely blown out"
+        else:
+            e = fallback * 2.0 * math.pi * (1.0 - math.cos(math.radians(angle) / 2.0))
+            effect = f"times the angle factor 2π(1 − cos(angle/2)) for angle {angle:g}: E = {e:.4g}"
         at.warn(f"{path}.inputs:intensity is not authored: UsdLux's fallback for a DistantLight, {fallback:g}, "
-                f"is used (the frame is likely blown out; author inputs:intensity, e.g. 1)")
+                f"is used ({effect}); author inputs:intensity (e.g. 1 with inputs:normalize = true)")
     if UsdLux.LightAPI(p).GetFiltersRel().GetTargets():
         at.warn(f"{path}.light:filters: light filters are ignored")
     if p.HasAPI(UsdLux.ShadowAPI):

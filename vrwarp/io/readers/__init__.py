@@ -41,6 +41,7 @@ import os
 from pathlib import Path
 
 from ...errors import InputError
+from ...scene import UniformGrid, Volume
 from ._files import _err
 from .chgcar import _vasp_kind, read_chgcar
 from .cube import BOHR_IN_ANGSTROM, read_cube
@@ -92,6 +93,17 @@ def format_for(path) -> str | None:
     return None
 
 
+def read_numpy_volume(path, key: str = "", nonfinite=None):
+    """A ``.npy`` (or one array of an ``.npz``) of shape (nx, ny, nz) as a Volume on the unit grid
+    (node (i, j, k) at (i, j, k)): NumPy files carry no grid of their own."""
+    p = Path(path)
+    values = read_array(p, p.suffix.lower().lstrip("."), key=key)
+    try:
+        return Volume(values, UniformGrid(origin=(0.0, 0.0, 0.0), spacing=(1.0, 1.0, 1.0)), nonfinite=nonfinite)
+    except InputError as exc:
+        raise _err(p, str(exc)) from None
+
+
 def read_volume(path, format: str = "auto", **kw):
     """Read any supported file: ``format`` is a :data:`READERS` token (``"raw"`` = ``"json"``) or
     ``"auto"`` (from the file name, :func:`format_for`). Keyword arguments go to the reader."""
@@ -100,6 +112,8 @@ def read_volume(path, format: str = "auto", **kw):
     fmt = format.lower()
     if fmt == "raw":
         fmt = "json"
+    if fmt == "auto" and Path(path).suffix.lower() in (".npy", ".npz") and not kw.keys() - {"key", "nonfinite"}:
+        return read_numpy_volume(path, **kw)
     if fmt == "auto":
         fmt = format_for(path)
         if fmt is None:
