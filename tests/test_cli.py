@@ -243,8 +243,6 @@ BREAKAGES = {
                          r"/World/Blob/density.vrwarp:dimensions: is (10, 9, 8)"),
     "unsorted knots": (lambda t: t.replace("[0, 0.5, 1]", "[0, 1, 0.5]"),
                        r"/World/Blob.vrwarp:transfer:colorPositions: knot positions must be strictly increasing"),
-    "no camera": (lambda t: t.replace('def Camera "Cam"', 'def Xform "Cam"').replace("rel camera = </World/Rig/Cam>", ""),
-                  "no camera: /Render/Settings.camera has no target and the stage has no UsdGeom.Camera prim"),
     "no volume": (lambda t: t.replace('def Volume "Blob"', 'def Xform "Blob"'), "no volume"),
     "non-finite data": (None, r"/World/Blob/density.filePath: data file 'blob.npy': 1 non-finite value(s)"),
 }
@@ -372,3 +370,14 @@ def test_opaque_pngs(scene, tmp_path):
                      "--opaque"]) == 0
     px, _ = read_image(tmp_path / "f.0001.png")
     assert np.all(px[..., 3] == 255) and px[0, 0, :3].max() == 0  # over black, where nothing was in front
+
+
+def test_a_stage_without_a_camera_gets_a_framed_default_and_a_warning(tmp_path):
+    text = SCENE.replace('def Camera "Cam"', 'def Xform "Cam"').replace("rel camera = </World/Rig/Cam>", "")
+    scene = write_scene(tmp_path / "s", text)
+    res = run(["render", str(scene), "--frames", "1", "-o", str(tmp_path / "f.####.png")])
+    assert res.returncode == 0, res.stderr
+    assert "warning: " in res.stderr and "no camera" in res.stderr and "frames the volume" in res.stderr
+    px, _ = read_image(tmp_path / "f.0001.png")
+    alpha = px[..., 3]
+    assert alpha.max() > 50 and max(alpha[0].max(), alpha[-1].max(), alpha[:, 0].max(), alpha[:, -1].max()) < 13

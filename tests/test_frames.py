@@ -212,3 +212,19 @@ def test_srgb_round_trip():
     x = np.linspace(0, 1, 1001)
     np.testing.assert_allclose(srgb_decode(srgb_encode(x)), x, atol=1e-12)
     assert srgb_encode(0.5) == pytest.approx(0.735357, abs=1e-6)
+
+
+def test_pictures_show_themselves_in_notebooks(tmp_path):
+    """``vr.show`` / ``Picture._repr_png_``: the PNG a notebook displays is the frame, sRGB-encoded once."""
+    import vrwarp as vr
+
+    img = sample_image()
+    pic = vr.show(img)  # no notebook here: returns the Picture
+    assert isinstance(pic, vr.Picture) and repr(pic) == "<vrwarp.Picture 6x5>"
+    png = pic._repr_png_()
+    assert png[:8] == b"\x89PNG\r\n\x1a\n"
+    (tmp_path / "nb.png").write_bytes(png)
+    shown, _ = read_image(tmp_path / "nb.png")
+    saved, _ = read_image(pic.save(tmp_path / "saved.png"))
+    np.testing.assert_array_equal(shown, saved)
+    np.testing.assert_array_equal(np.asarray(pic), img)

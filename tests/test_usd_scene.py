@@ -582,7 +582,6 @@ def test_shadow_api_without_enable_does_not_warn(b):
     ("opacity_range", r"/World/Vol\.vrwarp:transfer:opacities\[1\] = 1\.5.*\[0, 1\]"),
     ("half_pair", r"/World/Vol\.vrwarp:transfer:opacityPositions: not authored"),
     ("nonfinite", r"/World/Vol/density\.filePath: data file .*: 2 non-finite value\(s\).*\[1, 2, 3\]"),
-    ("no_camera", r"no camera"),
     ("camera_target", r"/Render/Settings\.camera: target /World/Vol is not a Camera"),
     ("no_volume", r"no volume"),
     ("two_volumes", r"2 UsdVol.Volume prims \(/World/Vol, /World/Vol2\)"),
@@ -611,9 +610,6 @@ def test_bad_scenes_name_prim_and_attribute(b, tmp_path, breakage, pattern):
         d[1, 2, 3] = np.nan
         d[2, 0, 0] = np.inf
         np.save(tmp_path / "d.npy", d)
-    elif breakage == "no_camera":
-        b.stage.RemovePrim("/World/Cam")
-        UsdRender.Settings(b.settings).GetCameraRel().ClearTargets(True)
     elif breakage == "camera_target":
         UsdRender.Settings(b.settings).GetCameraRel().SetTargets(["/World/Vol"])
     elif breakage == "no_volume":

@@ -6,12 +6,14 @@ filter, no Warp, pxr or OpenImageIO import): Warp loads on the first render, pxr
 ``docs/rendering-model.md``.
 """
 
+from . import readers  # noqa: F401 (vrwarp.readers.read_volume, ...)
 from ._version import __version__
 from .defaults import EmptyTransferWarning, default_scene
 from .effects import EffectSet, effect_set
 from .errors import InputError, PaperClampWarning, RenderError, SceneFileError, VrwarpError
 from .io.names import expand_pattern
 from .jobs import parse_frames
+from .picture import Picture, show
 from .renderer import Levers, Renderer, render
 from .scene import (
     AmbientLight,
@@ -50,7 +52,7 @@ def load_usd(path, frame=None):
 
 __all__ = [
     "AmbientLight", "Camera", "DirectionalLight", "EffectSet", "EmptyTransferWarning", "GridKind", "InputError", "Levers", "Material",
-    "PaperClampWarning", "PointLight", "RectilinearGrid", "RenderError", "RenderSettings", "Renderer", "Scene",
+    "PaperClampWarning", "Picture", "PointLight", "RectilinearGrid", "RenderError", "RenderSettings", "Renderer", "Scene",
     "SceneFileError", "SpotLight", "TransferFunction", "UniformGrid", "Volume", "VrwarpError", "__version__",
-    "default_scene", "effect_set", "expand_pattern", "load_usd", "parse_frames", "render", "write_image",
+    "default_scene", "effect_set", "expand_pattern", "load_usd", "parse_frames", "render", "show", "write_image",
 ]

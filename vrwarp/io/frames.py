@@ -87,20 +87,9 @@ def _set_attributes(spec, metadata: dict, fmt: str) -> None:
 # ----------------------------------------------------------------------------- write / read
 
 
-def write_frame(path, rgba, metadata: dict | None = None, format: str | None = None, *,
-                premultiplied: bool = True, exr_pixel_type: str = "half", compression: str | None = None,
-                opaque: bool | None = None) -> Path:
-    """Write a linear float RGBA frame ``(H, W, 4)`` atomically; returns the final path.
-
-    ``format`` (exr, png, jpeg, tiff) defaults to the path's extension.
-    ``premultiplied`` says whether RGB is premultiplied by alpha (true for the
-    default black background; with another background RGB is already composited
-    and 8/16-bit formats store it as is). ``metadata`` keys become
-    ``vrwarp:<key>`` attributes (typed in EXR, strings in PNG) and the whole dict
-    is mirrored as JSON in ``ImageDescription`` for every format.
-    """
-    path = Path(path)
-    fmt = format_of(path, format)
+def _spec_and_pixels(rgba, fmt: str, metadata, premultiplied: bool, exr_pixel_type: str, compression,
+                     opaque) -> tuple:
+    """The OpenImageIO spec and the stored pixels of a frame in ``fmt``."""
     img = np.asarray(rgba)
     if img.ndim != 3 or img.shape[2] != 4:
         raise InputError(f"write_frame: expected an (H, W, 4) RGBA array, got shape {img.shape}")
@@ -133,6 +122,24 @@ def write_frame(path, rgba, metadata: dict | None = None, format: str | None = N
     else:
         spec.channelnames = ("R", "G", "B")
     _set_attributes(spec, metadata, fmt)
+    return spec, pixels
+
+
+def write_frame(path, rgba, metadata: dict | None = None, format: str | None = None, *,
+                premultiplied: bool = True, exr_pixel_type: str = "half", compression: str | None = None,
+                opaque: bool | None = None) -> Path:
+    """Write a linear float RGBA frame ``(H, W, 4)`` atomically; returns the final path.
+
+    ``format`` (exr, png, jpeg, tiff) defaults to the path's extension.
+    ``premultiplied`` says whether RGB is premultiplied by alpha (true for the
+    default black background; with another background RGB is already composited
+    and 8/16-bit formats store it as is). ``metadata`` keys become
+    ``vrwarp:<key>`` attributes (typed in EXR, strings in PNG) and the whole dict
+    is mirrored as JSON in ``ImageDescription`` for every format.
+    """
+    path = Path(path)
+    fmt = format_of(path, format)
+    spec, pixels = _spec_and_pixels(rgba, fmt, metadata, premultiplied, exr_pixel_type, compression, opaque)
 
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
@@ -359,3 +366,13 @@ def read_linear(path) -> np.ndarray:
     if out.shape[2] == 3:
         out = np.concatenate([out, np.ones(out.shape[:2] + (1,))], axis=-1)
     return out.astype(np.float32)
+
+
+def encode_image(rgba, fmt: str = "png", *, premultiplied: bool = True, opaque: bool | None = None) -> bytes:
+    """A frame's file bytes in memory (for notebooks and previews), verified to decode."""
+    fmt = format_of("", fmt)
+    spec, pixels = _spec_and_pixels(rgba, fmt, {}, premultiplied, "half", None, opaque)
+    where = Path(f"image{EXTENSIONS[fmt]}")
+    data = _encode(where, fmt, spec, pixels)
+    _check_decodes(where, data, spec)
+    return data

@@ -16,7 +16,7 @@ import numpy as np
 from pxr import Tf, Usd, UsdGeom, UsdLux, UsdRender, UsdVol
 
 from ..errors import InputError, SceneFileError, VrwarpError
-from ..scene import Scene
+from ..scene import Camera, Scene
 from ..settings import RenderSettings
 from . import convert
 from .attrs import FIELD_TYPE, MALFORMED, SETTINGS_API, VOLUME_API, Attrs, detail, first_line, name_problem
@@ -39,6 +39,9 @@ def _is_integral(frame) -> bool:
         return float(frame) == math.floor(float(frame)) and math.isfinite(float(frame))
     except (TypeError, ValueError):
         return False
+
+
+DEFAULT_CAMERA = "(no camera: a view framing the volume)"
 
 
 class UsdScene:
@@ -98,8 +101,9 @@ class UsdScene:
         self.settings_prim = find_settings(at, stage, prims)
         self.settings_path = str(self.settings_prim.GetPath()) if self.settings_prim else None
         self.camera_prim = find_camera(at, stage, prims, self.settings_prim)
-        self.camera_path = str(self.camera_prim.GetPath())
-        check_camera(at, self.camera_prim)
+        self.camera_path = str(self.camera_prim.GetPath()) if self.camera_prim else DEFAULT_CAMERA
+        if self.camera_prim:
+            check_camera(at, self.camera_prim)
         self.product_prim = check_settings(at, stage, self.settings_prim) if self.settings_prim else None
         self.volume_prim, self.field_prim, self.has_render_api = find_volume(at, stage, prims)
         self.volume_path, self.field_path = str(self.volume_prim.GetPath()), str(self.field_prim.GetPath())
@@ -141,7 +145,6 @@ class UsdScene:
             raise InputError(f"frame: {frame!r} is outside the scene's frame range {self.frames[0]}-{self.frames[-1]} "
                              f"({self.name})", field="frame")
         at = self.attrs
-        camera = convert.camera(at, self.camera_prim, t)
         volume, _ = self.field.volume(t)
         transfer = convert.transfer_function(at, self.volume_prim, t, volume)
         material = convert.material(at, self.volume_prim, t)
@@ -151,6 +154,10 @@ class UsdScene:
             self._balance_checked = True
             check_balance(at, report, volume.corners_world().mean(axis=0))
         settings = convert.render_settings(at, self.settings_prim, self.volume_prim, t)
+        if self.camera_prim:
+            camera = convert.camera(at, self.camera_prim, t)
+        else:  # no camera in the stage: a view that frames the volume, at the image's aspect
+            camera = Camera.frame(volume, aspect=settings.width / settings.height)
         try:
             scene = Scene(volume=volume, transfer=transfer, camera=camera, material=material, lights=lights)
         except InputError as exc:
@@ -278,7 +285,8 @@ def find_camera(at: Attrs, stage, prims, settings):
         camera = cameras[0]
     if camera is None:
         where = f"{settings.GetPath()}.camera has no target and " if settings else ""
-        raise SceneFileError(f"{at.name}: no camera: {where}the stage has no UsdGeom.Camera prim")
+        at.warn(f"no camera: {where}the stage has no UsdGeom.Camera prim; using a default view that frames the "
+                f"volume (vrwarp.Camera.frame)")
     return camera
 
 
