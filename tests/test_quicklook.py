@@ -85,3 +85,22 @@ def test_info_of_a_data_file(files):
     assert res.returncode == 0, res.stderr
     assert "(nx, ny, nz) = (20, 24, 28)" in res.stdout and "percentiles" in res.stdout
     assert "one sample per" in res.stdout and "vrwarp render" in res.stdout
+
+
+def test_save_usd_is_the_way_into_usd(files, tmp_path):
+    """The quick look's scene written as USD renders the same picture from the USD file."""
+    import vrwarp as vr
+
+    usd = tmp_path / "look.usda"
+    res = run(["render", str(files["cube"]), "-o", str(tmp_path / "q.exr"), "--width", "48",
+               "--save-usd", str(usd)])
+    assert res.returncode == 0, res.stderr
+    assert "look.usda" in res.stdout and (tmp_path / "look.npy").is_file()
+    res = run(["render", str(usd), "-o", str(tmp_path / "u.####.exr")])
+    assert res.returncode == 0 and "warning" not in res.stderr, res.stderr
+    quick, _ = read_image(tmp_path / "q.exr")
+    again, _ = read_image(tmp_path / "u.0001.exr")
+    # the same scene up to USD's float32 attributes (knots, colours, apertures), then EXR half floats
+    np.testing.assert_allclose(again.astype(np.float64), quick.astype(np.float64), atol=4e-3)
+    scene, settings = vr.load_usd(usd)
+    assert (settings.width, settings.height) == (48, 48) and len(scene.lights) == 2

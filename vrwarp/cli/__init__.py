@@ -14,6 +14,7 @@ import warnings
 
 from ..errors import RenderError, VrwarpError
 from .accuracy import register as register_accuracy
+from .datasets import register as register_datasets
 from .args import SuggestingParser, _bytes, _nonnegative_int, _positive_float, _positive_int, _tile_size
 from .info import cmd_info
 from .quicklook import add_arguments as add_quicklook_arguments
@@ -102,6 +103,7 @@ def _parser() -> argparse.ArgumentParser:
     i.set_defaults(func=cmd_info)
 
     register_accuracy(sub)
+    register_datasets(sub)
 
     return p
 

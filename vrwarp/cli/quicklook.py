@@ -36,6 +36,8 @@ def add_arguments(r) -> None:
     g.add_argument("--view", default=None, choices=sorted(VIEWS), help="look along (from) this axis (default iso)")
     g.add_argument("--projection", default=None, choices=("perspective", "orthographic"))
     g.add_argument("--unshaded", action="store_true", help="emission and absorption only, no lights")
+    g.add_argument("--save-usd", default=None, metavar="SCENE.usda",
+                   help="also write the scene used as USD (and its data as .npy beside it), to edit and animate")
 
 
 def _opacity(text):
@@ -100,6 +102,12 @@ def cmd_render_data(args, console) -> int:
     rendered = jobs.render_frame(scene, settings, 1)
     meta = jobs.frame_metadata(1, rendered, settings, {"scene": str(Path(args.scene).resolve())})
     jobs.write_rendered(out, rendered, meta, settings, opaque=True if args.opaque else None)
+    if args.save_usd:
+        from ..usd.write import write_scene
+
+        saved = write_scene(args.save_usd, scene, settings)
+        if not args.quiet:
+            print(f"vrwarp: the scene is in {saved} (render it, edit it, animate it: vrwarp render {saved})")
     if not args.quiet:
         print(f"vrwarp: {out} ({settings.width}x{settings.height}, {rendered.stats.get('planes', 0)} planes, "
               f"{rendered.samples_taken:,} samples) in {time.perf_counter() - t0:.2f} s; "

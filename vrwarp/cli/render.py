@@ -116,9 +116,9 @@ def cmd_render(args, console) -> int:
 
     if not is_usd(args.scene) and Path(args.scene).exists():
         return cmd_render_data(args, console)
-    quick = [f for f in ("colormap", "opacity", "range", "view", "projection") if getattr(args, f, None)]
+    quick = [f for f in ("colormap", "opacity", "range", "view", "projection", "save_usd") if getattr(args, f, None)]
     if quick or getattr(args, "unshaded", False):
-        raise InputError(f"--{(quick or ['unshaded'])[0]} is for data files; a USD scene sets its transfer function, "
+        raise InputError(f"--{(quick or ['unshaded'])[0].replace('_', '-')} is for data files; a USD scene sets its transfer function, "
                          f"camera and lights itself")
     from ..io.movie import movie_available
     from ..usd import UsdScene

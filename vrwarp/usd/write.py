@@ -1,0 +1,180 @@
+"""A Scene and its RenderSettings written as a USD stage that ``load_usd`` reads back as the same
+scene (up to USD's float32 attributes): the quick look's way into USD (``vrwarp render FILE
+--save-usd scene.usda``), to be edited and animated from there.
+
+The values are written beside the stage as an ``.npy`` (the field asset's ``filePath``); lights are
+written with ``inputs:normalize = true`` and exposure 0, so their ``intensity`` is their E.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+from pxr import Gf, Sdf, Usd, UsdGeom, UsdLux, UsdRender, UsdVol
+
+from ..errors import SceneFileError
+from ..scene import AmbientLight, DirectionalLight, PointLight, Scene, SpotLight
+from ..settings import RenderSettings
+
+F, D, I = Sdf.ValueTypeNames.Float, Sdf.ValueTypeNames.Double, Sdf.ValueTypeNames.Int
+
+
+def _matrix(m: np.ndarray) -> Gf.Matrix4d:
+    """A 4x4 column-vector matrix as USD's row-vector Gf.Matrix4d."""
+    return Gf.Matrix4d(*np.asarray(m, dtype=np.float64).T.reshape(-1).tolist())
+
+
+def _set_transform(prim, world_from_local: np.ndarray) -> None:
+    UsdGeom.Xformable(prim).AddTransformOp(UsdGeom.XformOp.PrecisionDouble).Set(_matrix(world_from_local))
+
+
+def _facing(minus_z, position=(0.0, 0.0, 0.0)) -> np.ndarray:
+    """A rigid transform whose local -Z points along ``minus_z`` (a light's direction or axis)."""
+    z = -np.asarray(minus_z, dtype=np.float64)
+    z /= np.linalg.norm(z)
+    helper = np.array([0.0, 1.0, 0.0]) if abs(z[1]) < 0.9 else np.array([1.0, 0.0, 0.0])
+    x = np.cross(helper, z)
+    x /= np.linalg.norm(x)
+    m = np.eye(4)
+    m[:3, 0], m[:3, 1], m[:3, 2], m[:3, 3] = x, np.cross(z, x), z, position
+    return m
+
+
+def write_scene(path, scene: Scene, settings: RenderSettings, data_name: str | None = None) -> Path:
+    """Write ``scene`` with ``settings`` as a stage at ``path`` and its values as ``data_name`` (an
+    ``.npy`` beside it; default: the stage's stem + ``.npy``). Returns the stage's path."""
+    path = Path(path)
+    if path.suffix.lower() not in (".usda", ".usd", ".usdc"):
+        raise SceneFileError(f"--save-usd {path}: expected a .usda, .usd or .usdc name")
+    data = path.with_name(data_name or f"{path.stem}.npy")
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        np.save(data, np.asarray(scene.volume.host_values()), allow_pickle=False)
+        stage = Usd.Stage.CreateNew(str(path))
+    except Exception as exc:  # noqa: BLE001 - OSError or USD's Tf errors: one message naming the file
+        raise SceneFileError(f"{path}: cannot write the USD scene: {exc}") from None
+    stage.SetStartTimeCode(1)
+    stage.SetEndTimeCode(1)
+    stage.SetTimeCodesPerSecond(24)
+    UsdGeom.SetStageUpAxis(stage, UsdGeom.Tokens.y)
+    stage.SetDefaultPrim(UsdGeom.Xform.Define(stage, "/World").GetPrim())
+    _camera(stage, scene)
+    _lights(stage, scene)
+    _volume(stage, scene, settings, data.name)
+    _settings(stage, settings)
+    stage.GetRootLayer().Save()
+    return path
+
+
+def _camera(stage, scene: Scene) -> None:
+    c = scene.camera
+    cam = UsdGeom.Camera.Define(stage, "/World/Camera")
+    cam.GetProjectionAttr().Set(c.projection)
+    cam.GetFocalLengthAttr().Set(float(c.focal_length))
+    cam.GetHorizontalApertureAttr().Set(float(c.horizontal_aperture))
+    cam.GetVerticalApertureAttr().Set(float(c.vertical_aperture))
+    cam.GetHorizontalApertureOffsetAttr().Set(float(c.horizontal_aperture_offset))
+    cam.GetVerticalApertureOffsetAttr().Set(float(c.vertical_aperture_offset))
+    cam.GetClippingRangeAttr().Set(Gf.Vec2f(*(float(v) for v in c.clipping_range)))
+    if c.exposure_scale != 1.0:
+        cam.GetExposureAttr().Set(float(math.log2(c.exposure_scale)))
+    _set_transform(cam.GetPrim(), c.world_from_camera)
+
+
+def _light_common(light, color, intensity, diffuse=None, specular=None) -> None:
+    light.CreateColorAttr(Gf.Vec3f(*(float(v) for v in color)))
+    light.CreateIntensityAttr(float(intensity))
+    light.CreateNormalizeAttr(True)
+    if diffuse is not None:
+        light.CreateDiffuseAttr(float(diffuse))
+        light.CreateSpecularAttr(float(specular))
+
+
+def _lights(stage, scene: Scene) -> None:
+    UsdGeom.Scope.Define(stage, "/World/Lights")
+    for i, light in enumerate(scene.lights):
+        where = f"/World/Lights/{type(light).__name__}{i}"
+        if isinstance(light, AmbientLight):
+            _light_common(UsdLux.DomeLight.Define(stage, where), light.color, light.intensity)
+            continue
+        if isinstance(light, DirectionalLight):
+            d = UsdLux.DistantLight.Define(stage, where)
+            d.CreateAngleAttr(0.0)
+            _light_common(d, light.color, light.intensity, light.diffuse, light.specular)
+            _set_transform(d.GetPrim(), _facing(light.direction))
+            continue
+        s = UsdLux.SphereLight.Define(stage, where)
+        s.CreateRadiusAttr(float(light.radius))
+        s.CreateTreatAsPointAttr(light.radius == 0.0)
+        _light_common(s, light.color, light.intensity, light.diffuse, light.specular)
+        axis = light.axis if isinstance(light, SpotLight) else (0.0, 0.0, -1.0)
+        _set_transform(s.GetPrim(), _facing(axis, light.position))
+        if isinstance(light, SpotLight):
+            shaping = UsdLux.ShapingAPI.Apply(s.GetPrim())
+            shaping.CreateShapingConeAngleAttr(float(light.cone_angle))
+            shaping.CreateShapingConeSoftnessAttr(float(light.softness))
+            shaping.CreateShapingFocusAttr(float(light.focus))
+            shaping.CreateShapingFocusTintAttr(Gf.Vec3f(*(float(v) for v in light.focus_tint)))
+        elif not isinstance(light, PointLight):  # pragma: no cover - the four kinds are all there is
+            raise SceneFileError(f"--save-usd: cannot write a {type(light).__name__}")
+
+
+def _attr(prim, name, type_name, value, uniform: bool = False):
+    variability = Sdf.VariabilityUniform if uniform else Sdf.VariabilityVarying
+    prim.CreateAttribute(name, type_name, custom=False, variability=variability).Set(value)
+
+
+def _volume(stage, scene: Scene, settings: RenderSettings, data_file: str) -> None:
+    vol = UsdVol.Volume.Define(stage, "/World/Volume")
+    prim = vol.GetPrim()
+    prim.AddAppliedSchema("VrwarpVolumeRenderAPI")
+    _set_transform(prim, scene.volume.world_from_grid)
+    field = stage.DefinePrim("/World/Volume/density", "VrwarpArrayFieldAsset")
+    vol.CreateFieldRelationship("density", field.GetPath())
+    tf, mat, v = scene.transfer, scene.material, scene.volume
+    _attr(prim, "vrwarp:scalarField", Sdf.ValueTypeNames.Token, "density", uniform=True)
+    _attr(prim, "vrwarp:transfer:colorPositions", Sdf.ValueTypeNames.FloatArray, tf.color_positions.tolist())
+    _attr(prim, "vrwarp:transfer:colors", Sdf.ValueTypeNames.Color3fArray, [Gf.Vec3f(*c) for c in tf.colors.tolist()])
+    _attr(prim, "vrwarp:transfer:opacityPositions", Sdf.ValueTypeNames.FloatArray, tf.opacity_positions.tolist())
+    _attr(prim, "vrwarp:transfer:opacities", Sdf.ValueTypeNames.FloatArray, tf.opacities.tolist())
+    _attr(prim, "vrwarp:transfer:interpolation", Sdf.ValueTypeNames.Token, tf.interpolation, uniform=True)
+    _attr(prim, "vrwarp:transfer:scale", Sdf.ValueTypeNames.Token, tf.scale, uniform=True)
+    if tf.unit_distance is not None:
+        _attr(prim, "vrwarp:transfer:opacityUnitDistance", F, float(tf.unit_distance))
+    _attr(prim, "vrwarp:shading:enable", Sdf.ValueTypeNames.Bool, bool(mat.shading))
+    for name in ("ka", "kd", "ks", "shininess"):
+        _attr(prim, f"vrwarp:shading:{name}", F, float(getattr(mat, name)))
+    if settings.sampling_distance is not None:
+        _attr(prim, "vrwarp:render:samplingDistance", F, float(settings.sampling_distance))
+    field.CreateAttribute("filePath", Sdf.ValueTypeNames.Asset).Set(Sdf.AssetPath(data_file))
+    _attr(field, "vrwarp:fileFormat", Sdf.ValueTypeNames.Token, "npy", uniform=True)
+    _attr(field, "vrwarp:dimensions", Sdf.ValueTypeNames.Int3, Gf.Vec3i(*v.shape))
+    g = v.grid
+    if g.kind.value == "uniform":
+        _attr(field, "vrwarp:grid:type", Sdf.ValueTypeNames.Token, "uniform", uniform=True)
+        _attr(field, "vrwarp:grid:origin", Sdf.ValueTypeNames.Double3, Gf.Vec3d(*g.origin))
+        _attr(field, "vrwarp:grid:spacing", Sdf.ValueTypeNames.Double3, Gf.Vec3d(*g.spacing))
+    else:
+        _attr(field, "vrwarp:grid:type", Sdf.ValueTypeNames.Token, "rectilinear", uniform=True)
+        for axis in "xyz":
+            _attr(field, f"vrwarp:grid:{axis}Coords", Sdf.ValueTypeNames.DoubleArray, getattr(g, axis).tolist())
+
+
+def _settings(stage, settings: RenderSettings) -> None:
+    UsdGeom.Scope.Define(stage, "/Render")
+    rs = UsdRender.Settings.Define(stage, "/Render/Settings")
+    prim = rs.GetPrim()
+    prim.AddAppliedSchema("VrwarpRenderSettingsAPI")
+    rs.CreateCameraRel().SetTargets(["/World/Camera"])
+    rs.CreateResolutionAttr(Gf.Vec2i(settings.width, settings.height))
+    stage.SetMetadata("renderSettingsPrimPath", "/Render/Settings")
+    _attr(prim, "vrwarp:render:samplesPerRay", I, int(settings.samples_per_ray or 0))
+    _attr(prim, "vrwarp:render:compositing", Sdf.ValueTypeNames.Token, settings.compositing, uniform=True)
+    _attr(prim, "vrwarp:render:earlyTermination", F, float(settings.early_termination))
+    _attr(prim, "vrwarp:render:precision", Sdf.ValueTypeNames.Token, settings.precision, uniform=True)
+    _attr(prim, "vrwarp:render:background", Sdf.ValueTypeNames.Color3f, Gf.Vec3f(*settings.background))
+    product = UsdRender.Product.Define(stage, "/Render/Settings/Product")
+    product.CreateProductNameAttr(f"{Path(stage.GetRootLayer().realPath).stem}.png")
+    rs.CreateProductsRel().SetTargets([product.GetPath()])
