@@ -163,8 +163,8 @@ def test_no_mirror_says_what_to_set(env):
 
 
 def test_unreachable_mirror_is_an_input_error(env, monkeypatch):
-    m = _Mirror(env.parent / "empty")
     (env.parent / "empty").mkdir()
+    m = _Mirror(env.parent / "empty")
     monkeypatch.setenv(datasets.DATA_URL_ENV, m.url)
     try:
         with pytest.raises(InputError, match="cannot download"):
