@@ -18,7 +18,9 @@ from vrwarp import datasets
 from vrwarp.cli import main
 from vrwarp.errors import InputError
 
-REAL_DATA = Path(__file__).resolve().parents[2] / "shared" / "real-data"
+from conftest import SHARED
+
+REAL_DATA = SHARED / "real-data"
 NEGHIP = "neghip_66x66x66_uint8"
 
 needs_real_data = pytest.mark.skipif(not (REAL_DATA / f"{NEGHIP}.npy").is_file(),

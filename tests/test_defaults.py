@@ -325,3 +325,16 @@ def test_render_warns_when_the_transfer_function_hides_the_whole_volume():
     with warnings.catch_warnings():
         warnings.simplefilter("error", vr.EmptyTransferWarning)  # a TF that shows something: no warning
         vr.render(vr.default_scene(volume), vr.RenderSettings(width=16, height=16, samples_per_ray=8))
+
+
+def test_empty_and_saturated_frames_say_why():
+    values = np.linspace(0.0, 1.0, 6 * 7 * 8).reshape(6, 7, 8)
+    volume = vr.Volume(values, vr.UniformGrid(origin=(0, 0, 0), spacing=(1, 1, 1)))
+    settings = vr.RenderSettings(width=16, height=16, samples_per_ray=8)
+    scene = vr.default_scene(volume)
+    behind = scene.replace(camera=vr.Camera.look_at((3, 3, -50), (3, 3, -100)))
+    with pytest.warns(vr.EmptyFrameWarning, match="not in the camera's view"):
+        vr.render(behind, settings)
+    blinding = scene.replace(lights=(vr.AmbientLight(intensity=1e4),))
+    with pytest.warns(vr.SaturatedFrameWarning, match=r"AmbientLight E \(10000.0, 10000.0, 10000.0\)"):
+        vr.render(blinding, settings)

@@ -172,7 +172,7 @@ def test_paper_compositing(projection, precision):
     # sampling distance 0.04 < L_ref = 0.1: LEN/(s L_ref) < 1, so no clamping here
     st = settings(precision, compositing="paper")
     with warnings.catch_warnings():
-        warnings.simplefilter("error")  # no clamp, so no warning
+        warnings.simplefilter("error", vr.PaperClampWarning)  # no clamp, so no clamp warning
         compare(scene(projection), st)
 
 

@@ -140,7 +140,7 @@ def path(name: str) -> Path | None:
     """The local ``.npy`` of a data set if it (and its sidecar) is present, else None (nothing is fetched)."""
     e = _entry_of(name)
     folder = PACKAGED_DIR if e["packaged"] else data_dir()
-    if all((folder / f).is_file() for f in e["files"]):
+    if all((folder / f).is_file() for f in e["files"][:2]):  # the .npy and its .json (not the licence notice)
         return folder / e["files"][0]
     return None
 

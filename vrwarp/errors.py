@@ -36,6 +36,14 @@ class RenderError(VrwarpError, RuntimeError):
     """The render itself failed (not the user's input)."""
 
 
+class EmptyFrameWarning(UserWarning):
+    """A frame came out empty: nothing of the volume in view, or nothing opaque in it."""
+
+
+class SaturatedFrameWarning(UserWarning):
+    """Most of a frame's covered pixels reach 1.0 (the lights' E or the exposure is too high)."""
+
+
 class PaperClampWarning(UserWarning):
     """'paper' compositing would have made a transmittance grow; it was clamped (rendering model §6)."""
 

@@ -22,7 +22,7 @@ from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 
-from .errors import InputError, PaperClampWarning
+from .errors import EmptyFrameWarning, InputError, PaperClampWarning, SaturatedFrameWarning
 from .scene import Scene
 from .driver.levers import Levers
 from .settings import RenderSettings
@@ -97,6 +97,8 @@ class Renderer:
         prep = self._prepare(scene, settings, general)
         plan = prep.plan
         if plan is None:
+            _warn(f"the volume's box is not in the camera's view (behind it, or outside its clipping range "
+                  f"{scene.camera.clipping_range}): the frame is the background", EmptyFrameWarning)
             image = np.zeros((settings.height, settings.width, 4), dtype=np.float32)
             # saturate at the float32 maximum rather than overflow to inf
             image[..., :3] = np.minimum(prep.exposure * np.asarray(settings.background, dtype=np.float64),
@@ -106,6 +108,7 @@ class Renderer:
         image, samples_taken, clamped = self._run_tiles(prep, settings)
         if clamped:
             _warn_paper_clamp()
+        _check_exposure(image, scene, settings)
         _fill_stats(stats, plan.plane_count, settings.width * settings.height * plan.plane_count, samples_taken,
                     start, prep.effects)
         return image
@@ -219,6 +222,33 @@ class Renderer:
         if executor is not None:
             for _ in range(n):
                 executor.submit(time.sleep, 0)
+
+
+SATURATED_SHARE = 0.5  # of the covered pixels with a channel at 1 or more: "mostly saturated"
+
+
+def _warn(text: str, category) -> None:
+    """Python's usual once-per-place warning (an animation of empty frames says it once)."""
+    warnings.warn(text, category, stacklevel=4)
+
+
+def _check_exposure(image: np.ndarray, scene: Scene, settings: RenderSettings) -> None:
+    """Say why a frame came out empty or mostly saturated (lights' E, the exposure)."""
+    alpha = image[..., 3]
+    covered = alpha > 1e-3
+    n = int(np.count_nonzero(covered))
+    if n == 0:
+        if not any(settings.background):
+            _warn("the frame is empty: no sample of the volume in view has a non-zero opacity (check the "
+                  "transfer function's opacities against the data's values, and the camera)", EmptyFrameWarning)
+        return
+    saturated = int(np.count_nonzero(covered & (image[..., :3].max(axis=-1) >= 1.0)))
+    if saturated > SATURATED_SHARE * n:
+        strengths = ", ".join(f"{type(l).__name__} E {tuple(round(float(x), 4) for x in l.strength)}"
+                              for l in scene.lights) or "no lights (emission only)"
+        _warn(f"the frame is mostly saturated ({saturated / n:.0%} of its covered pixels reach 1.0): lights "
+              f"{strengths}, camera exposure x{scene.camera.exposure_scale:g}; lower the intensities or the "
+              f"exposure", SaturatedFrameWarning)
 
 
 def _warn_paper_clamp() -> None:
