@@ -381,3 +381,9 @@ def test_a_stage_without_a_camera_gets_a_framed_default_and_a_warning(tmp_path):
     px, _ = read_image(tmp_path / "f.0001.png")
     alpha = px[..., 3]
     assert alpha.max() > 50 and max(alpha[0].max(), alpha[-1].max(), alpha[:, 0].max(), alpha[:, -1].max()) < 13
+
+
+def test_info_says_how_many_samples_per_voxel(scene, capsys):
+    assert cli.main(["info", str(scene)]) == 0
+    line = [l for l in capsys.readouterr().out.splitlines() if l.startswith("sampling")][0]
+    assert "24 planes" in line and "samples per voxel spacing" in line

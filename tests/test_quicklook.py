@@ -84,7 +84,7 @@ def test_info_of_a_data_file(files):
     res = run(["info", str(files["cube"])])
     assert res.returncode == 0, res.stderr
     assert "(nx, ny, nz) = (20, 24, 28)" in res.stdout and "percentiles" in res.stdout
-    assert "one sample per" in res.stdout and "vrwarp render" in res.stdout
+    assert "samples per voxel spacing" in res.stdout and "vrwarp render" in res.stdout
 
 
 def test_save_usd_is_the_way_into_usd(files, tmp_path):

@@ -134,10 +134,8 @@ def describe_data(path) -> str:
     lo, hi = volume.bounds()
     scene = default_scene(volume)
     settings = RenderSettings()
-    from ..driver.plan import plan_slabs
+    from .info import sampling_line
 
-    plan = plan_slabs(scene, settings)
-    per_voxel = (plan.dt / (plan.world_scale * volume.smallest_spacing())) if plan else 0.0
     g = volume.grid
     grid = (f"uniform: origin {tuple(g.origin)}, spacing {tuple(g.spacing)}" if g.kind.value == "uniform"
             else f"rectilinear, smallest spacing {volume.smallest_spacing():.4g}")
@@ -148,8 +146,7 @@ def describe_data(path) -> str:
         f"grid        {grid}; box {tuple(round(float(x), 6) for x in lo)} .. {tuple(round(float(x), 6) for x in hi)}",
         f"default     colours viridis over {_fmt_range(scene.transfer)} (the 0.5th-99.5th percentiles), "
         f"camera framing the box from {VIEWS['iso']}",
-        f"sampling    {plan.plane_count if plan else 0} planes at the default sampling distance: one sample "
-        f"per {1 / per_voxel if per_voxel else 0:.3g} voxel spacings along a ray",
+        f"sampling    {sampling_line(scene, settings)} (the default sampling distance)",
         f"render it   vrwarp render {path}   (options: --colormap, --opacity, --range, --view, --projection, "
         f"--unshaded, --width, --samples-per-ray)",
     ]
