@@ -23,19 +23,6 @@ def cmd_info(args, console) -> int:
     return 0
 
 
-def sampling_line(scene, settings) -> str:
-    """Planes over the volume's depth and how many samples a ray takes per voxel spacing (rings and
-    seams show below about one; docs/accuracy.md measures what more buys)."""
-    from ..driver.plan import plan_slabs
-
-    plan = plan_slabs(scene, settings)
-    if plan is None:
-        return "the volume is not in the camera's view"
-    per_voxel = plan.world_scale * scene.volume.smallest_spacing() / plan.dt
-    hint = "; below 1, expect rings: raise --samples-per-ray" if per_voxel < 1.0 else ""
-    return f"{plan.plane_count} planes, {per_voxel:.3g} samples per voxel spacing along a ray{hint}"
-
-
 def _fmt(v, digits=4) -> str:
     try:
         seq = list(v)
@@ -66,6 +53,8 @@ def describe(usd, scene, settings, frame) -> str:
     add(f"settings    {usd.settings_path or '(no RenderSettings prim: defaults)'}: {settings.width}x{settings.height}, "
         f"{sampling}, compositing {settings.compositing}, precision {settings.precision}, "
         f"early termination {settings.early_termination:g}, background {_fmt(settings.background)}")
+    from .quicklook import sampling_line
+
     add(f"sampling    {sampling_line(scene, settings)}")
     cam = scene.camera
     eye, _, _, fwd = cam.basis()

@@ -134,8 +134,6 @@ def describe_data(path) -> str:
     lo, hi = volume.bounds()
     scene = default_scene(volume)
     settings = RenderSettings()
-    from .info import sampling_line
-
     g = volume.grid
     grid = (f"uniform: origin {tuple(g.origin)}, spacing {tuple(g.spacing)}" if g.kind.value == "uniform"
             else f"rectilinear, smallest spacing {volume.smallest_spacing():.4g}")
@@ -151,3 +149,16 @@ def describe_data(path) -> str:
         f"--unshaded, --width, --samples-per-ray)",
     ]
     return "\n".join(lines)
+
+
+def sampling_line(scene, settings) -> str:
+    """Planes over the volume's depth and how many samples a ray takes per voxel spacing (rings and
+    seams show below about one; docs/accuracy.md measures what more buys)."""
+    from ..driver.plan import plan_slabs
+
+    plan = plan_slabs(scene, settings)
+    if plan is None:
+        return "the volume is not in the camera's view"
+    per_voxel = plan.world_scale * scene.volume.smallest_spacing() / plan.dt
+    hint = "; below 1, expect rings: raise --samples-per-ray" if per_voxel < 1.0 else ""
+    return f"{plan.plane_count} planes, {per_voxel:.3g} samples per voxel spacing along a ray{hint}"
