@@ -83,3 +83,11 @@ def test_gallery_scenes_use_the_data_as_described(gallery):
     assert isinstance(cth.volume.grid, vr.RectilinearGrid)
     for axis in "xyz":  # cell data: the nodes are the cell centres
         np.testing.assert_array_equal(getattr(cth.volume.grid, axis), np.array(meta[f"{axis}_cell_centres"]))
+
+
+def test_a_missing_gallery_file_says_which_command_fetches_it():
+    with pytest.raises(vr.SceneFileError, match=r"public data set 'neghip_66x66x66_uint8': fetch it with "
+                                                r"VRWARP_DATA_DIR=\S*scenes/gallery/data .*vrwarp datasets fetch"):
+        if (GALLERY / "data" / "neghip_66x66x66_uint8.npy").exists():
+            pytest.skip("the gallery data is present here")
+        vr.load_usd(GALLERY / "neghip.usda", 1)

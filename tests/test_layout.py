@@ -21,7 +21,7 @@ LAYERS = [
     (1, ("vrwarp.kernels",)),  # imports only warp and itself (checked below)
     (2, ("vrwarp.effects", "vrwarp.io", "vrwarp.defaults")),
     (3, ("vrwarp.picture",)),
-    (3, ("vrwarp.datasets",)),  # the gallery data registry and its checked download
+    (2, ("vrwarp.datasets",)),  # the gallery data registry and its checked download
     (3, ("vrwarp.device", "vrwarp.usd", "vrwarp.readers")),  # vrwarp.readers: the public face of io.readers
     (4, ("vrwarp.driver",)),
     (5, ("vrwarp.renderer",)),

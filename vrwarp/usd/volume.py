@@ -85,7 +85,8 @@ class FieldReader:
         asset = attr.Get(t)
         resolved = asset.resolvedPath
         if not resolved:
-            raise at.error(f, "filePath", f"data file {asset.path!r} not found")
+            raise at.error(f, "filePath", f"data file {asset.path!r} not found"
+                                               f"{_fetch_hint(asset.path, Path(at.name).parent)}")
         fmt = at.token(f, "vrwarp:fileFormat", t)
         if fmt == "auto":
             ext = Path(asset.path).suffix.lower().lstrip(".")
@@ -240,3 +241,15 @@ class FieldReader:
         except InputError as exc:
             raise at.input_error(exc, f) from None
         return grid, ("rectilinear",) + tuple(c.tobytes() for c in coords)
+
+
+def _fetch_hint(file: str, scene_folder: Path) -> str:
+    """For a public data set of vrwarp's registry: the command that fetches it where the scene reads it."""
+    from ..datasets import names
+
+    stem = Path(file).name.split(".")[0]
+    if stem not in names():
+        return ""
+    folder = (scene_folder / Path(file).parent) if not Path(file).is_absolute() else Path(file).parent
+    return (f"; it is the public data set {stem!r}: fetch it with VRWARP_DATA_DIR={folder} "
+            f"VRWARP_DATA_URL=<mirror> vrwarp datasets fetch {stem} (docs/gallery.md)")
