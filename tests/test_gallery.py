@@ -86,8 +86,26 @@ def test_gallery_scenes_use_the_data_as_described(gallery):
 
 
 def test_a_missing_gallery_file_says_which_command_fetches_it():
-    with pytest.raises(vr.SceneFileError, match=r"public data set 'neghip_66x66x66_uint8': fetch it with "
-                                                r"VRWARP_DATA_DIR=\S*scenes/gallery/data .*vrwarp datasets fetch"):
+    with pytest.raises(vr.SceneFileError, match=r"public data set 'neghip_66x66x66_uint8': fetch it into the data "
+                                                r"cache with .*vrwarp datasets fetch .*scenes/gallery/data"):
         if (GALLERY / "data" / "neghip_66x66x66_uint8.npy").exists():
             pytest.skip("the gallery data is present here")
         vr.load_usd(GALLERY / "neghip.usda", 1)
+
+
+
+def test_gallery_scenes_find_fetched_data_in_the_data_cache(tmp_path, monkeypatch):
+    """A data set fetched into the cache (VRWARP_DATA_DIR) is found by a gallery scene without a copy."""
+    import shutil
+
+    if not REAL.is_dir():
+        pytest.skip(f"{REAL} not present")
+    cache = tmp_path / "cache"
+    cache.mkdir()
+    for suffix in (".npy", ".json"):
+        shutil.copy(REAL / f"neghip_66x66x66_uint8{suffix}", cache)
+    monkeypatch.setenv("VRWARP_DATA_DIR", str(cache))
+    scene_file = tmp_path / "neghip.usda"
+    scene_file.write_text((GALLERY / "neghip.usda").read_text())  # data/ is absent beside this copy
+    scene, _ = vr.load_usd(scene_file, 1)
+    assert scene.volume.shape == (66, 66, 66)

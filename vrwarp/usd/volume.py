@@ -83,7 +83,7 @@ class FieldReader:
         if not attr or not attr.HasAuthoredValue() or attr.Get(t) is None or not attr.Get(t).path:
             raise at.error(f, "filePath", "no data file authored (expected a .npy, .npz or .raw asset path)")
         asset = attr.Get(t)
-        resolved = asset.resolvedPath
+        resolved = asset.resolvedPath or _fetched(asset.path)  # a public data set: also in the data cache
         if not resolved:
             raise at.error(f, "filePath", f"data file {asset.path!r} not found"
                                                f"{_fetch_hint(asset.path, Path(at.name).parent)}")
@@ -243,6 +243,17 @@ class FieldReader:
         return grid, ("rectilinear",) + tuple(c.tobytes() for c in coords)
 
 
+def _fetched(file: str) -> str:
+    """Where ``vrwarp datasets fetch`` put a registered data set of this file name, else ''."""
+    from .. import datasets
+
+    stem = Path(file).name.split(".")[0]
+    if stem not in datasets.names() or Path(file).suffix.lower() != ".npy":
+        return ""
+    found = datasets.path(stem)
+    return str(found) if found is not None else ""
+
+
 def _fetch_hint(file: str, scene_folder: Path) -> str:
     """For a public data set of vrwarp's registry: the command that fetches it where the scene reads it."""
     from ..datasets import names
@@ -251,5 +262,5 @@ def _fetch_hint(file: str, scene_folder: Path) -> str:
     if stem not in names():
         return ""
     folder = (scene_folder / Path(file).parent) if not Path(file).is_absolute() else Path(file).parent
-    return (f"; it is the public data set {stem!r}: fetch it with VRWARP_DATA_DIR={folder} "
-            f"VRWARP_DATA_URL=<mirror> vrwarp datasets fetch {stem} (docs/gallery.md)")
+    return (f"; it is the public data set {stem!r}: fetch it into the data cache with VRWARP_DATA_URL=<mirror> "
+            f"vrwarp datasets fetch {stem}, or put it in {folder} (docs/gallery.md)")
