@@ -225,6 +225,7 @@ class Renderer:
 
 
 SATURATED_SHARE = 0.5  # of the covered pixels with a channel at 1 or more: "mostly saturated"
+EXPOSURE_PIXELS = 16384  # pixels the saturation share is estimated from (a regular subsample)
 
 
 def _warn(text: str, category) -> None:
@@ -234,16 +235,17 @@ def _warn(text: str, category) -> None:
 
 def _check_exposure(image: np.ndarray, scene: Scene, settings: RenderSettings) -> None:
     """Say why a frame came out empty or mostly saturated (lights' E, the exposure)."""
-    alpha = image[..., 3]
-    covered = alpha > 1e-3
-    n = int(np.count_nonzero(covered))
-    if n == 0:
+    if not image[..., 3].max() > 1e-3:
         if not any(settings.background):
             _warn("the frame is empty: no sample of the volume in view has a non-zero opacity (check the "
                   "transfer function's opacities against the data's values, and the camera)", EmptyFrameWarning)
         return
-    saturated = int(np.count_nonzero(covered & (image[..., :3].max(axis=-1) >= 1.0)))
-    if saturated > SATURATED_SHARE * n:
+    step = max(1, int(np.sqrt(image.shape[0] * image.shape[1] / EXPOSURE_PIXELS)))
+    sample = image[::step, ::step]  # a share, not a count: a regular subsample of the pixels will do
+    covered = sample[..., 3] > 1e-3
+    n = int(np.count_nonzero(covered))
+    saturated = int(np.count_nonzero(covered & (sample[..., :3].max(axis=-1) >= 1.0)))
+    if n and saturated > SATURATED_SHARE * n:
         strengths = ", ".join(f"{type(l).__name__} E {tuple(round(float(x), 4) for x in l.strength)}"
                               for l in scene.lights) or "no lights (emission only)"
         _warn(f"the frame is mostly saturated ({saturated / n:.0%} of its covered pixels reach 1.0): lights "
