@@ -1,5 +1,6 @@
 """Shared test setup: Warp on the CPU, quiet, compiled kernels cached on disk across runs."""
 
+import os
 import sys
 from pathlib import Path
 
@@ -34,3 +35,24 @@ def real_data(name: str) -> Path:
     return path
 
 
+
+
+def pytest_addoption(parser):
+    parser.addoption("--device", default=os.environ.get("VRWARP_TEST_DEVICE", "cpu"),
+                     help="render device of the image tests (tests/test_images.py): cpu (default) or cuda[:N]; "
+                          "skipped where that device is absent (also VRWARP_TEST_DEVICE)")
+
+
+@pytest.fixture(scope="session")
+def render_device(request):
+    """The device the image tests render on (``pytest --device cuda``); skips when it is not there."""
+    name = request.config.getoption("--device")
+    if name != "cpu":
+        from vrwarp.device import ensure_warp
+
+        ensure_warp()
+        import warp
+
+        if name not in [d.alias for d in warp.get_devices()] and not (name == "cuda" and warp.is_cuda_available()):
+            pytest.skip(f"--device {name}: not available on this machine")
+    return name

@@ -110,10 +110,19 @@ def scene(projection="perspective", lights=None, material=MATERIAL, tf=None, vol
                     camera=cam if cam is not None else camera(projection))
 
 
+DEVICE = {"name": "cpu"}  # set per test by the autouse fixture below (pytest --device cuda)
+
+
+@pytest.fixture(autouse=True)
+def _image_device(render_device):
+    DEVICE["name"] = render_device
+
+
 def settings(precision, **kw):
     kw.setdefault("width", W)
     kw.setdefault("height", H)
     kw.setdefault("sampling_distance", 0.04)
+    kw.setdefault("device", DEVICE["name"])
     return vr.RenderSettings(precision=precision, **kw)
 
 
