@@ -166,10 +166,7 @@ def _worker_state():
         state = get_worker().plugins.get(PLUGIN_NAME)
     except ValueError:  # not in a worker
         state = None
-    if state is None:
-        state = WorkerState()
-        state.setup()
-    return state
+    return state if state is not None else WorkerState()  # its renderer None: vrwarp.render's default
 
 
 def _cores() -> int:

@@ -9,7 +9,9 @@ is rendered, what its file holds and when a frame counts as already done are dec
 from __future__ import annotations
 
 import dataclasses
+import os
 import re
+import tempfile
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -214,9 +216,6 @@ def frame_done(path, settings: RenderSettings) -> bool:
 
 def check_output_folders(paths, what: str = "output") -> None:
     """Every folder the frames go to exists (or is created) and is writable, before anything renders."""
-    import os
-    import tempfile
-
     for folder in sorted({Path(p).parent for p in paths}):
         try:
             folder.mkdir(parents=True, exist_ok=True)

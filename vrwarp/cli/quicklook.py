@@ -70,9 +70,8 @@ def quick_scene(args):
 
     path = Path(args.scene)
     volume = read_volume(path)
-    width = args.width or (QUICK_SIZE if args.height is None else None)
-    height = args.height or (width if args.width is None or args.height is None else None)
-    width, height = width or height, height or width
+    width = args.width or args.height or QUICK_SIZE  # one side alone: a square frame
+    height = args.height or width
     scene = default_scene(volume, colormap=args.colormap or "viridis", opacity=_opacity(args.opacity),
                              value_range=_range(args.range), direction=VIEWS[args.view or "iso"],
                              projection=args.projection or "perspective", shaded=not args.unshaded,

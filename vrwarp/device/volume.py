@@ -17,11 +17,7 @@ from ..kernels.empty_space import bucket_visibility_kernel, cell_range_kernel, c
 from ..kernels.gradient import max_norm_kernel, node_gradient_kernel
 from ..kernels.types import cast_kernel, nonfinite_kernel, replace_nonfinite_kernel
 from ..scene import Volume, is_device_array
-from .precision import Precision
-
-
-def np_dtype(precision: str):
-    return np.float32 if precision == "float32" else np.float64
+from .precision import Precision, precision_of
 
 
 BUCKETS_PER_NODE_MAX = 16  # bounds the rectilinear lookup table at 16 buckets (128 bytes) per node and axis
@@ -51,7 +47,7 @@ class BucketTable:
 
 
 def bucket_table(coords: np.ndarray, precision: str = "float64") -> BucketTable:
-    dt = np_dtype(precision)
+    dt = precision_of(precision).np
     x = coords.astype(dt)
     n = x.size
     with np.errstate(over="ignore"):

@@ -25,6 +25,7 @@ import numpy as np
 import warp as wp
 
 from ..device import DeviceCache, ensure_warp, precision_of
+from ..device.args import shade_arg, view_arg
 from ..device.precision import Precision
 from ..device.warp_init import get_device
 from ..effects import EffectSet, active_lights, effect_set, general_form
@@ -144,15 +145,11 @@ def _warn_empty_transfer(scene: Scene) -> None:
 
 
 def _view(scene: Scene, settings: RenderSettings, plan: SlabPlan, p: Precision):
-    from ..device.args import view_arg
-
     return view_arg(scene.camera, scene.volume, settings.width, settings.height, plan.t_near, plan.dt,
                     plan.plane_count, plan.ref_length_world, p)
 
 
 def _shade(scene: Scene, g_eps: float, early_termination: float, p: Precision):
-    from ..device.args import shade_arg
-
     return shade_arg(scene.material, scene.volume, g_eps, early_termination, p)
 
 

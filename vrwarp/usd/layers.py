@@ -21,9 +21,11 @@ CRATE_MAGIC = b"PXR-USDC"  # binary .usdc / .usd layers
 TEXT_LAYER_BYTES_MAX = 512 * 2**20  # a text layer bigger than this is not checked for UTF-8 (USD reads it)
 
 
-def check_layers(root: Path) -> list[str]:
-    """Check ``root`` and every layer it pulls in; returns warnings (dependencies not found)."""
-    warnings, seen, todo = [], set(), [(Path(root), None)]
+def check_layers(root: Path) -> tuple[list[str], list]:
+    """Check ``root`` and every layer it pulls in; returns (warnings for dependencies not found, the
+    opened layers). Hold the layers while the stage opens: USD then reuses them instead of parsing
+    each file a second time."""
+    warnings, layers, seen, todo = [], [], set(), [(Path(root), None)]
     while todo:
         path, referrer = todo.pop()
         real = os.path.realpath(path)
@@ -49,11 +51,12 @@ def check_layers(root: Path) -> list[str]:
             raise SceneFileError(f"{what}: {cannot}: {first_line(exc)}") from None
         if layer is None:
             raise SceneFileError(f"{what}: {cannot}")
+        layers.append(layer)
         for dep in layer.GetCompositionAssetDependencies():
             if not dep or "://" in dep or dep.startswith("anon:"):
                 continue
             todo.append((Path(layer.ComputeAbsolutePath(dep)), path))
-    return warnings
+    return warnings, layers
 
 
 def _check_text(path: Path, size: int, what: str) -> None:

@@ -59,10 +59,10 @@ class UsdScene:
         self.name = str(path)
         if not self.path.exists():
             raise SceneFileError(f"{self.name}: scene file not found")
-        self._layer_warnings = check_layers(self.path)  # before USD can block on a FIFO
+        self._layer_warnings, layers = check_layers(self.path)  # before USD can block on a FIFO
         try:
             with usd_stderr_dropped(bool(self._layer_warnings)):
-                self.stage = Usd.Stage.Open(str(self.path))
+                self.stage = Usd.Stage.Open(layers[0])  # the layers checked, not parsed again
         except Tf.ErrorException as exc:
             raise SceneFileError(f"{self.name}: cannot open the USD stage: {first_line(exc)}") from None
         if self.stage is None:
