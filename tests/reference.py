@@ -57,7 +57,7 @@ __all__ = [
     "domain_corners", "slab_planes", "find_cell", "trilinear", "nearest_index", "nearest", "node_gradients",
     "max_gradient_norm", "world_gradient", "normals", "tf_eval", "smoothstep", "light_kind", "light_strength",
     "light_terms", "spot_cone_margin", "shade", "opacity_correction", "composite_step", "composite",
-    "render_reference", "fragile_pixels",
+    "render_reference", "fragile_pixels", "jitter_offsets", "segment_integral", "composite_segments",
 ]
 
 
@@ -461,6 +461,63 @@ def composite(I, a, seg_len, inside, s: float, l_ref: float, mode: str = "physic
     return C, T
 
 
+# ----------------------------------------------------------------------------- pre-integration and jitter
+
+
+PREINT_SUBSAMPLES = 512  # brute-force midpoint sub-samples per segment (error ~ 1/M^2 for smooth TFs)
+
+
+def jitter_offsets(width: int, height: int) -> np.ndarray:
+    """(H*W,) plane offsets in [-1/2, 1/2): the 32-bit hash of rendering model §12 (lowbias32), by pixel index."""
+    x = np.arange(width * height, dtype=np.uint64).astype(np.uint32)
+    with np.errstate(over="ignore"):
+        x ^= x >> np.uint32(16)
+        x = (x * np.uint32(0x21F0AAAD)).astype(np.uint32)
+        x ^= x >> np.uint32(15)
+        x = (x * np.uint32(0x735A2D97)).astype(np.uint32)
+        x ^= x >> np.uint32(15)
+    return (x >> np.uint32(8)).astype(np.float64) / 16777216.0 - 0.5
+
+
+def segment_integral(tf, at_front, at_back, subsamples: int | None = None):
+    """Brute force for rendering model §12: the value's lookup position linear from ``at_front`` to
+    ``at_back`` (arrays); returns (mean of tau' = -ln(1 - a) over the segment, extinction-weighted colour).
+
+    Midpoint sub-samples; a sub-sample of opacity 1 makes the segment opaque (mean inf), its colour the
+    first such sub-sample's from the front."""
+    subsamples = PREINT_SUBSAMPLES if subsamples is None else subsamples
+    t = (np.arange(subsamples) + 0.5) / subsamples
+    f = np.asarray(at_front, dtype=np.float64)[:, None]
+    b = np.asarray(at_back, dtype=np.float64)[:, None]
+    x = np.where(f == b, f, f + t[None, :] * (b - f))
+    a = tf_eval(tf.opacity_positions, tf.opacities, x, tf.interpolation)
+    c = tf_eval(tf.color_positions, tf.colors, x, tf.interpolation)
+    with np.errstate(divide="ignore"):
+        tau = -np.log1p(-np.minimum(a, 1.0))
+    opaque = np.isinf(tau)
+    mean = np.where(opaque.any(axis=1), np.inf, np.where(opaque, 0.0, tau).mean(axis=1))
+    weight = np.where(opaque, 0.0, tau)
+    total = weight.sum(axis=1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        colour = np.where(total[:, None] > 0, (c * weight[..., None]).sum(axis=1) / total[:, None], 0.0)
+    first = np.argmax(opaque, axis=1)
+    rows = np.nonzero(opaque.any(axis=1))[0]
+    colour[rows] = c[rows, first[rows]]
+    return mean, colour
+
+
+def composite_segments(C, T, I_front, I_back, mean_front, mean_back, ratio, length_front, last):
+    """Rendering model §12's compositing at one sample: the segment ending here (``length_front`` of
+    LEN), then, where ``last``, the half segment after the ray's last sample."""
+    A = np.where(np.isinf(mean_front), 0.0, np.exp(-ratio * length_front * np.where(np.isinf(mean_front), 0, mean_front)))
+    C = C + I_front * ((1.0 - A) * T)[:, None]
+    T = T * A
+    A2 = np.where(last, np.where(np.isinf(mean_back), 0.0, np.exp(-ratio * 0.5 * np.where(np.isinf(mean_back), 0,
+                                                                                           mean_back))), 1.0)
+    C = C + I_back * ((1.0 - A2) * T)[:, None]
+    return C, T * A2
+
+
 # ----------------------------------------------------------------------------- the renderer
 
 
@@ -539,13 +596,28 @@ def render_reference(scene, settings, *, return_info: bool = False):
         knots = np.concatenate([np.asarray(tf.color_positions, float), np.asarray(tf.opacity_positions, float)])
         vrange = float(values.max() - values.min()) or 1.0
 
-        for k in range(n_planes):
-            tk = t_near + (k + 0.5) * dt
+        jitter = jitter_offsets(width, height) if _setting(settings, "jitter", False) else np.zeros(P)
+
+        def plane_points(k):
+            tk = t_near + (k + 0.5 + jitter) * dt  # per ray: jitter moves its planes (rendering model §12)
             ray_s = (tk - base) / cos_df
             pw = orig + ray_s[:, None] * dirs
             pl = (pw - trans) @ lin_inv.T
             box = np.max(np.maximum(lo - pl, pl - hi), axis=-1)  # <= 0 inside the closed box
-            inside = box <= 0.0
+            return pw, pl, box, box <= 0.0
+
+        def lookup_at(v):
+            if getattr(tf, "scale", "linear") == "log10":  # knots in decades; values <= 0 below every knot
+                with np.errstate(divide="ignore", invalid="ignore"):
+                    return np.where(v > 0, np.log10(np.where(v > 0, v, 1.0)), -np.inf)
+            return v
+
+        prev_at = np.full(P, np.nan)  # preintegrated: the lookup position of the ray's sample on the last plane
+        # (planes in the domain are consecutive, so the sample before a live one is the last plane's)
+        prev_inside = np.zeros(P, dtype=bool)
+        for k in range(n_planes):
+            pw, pl, box, inside = plane_points(k)
+            has_prev, prev_inside = prev_inside, inside
             if eps_t > 0:
                 tm = np.abs(T - eps_t) / eps_t
                 margins["termination"][inside] = np.minimum(margins["termination"][inside], tm[inside])
@@ -563,12 +635,18 @@ def render_reference(scene, settings, *, return_info: bool = False):
             if tf.interpolation == "constant":
                 km = np.min(np.abs(v[:, None] - knots[None, :]), axis=1) / vrange
                 margins["tf_knot"][idx] = np.minimum(margins["tf_knot"][idx], km)
-            at = v  # where the knots are looked up
-            if getattr(tf, "scale", "linear") == "log10":  # knots in decades; values <= 0 below every knot
-                with np.errstate(divide="ignore", invalid="ignore"):
-                    at = np.where(v > 0, np.log10(np.where(v > 0, v, 1.0)), -np.inf)
+            at = lookup_at(v)  # where the knots are looked up
             col = tf_eval(tf.color_positions, tf.colors, at, tf.interpolation)
             a = tf_eval(tf.opacity_positions, tf.opacities, at, tf.interpolation)
+            if mode == "preintegrated":
+                has_front = has_prev[idx]
+                front = np.where(has_front, prev_at[idx], at)
+                mean_f, col = segment_integral(tf, front, at)
+                mean_b, col_b = segment_integral(tf, at, at)
+                last = ~plane_points(k + 1)[3][idx] if k + 1 < n_planes else np.ones(idx.size, dtype=bool)
+                length_f = np.where(has_front, 1.0, 0.5)
+            prev_at[:] = np.nan
+            prev_at[idx] = at
             if shading:
                 view = -dirs[idx]
                 if need_normals:
@@ -577,6 +655,8 @@ def render_reference(scene, settings, *, return_info: bool = False):
                 else:
                     nrm, has = np.zeros((idx.size, 3)), np.zeros(idx.size, dtype=bool)
                 I = shade(col, nrm, has, view, pw[idx], scene.lights, mat)
+                if mode == "preintegrated":
+                    I_b = shade(col_b, nrm, has, view, pw[idx], scene.lights, mat)
                 for light in scene.lights:
                     if light_kind(light) == "spot":
                         cm = spot_cone_margin(light, pw[idx])
@@ -587,6 +667,11 @@ def render_reference(scene, settings, *, return_info: bool = False):
                         margins["n_dot_l"][idx] = np.minimum(margins["n_dot_l"][idx], nl)
             else:
                 I = col
+                I_b = col_b if mode == "preintegrated" else None
+            if mode == "preintegrated":
+                C[idx], T[idx] = composite_segments(C[idx], T[idx], I, I_b, mean_f, mean_b, seg_len[idx] / (s * l_ref),
+                                                    length_f, last)
+                continue
             c2, t2, cl = composite_step(C[idx], T[idx], I, a, seg_len[idx], s, l_ref, mode)
             C[idx], T[idx] = c2, t2
             paper_clamped |= bool(np.any(cl))

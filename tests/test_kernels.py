@@ -87,7 +87,8 @@ def _run_ray_setup(scene, w, h, precision):
     n = w * h
     # colour and transmittance accumulators are float64 at both precisions
     outs = [wp.empty(n, dtype=T.vec3) for _ in range(5)] + [wp.empty(n, dtype=dtype), wp.empty(n, dtype=wp.vec2i),
-                                                           wp.empty(n, dtype=wp.vec3d), wp.empty(n, dtype=wp.float64)]
+                                                           wp.empty(n, dtype=wp.vec3d), wp.empty(n, dtype=wp.float64),
+                                                           wp.empty(n, dtype=wp.int32)]
     whole_image = wp.vec4i(0, 1, 0, w)  # one tile: rows 0, 1, ..., all columns
     setup_kernel = ray_setup_kernel(dtype)
     # worker loops: one worker (the CPU's launch) and one worker per item (a GPU's) give the same result
@@ -114,7 +115,7 @@ def test_ray_setup_matches_spec_rays(precision, projection):
     tf = vr.TransferFunction([0, 1], [[1, 1, 1]] * 2, [0, 1], [0, 0.5])
     scene = vr.Scene(volume=volume, transfer=tf, camera=camera)
     w, h = 9, 5
-    plan, (o_w, step_w, o_g, step_g, view_dir, ratio, prange, color, trans) = _run_ray_setup(scene, w, h, precision)
+    plan, (o_w, step_w, o_g, step_g, view_dir, ratio, prange, color, trans, _) = _run_ray_setup(scene, w, h, precision)
     o, d, eye, fwd = _numpy_rays(camera, w, h)
     tol = _tol(precision)
     np.testing.assert_allclose(view_dir, -d, atol=tol, err_msg="view vector V = -d")
@@ -150,7 +151,7 @@ def test_plane_range_is_exactly_the_inside_samples(projection, precision):
     tf = vr.TransferFunction([0, 1], [[1, 1, 1]] * 2, [0, 1], [0, 0.5])
     scene = vr.Scene(volume=volume, transfer=tf, camera=camera)
     w, h = 31, 23
-    plan, (_, _, o_g, step_g, _, _, prange, _, _) = _run_ray_setup(scene, w, h, precision)
+    plan, (_, _, o_g, step_g, _, _, prange, _, _, _) = _run_ray_setup(scene, w, h, precision)
     f = np.float64 if precision == "float64" else np.float32
     lo, hi = (b.astype(f) for b in volume.bounds())
     ks = np.arange(plan.plane_count)
@@ -180,7 +181,7 @@ def test_compaction_lists_exactly_the_live_pixels():
     scene = vr.Scene(volume=volume, transfer=tf, camera=camera)
     w, h = 17, 13
     n_pix = w * h
-    plan, (_, _, o_g, step_g, _, _, prange, _, _) = _run_ray_setup(scene, w, h, "float64")
+    plan, (_, _, o_g, step_g, _, _, prange, _, _, _) = _run_ray_setup(scene, w, h, "float64")
     dv = dev.device_volume(volume, "float64", "cpu", need_gradients=False)
     grid = dev.grid_arg(volume, dv, "float64")
     rng = np.random.default_rng(3)

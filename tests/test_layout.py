@@ -17,14 +17,14 @@ PACKAGE = Path(__file__).resolve().parents[1] / "vrwarp"
 # (same layer) as long as that makes no circle. Prefixes match a module and its submodules.
 LAYERS = [
     (0, ("vrwarp.errors", "vrwarp._version", "vrwarp._validate")),
-    (1, ("vrwarp.scene", "vrwarp.settings")),
+    (1, ("vrwarp.scene", "vrwarp.settings", "vrwarp.metrics")),  # metrics: the PSNR the estimate and studies share
     (1, ("vrwarp.kernels",)),  # imports only warp and itself (checked below)
     (2, ("vrwarp.effects", "vrwarp.io", "vrwarp.defaults")),
     (3, ("vrwarp.picture",)),
     (2, ("vrwarp.datasets",)),  # the gallery data registry and its checked download
     (3, ("vrwarp.device", "vrwarp.usd", "vrwarp.readers")),  # vrwarp.readers: the public face of io.readers
     (4, ("vrwarp.driver",)),
-    (5, ("vrwarp.renderer",)),
+    (5, ("vrwarp.renderer", "vrwarp.estimate")),  # estimate: pure functions the Renderer calls
     (6, ("vrwarp.jobs",)),
     (7, ("vrwarp.animation", "vrwarp.farm", "vrwarp.farm_worker", "vrwarp.studies")),
     (8, ("vrwarp.cli", "vrwarp.__main__")),

@@ -15,7 +15,7 @@ from .errors import (EmptyFrameWarning, InputError, PaperClampWarning, RenderErr
 from .io.names import expand_pattern
 from .jobs import parse_frames
 from .picture import Picture, show
-from .renderer import Levers, Renderer, render
+from .renderer import Levers, Renderer, estimate_error, render
 from .scene import (
     AmbientLight,
     Camera,
@@ -55,5 +55,5 @@ __all__ = [
     "AmbientLight", "Camera", "DirectionalLight", "EffectSet", "EmptyFrameWarning", "EmptyTransferWarning", "GridKind", "InputError", "Levers", "Material",
     "PaperClampWarning", "Picture", "PointLight", "RectilinearGrid", "RenderError", "RenderSettings", "Renderer", "SaturatedFrameWarning", "Scene",
     "SceneFileError", "SpotLight", "TransferFunction", "UniformGrid", "Volume", "VrwarpError", "__version__",
-    "default_scene", "effect_set", "expand_pattern", "load_usd", "parse_frames", "render", "show", "write_image",
+    "default_scene", "effect_set", "estimate_error", "expand_pattern", "load_usd", "parse_frames", "render", "show", "write_image",
 ]

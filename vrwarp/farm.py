@@ -148,6 +148,7 @@ class FrameJob:
     resume: bool = False
     opaque: bool | None = None  # 8-bit files opaque (None: when the render has a background)
     host_threads: dict = dataclasses.field(default_factory=dict)
+    error_estimate: bool = False  # each frame's PSNR estimate, in its metadata and the task's result
 
 
 # ----------------------------------------------------------------------------- the worker side
@@ -226,12 +227,15 @@ def render_frame(job: FrameJob, frame: int, path: str) -> dict:
         if job.resume and jobs.frame_done(path, settings):
             result["status"] = "skipped"
         else:
-            rendered = jobs.render_frame(scene, settings, frame, state.renderer, keep_cause=False)
+            rendered = jobs.render_frame(scene, settings, frame, state.renderer, keep_cause=False,
+                                         error_estimate=job.error_estimate)
             t2 = time.perf_counter()
             meta = jobs.frame_metadata(frame, rendered, settings, jobs.scene_metadata(job.scene, usd))
             jobs.write_rendered(path, rendered, meta, settings, opaque=job.opaque)
             result.update(status="rendered", render=rendered.seconds, write=time.perf_counter() - t2,
-                          samples_taken=rendered.samples_taken, samples_nominal=rendered.samples_nominal)
+                          samples_taken=rendered.samples_taken, samples_nominal=rendered.samples_nominal,
+                          estimate={k: rendered.stats[k] for k in (*jobs.ESTIMATE_KEYS, "planes")
+                                    if k in rendered.stats} if job.error_estimate else None)
     result["warnings"] = [str(w.message) for w in caught]
     return result
 

@@ -23,12 +23,16 @@ from .settings import RenderSettings
 
 MAX_FRAMES = 1_000_000  # frames in one run: more is a typo, and the list is built before any check
 
-OVERRIDE_KEYS = ("width", "height", "samples_per_ray", "sampling_distance", "precision", "device",
+OVERRIDE_KEYS = ("width", "height", "samples_per_ray", "sampling_distance", "precision", "compositing", "device",
                  "threads", "tile_size", "max_memory")
+# the per-frame error estimate's stats (vrwarp.estimate) that a frame file records, under these names
+ESTIMATE_KEYS = ("psnr_estimate_db", "psnr_estimate_order", "psnr_estimate_correlation", "psnr_estimate_samples",
+                 "psnr_estimate_seconds", "psnr_estimate_note")
 
 # the command-line flag of each setting, for messages about overridden settings
-OPTION_OF = {"RenderSettings.threads": "--threads", "RenderSettings.tile_size": "--tile-size",
-             "RenderSettings.max_memory": "--max-memory", "RenderSettings.device": "--device"}
+OPTION_OF = {"RenderSettings.compositing": "--compositing", "RenderSettings.threads": "--threads",
+             "RenderSettings.tile_size": "--tile-size", "RenderSettings.max_memory": "--max-memory",
+             "RenderSettings.device": "--device"}
 
 
 # ----------------------------------------------------------------------------- frame lists
@@ -99,7 +103,7 @@ def apply_overrides(settings: RenderSettings, overrides: dict) -> RenderSettings
         changes["sampling_distance"] = o["sampling_distance"]
         if o["samples_per_ray"] is None:
             changes["samples_per_ray"] = None  # asked for a distance: the scene's sample count must not win
-    for key in ("precision", "device", "threads", "tile_size", "max_memory"):
+    for key in ("precision", "compositing", "device", "threads", "tile_size", "max_memory"):
         if o[key] is not None:
             changes[key] = o[key]
     try:
@@ -148,10 +152,12 @@ def scene_metadata(scene_path, usd) -> dict:
 
 def frame_metadata(frame: int, rendered: "RenderedFrame", settings: RenderSettings | None = None,
                    extra: dict | None = None) -> dict:
-    """The metadata stored in every frame file (CLI, farm and animation alike)."""
+    """The metadata stored in every frame file (CLI, farm and animation alike); with the error estimate's
+    ``psnr_estimate_*`` values when the frame was rendered with one."""
     meta = {"frame": int(frame), "render_time": float(rendered.seconds),
             "samples_taken": int(rendered.stats.get("samples_taken", 0)),
             "variant": str(rendered.stats.get("variant", ""))}
+    meta.update({k: rendered.stats[k] for k in ESTIMATE_KEYS if k in rendered.stats})
     if settings is not None:
         meta["settings"] = settings_metadata(settings)
     if extra:
@@ -177,17 +183,35 @@ class RenderedFrame:
         return int(self.stats.get("samples_nominal", 0))
 
 
-def render_frame(scene, settings: RenderSettings, frame: int, renderer=None, *, keep_cause: bool = True
-                 ) -> RenderedFrame:
-    """Render one frame; a failure that is not the input's becomes a RenderError naming the frame."""
+def render_frame(scene, settings: RenderSettings, frame: int, renderer=None, *, keep_cause: bool = True,
+                 error_estimate: bool = False) -> RenderedFrame:
+    """Render one frame; a failure that is not the input's becomes a RenderError naming the frame.
+    ``error_estimate``: also estimate its PSNR (``stats["psnr_estimate_*"]``, timed apart: ``seconds`` is
+    the frame's own render)."""
     from .renderer import default_renderer
 
     renderer = renderer if renderer is not None else default_renderer()
     stats: dict = {}
     t0 = time.perf_counter()
     with frame_failure(frame, keep_cause=keep_cause):
-        image = renderer.render(scene, settings, stats=stats)
-    return RenderedFrame(np.asarray(image), time.perf_counter() - t0, stats)
+        image = renderer.render(scene, settings, stats=stats, error_estimate=error_estimate)
+    seconds = time.perf_counter() - t0 - stats.get("psnr_estimate_seconds", 0.0)
+    return RenderedFrame(np.asarray(image), seconds, stats)
+
+
+def choose_for_target(scene, settings: RenderSettings, target_db: float, *, explicit_compositing: bool = False,
+                      renderer=None) -> dict:
+    """``--target-psnr``: the samples per ray (and compositing mode) whose estimated PSNR reaches
+    ``target_db`` for this scene (:func:`vrwarp.estimate.choose_samples`); an InputError naming the flag
+    where the estimate is not defined (paper compositing)."""
+    from .estimate import choose_samples
+    from .renderer import default_renderer
+
+    renderer = renderer if renderer is not None else default_renderer()
+    choice = choose_samples(renderer.render, scene, settings, target_db, explicit_compositing=explicit_compositing)
+    if choice["samples_per_ray"] is None:
+        raise InputError(f"--target-psnr: no estimate to aim with ({choice['note']})", field="--target-psnr")
+    return choice
 
 
 def premultiplied(settings: RenderSettings) -> bool:

@@ -1,5 +1,5 @@
-"""Readers for the volume formats simulation codes write (Gaussian cube, VASP CHGCAR, VTK legacy,
-raw + JSON sidecar), each returning a :class:`vrwarp.Volume`; ``docs/formats.md`` is the user's page.
+"""Readers for the volume formats simulation codes and scanners write (Gaussian cube, VASP CHGCAR, VTK
+legacy, raw + JSON sidecar, NetCDF / Zarr through xarray, NIfTI through nibabel), each returning a :class:`vrwarp.Volume`; ``docs/formats.md`` is the user's page.
 
 The public face of :mod:`vrwarp.io.readers` (one module per format there); this module only
 re-exports its public names.
@@ -15,12 +15,14 @@ from .io.readers import (
     read_array,
     read_chgcar,
     read_cube,
+    read_nifti,
     read_raw_json,
     read_volume,
     read_vtk,
+    read_xarray,
 )
 
 __all__ = [
     "BOHR_IN_ANGSTROM", "READERS", "format_for", "raw_dtype", "read_array", "read_chgcar", "read_cube",
-    "read_raw_json", "read_vtk", "read_volume",
+    "read_nifti", "read_raw_json", "read_vtk", "read_volume", "read_xarray",
 ]

@@ -27,7 +27,7 @@ from .scene import Scene
 from .driver.levers import Levers
 from .settings import RenderSettings
 
-__all__ = ["Renderer", "Levers", "render", "default_renderer"]
+__all__ = ["Renderer", "Levers", "render", "estimate_error", "default_renderer"]
 
 PREPARED_PER_SCENE = 4  # (settings, ...) variants kept per scene object
 
@@ -77,20 +77,43 @@ class Renderer:
     # ------------------------------------------------------------------ rendering
 
     def render(self, scene: Scene, settings: RenderSettings | None = None, stats: dict | None = None, *,
-               general: bool = False) -> np.ndarray:
+               general: bool = False, error_estimate: bool = False) -> np.ndarray:
         """Render to float32 ``(H, W, 4)``: linear RGB and alpha, row 0 at the top (docs/rendering-model.md).
 
         ``stats``, when given, is filled with ``planes``, ``samples_nominal`` (W*H*planes),
         ``samples_taken`` (listed samples processed: live, and not in empty space), ``seconds`` and
         ``variant``. ``general=True`` runs the general kernel (every term, zero-valued inputs; see
         :func:`vrwarp.effects.general_form`) instead of the scene's specialized variant: same image.
+        ``error_estimate=True`` (needs ``stats``) adds the frame's estimated PSNR against its converged
+        image (:func:`vrwarp.estimate.estimate_psnr`): ``psnr_estimate_db``, ``psnr_estimate_order``,
+        ``psnr_estimate_samples``, ``psnr_estimate_seconds``, ``psnr_estimate_note``; ``seconds`` stays
+        the frame's own.
         """
-        settings = settings if settings is not None else RenderSettings()
-        if not isinstance(scene, Scene):
-            raise InputError(f"render: expected a vrwarp.Scene, got {type(scene).__name__}", field="scene")
-        if not isinstance(settings, RenderSettings):
-            raise InputError(f"render: expected vrwarp.RenderSettings, got {type(settings).__name__}",
-                             field="settings")
+        if error_estimate and stats is None:
+            raise InputError("render: error_estimate=True needs a stats dict to put the estimate in",
+                             field="stats")
+        image = self._render(scene, settings, stats, general)
+        if error_estimate:
+            stats.update(self.estimate_error(scene, settings, general=general, planes=stats["planes"]))
+        return image
+
+    def estimate_error(self, scene: Scene, settings: RenderSettings | None = None, *, general: bool = False,
+                       planes: int | None = None) -> dict:
+        """The estimated PSNR of ``scene`` rendered with ``settings`` (see :meth:`render`'s
+        ``error_estimate``), without rendering the frame itself. ``planes``: its samples per ray, when
+        known (else from the slab plan)."""
+        from .estimate import estimate_psnr
+        from .driver.plan import plan_slabs
+
+        settings = _checked(scene, settings, "estimate_error")
+        if planes is None:
+            plan = plan_slabs(scene, settings)
+            planes = 0 if plan is None else plan.plane_count
+        return estimate_psnr(lambda sc, st: self._render(sc, st, None, general), scene, settings, planes)
+
+    def _render(self, scene: Scene, settings: RenderSettings | None, stats: dict | None,
+                general: bool) -> np.ndarray:
+        settings = _checked(scene, settings, "render")
         start = time.perf_counter()
         if settings.threads != 1:
             self._wake_workers()  # while this thread prepares the frame: a CPU idle since the last frame is slow
@@ -228,9 +251,19 @@ SATURATED_SHARE = 0.5  # of the covered pixels with a channel at 1 or more: "mos
 EXPOSURE_PIXELS = 16384  # pixels the saturation share is estimated from (a regular subsample)
 
 
+def _checked(scene, settings, what: str) -> RenderSettings:
+    """``settings`` (default: RenderSettings()) after checking both arguments' types."""
+    settings = settings if settings is not None else RenderSettings()
+    if not isinstance(scene, Scene):
+        raise InputError(f"{what}: expected a vrwarp.Scene, got {type(scene).__name__}", field="scene")
+    if not isinstance(settings, RenderSettings):
+        raise InputError(f"{what}: expected vrwarp.RenderSettings, got {type(settings).__name__}", field="settings")
+    return settings
+
+
 def _warn(text: str, category) -> None:
     """Python's usual once-per-place warning (an animation of empty frames says it once)."""
-    warnings.warn(text, category, stacklevel=4)
+    warnings.warn(text, category, stacklevel=5)  # vrwarp.render's caller (past Renderer._render and .render)
 
 
 def _check_exposure(image: np.ndarray, scene: Scene, settings: RenderSettings) -> None:
@@ -280,6 +313,14 @@ def default_renderer() -> Renderer:
 
 
 def render(scene: Scene, settings: RenderSettings | None = None, stats: dict | None = None, *,
-           general: bool = False) -> np.ndarray:
+           general: bool = False, error_estimate: bool = False) -> np.ndarray:
     """Render ``scene`` with the default Renderer: see :meth:`Renderer.render`."""
-    return default_renderer().render(scene, settings, stats, general=general)
+    return default_renderer().render(scene, settings, stats, general=general, error_estimate=error_estimate)
+
+
+def estimate_error(scene: Scene, settings: RenderSettings | None = None, renderer: Renderer | None = None) -> dict:
+    """The estimated PSNR of ``scene`` rendered with ``settings`` against its converged image, from three
+    small renders (docs/accuracy.md, "The per-frame estimate"): ``psnr_estimate_db`` (None for paper
+    compositing, ``inf`` for an exact frame), ``psnr_estimate_order``, ``psnr_estimate_samples``,
+    ``psnr_estimate_seconds`` and ``psnr_estimate_note``. ``renderer``: default :func:`default_renderer`."""
+    return (renderer if renderer is not None else default_renderer()).estimate_error(scene, settings)

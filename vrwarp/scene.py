@@ -156,6 +156,9 @@ class Volume:
     grid: UniformGrid | RectilinearGrid = field(default_factory=UniformGrid)
     world_from_grid: np.ndarray = field(default_factory=lambda: np.eye(4))
     nonfinite: float | None = None
+    #: what the file says about the data, as (key, value) strings: ``("units", "kg m-3")``,
+    #: ``("x.units", "m")``; informational only (printed by ``vrwarp info``, never rendered)
+    attrs: tuple[tuple[str, str], ...] = ()
 
     def __post_init__(self):
         if not isinstance(self.grid, (UniformGrid, RectilinearGrid)):
@@ -163,6 +166,7 @@ class Volume:
                              field="Volume.grid")
         if self.nonfinite is not None:
             object.__setattr__(self, "nonfinite", _scalar(self.nonfinite, "Volume.nonfinite"))
+        object.__setattr__(self, "attrs", _attr_pairs(self.attrs))
         if is_device_array(self.values):
             arr = _check_device_values(self.values)
         else:
@@ -212,6 +216,153 @@ class Volume:
         lo, hi = self.bounds()
         c = np.array([[(hi if (n >> a) & 1 else lo)[a] for a in range(3)] for n in range(8)])
         return c @ self.world_from_grid[:3, :3].T + self.world_from_grid[:3, 3]
+
+    @classmethod
+    def from_xarray(cls, data_array, dims=("x", "y", "z"), *, world_from_grid=None, nonfinite=None) -> "Volume":
+        """A Volume from a labelled array (an ``xarray.DataArray``, duck-typed: no xarray import here).
+
+        ``dims`` names the array's dimensions that become grid axes x, y, z (the array is transposed
+        to that order). A dimension's coordinate gives the node positions: evenly spaced (every node
+        within :data:`UNIFORM_TOLERANCE` of a spacing of the even fit) -> :class:`UniformGrid`,
+        else :class:`RectilinearGrid`; a decreasing coordinate is reversed together with the data;
+        a dimension without a coordinate gets 0..n-1. Other dimensions of size 1 are dropped; a
+        longer one (time) must be selected first (``data_array.isel(time=3)``). Only the values left
+        after that are loaded (a Dask-backed array computes just that slice). The array's ``attrs``
+        (``units``, ``long_name``, ...), its name, its coordinates' units and scalar coordinates
+        (the selected time) are kept in :attr:`attrs`.
+        """
+        da, label = _xr_select(data_array, dims)
+        grid, da = _xr_grid(da, dims, label)
+        attrs = _xr_attrs(da, dims)
+        values = np.asarray(da.values)  # the one load: after selection, squeeze and transposition
+        try:
+            return cls(values, grid, world_from_grid=np.eye(4) if world_from_grid is None else world_from_grid,
+                       nonfinite=nonfinite, attrs=attrs)
+        except InputError as exc:
+            raise InputError(f"{label}: {exc}", field=exc.field) from None
+
+
+# ----------------------------------------------------------------------------- labelled arrays (xarray)
+
+# Coordinates are "evenly spaced" when every node lies within this fraction of a spacing of the
+# even fit origin + i * spacing: a placement error of 1e-4 of a cell is invisible, and float32
+# coordinates (what most NetCDF files store) of a linspace deviate by ~1e-6..1e-5 of a spacing.
+# Anything more uneven is kept exactly, as a RectilinearGrid.
+UNIFORM_TOLERANCE = 1e-4
+ATTR_CHARS = 200  # an attribute value longer than this is cut (a history log is not a unit)
+
+
+def _attr_pairs(attrs) -> tuple[tuple[str, str], ...]:
+    """Volume.attrs as a tuple of (key, value) strings (frozen and hashable); a dict is accepted."""
+    items = attrs.items() if hasattr(attrs, "items") else attrs
+    try:
+        pairs = tuple((str(k), str(v)) for k, v in items)
+    except (TypeError, ValueError) as exc:
+        raise InputError("Volume.attrs: expected (key, value) pairs or a dict", field="Volume.attrs") from exc
+    if any(not k for k, _ in pairs):
+        raise InputError("Volume.attrs: keys must be non-empty", field="Volume.attrs")
+    return pairs
+
+
+def _xr_select(da, dims):
+    """The array with only the three grid dims left, in x, y, z order (lazy: nothing is loaded)."""
+    if not (hasattr(da, "dims") and hasattr(da, "coords") and hasattr(da, "isel")):
+        raise InputError(f"Volume.from_xarray: expected an xarray.DataArray, got {type(da).__name__}",
+                         field="Volume.from_xarray")
+    label = f"variable {da.name!r}" if getattr(da, "name", None) is not None else "DataArray"
+    if isinstance(dims, str) or len(tuple(dims)) != 3 or len(set(dims)) != 3:
+        raise InputError(f"Volume.from_xarray dims: expected 3 distinct dimension names (x, y, z), got {dims!r}",
+                         field="Volume.from_xarray.dims")
+    dims = tuple(dims)
+    have = tuple(da.dims)
+    sizes = dict(zip(have, da.shape))
+    shown = ", ".join(f"{d}: {n}" for d, n in sizes.items())
+    missing = [d for d in dims if d not in sizes]
+    if len(have) < 3:
+        raise InputError(f"{label} is {len(have)}-D ({shown}); a volume needs 3 dimensions",
+                         field="Volume.from_xarray.dims")
+    if missing:
+        raise InputError(f"{label} has no dimension {missing[0]!r} (its dims: {shown}); pass dims= the three "
+                         f"that map to x, y, z", field="Volume.from_xarray.dims")
+    extra = {d: n for d, n in sizes.items() if d not in dims}
+    for d, n in extra.items():
+        if n != 1:
+            raise InputError(f"{label} has a dimension {d!r} of {n} steps besides the grid dims {dims}; select "
+                             f"one step first: .isel({d}=0) (0..{n - 1}), or for a time dimension time=0 "
+                             f"(vrwarp render --time 0)", field="Volume.from_xarray.dims")
+    if extra:
+        da = da.isel({d: 0 for d in extra})
+    if not (np.issubdtype(da.dtype, np.number) or da.dtype == np.bool_):
+        raise InputError(f"{label}: expected numeric data, got dtype {da.dtype}", field="Volume.values")
+    return da.transpose(*dims), label
+
+
+def _xr_grid(da, dims, label):
+    """The grid of the coordinates along ``dims`` (x, y, z), and the array with decreasing axes reversed."""
+    coords = []
+    for a, (axis, d) in enumerate(zip("xyz", dims)):
+        if d not in da.coords:
+            coords.append(np.arange(int(da.shape[a]), dtype=np.float64))
+            continue
+        c = np.asarray(da.coords[d].values)
+        where = f"{label}, coordinate {d!r} (grid {axis})"
+        if c.ndim != 1 or not np.issubdtype(c.dtype, np.number) or np.issubdtype(c.dtype, np.complexfloating):
+            raise InputError(f"{where}: expected 1-D numbers, got dtype {c.dtype} shape {c.shape}",
+                             field=f"RectilinearGrid.{axis}")
+        c = c.astype(np.float64)
+        bad = np.nonzero(~np.isfinite(c))[0]
+        if bad.size:
+            raise InputError(f"{where}: {bad.size} NaN/Inf coordinate(s), first at index {int(bad[0])}",
+                             field=f"RectilinearGrid.{axis}")
+        step = np.diff(c)
+        if c.size > 1 and np.all(step < 0):  # north-to-south latitude, top-down depth: flip with the data
+            da, c, step = da.isel({d: slice(None, None, -1)}), c[::-1].copy(), -step[::-1]
+        if np.any(step <= 0):
+            i = int(np.nonzero(step <= 0)[0][0])
+            raise InputError(f"{where}: not monotonic ({d}[{i}] = {c[i]!r}, {d}[{i + 1}] = {c[i + 1]!r}); "
+                             f"coordinates must strictly increase or strictly decrease",
+                             field=f"RectilinearGrid.{axis}")
+        coords.append(c)
+    if all(_evenly_spaced(c) for c in coords):
+        return UniformGrid(origin=tuple(float(c[0]) for c in coords),
+                           spacing=tuple(float((c[-1] - c[0]) / (c.size - 1)) if c.size > 1 else 1.0
+                                         for c in coords)), da
+    try:
+        return RectilinearGrid(*coords), da
+    except InputError as exc:  # fewer than 2 nodes on an axis
+        raise InputError(f"{label}: {exc}", field=exc.field) from None
+
+
+def _evenly_spaced(c: np.ndarray) -> bool:
+    if c.size < 3:
+        return True
+    h = (c[-1] - c[0]) / (c.size - 1)
+    fit = c[0] + np.arange(c.size) * h
+    return bool(np.max(np.abs(c - fit)) <= UNIFORM_TOLERANCE * h)
+
+
+def _xr_attrs(da, dims) -> tuple[tuple[str, str], ...]:
+    """The array's name and attributes, the grid coordinates' names and units, scalar coordinates."""
+    def text(v) -> str:
+        if isinstance(v, np.ndarray):  # a 0-d array as its scalar (a datetime64 stays a date, not an int)
+            v = v[()] if v.ndim == 0 else v.tolist()
+        s = str(v)
+        return s if len(s) <= ATTR_CHARS else s[:ATTR_CHARS - 3] + "..."
+
+    out = [("variable", str(da.name))] if getattr(da, "name", None) is not None else []
+    out += [(str(k), text(v)) for k, v in dict(getattr(da, "attrs", {})).items() if not str(k).startswith("_")]
+    for axis, d in zip("xyz", dims):
+        if d != axis:
+            out.append((f"{axis}.dim", str(d)))
+        if d in da.coords:
+            c_attrs = dict(getattr(da.coords[d], "attrs", {}))
+            out += [(f"{axis}.{k}", text(c_attrs[k])) for k in ("units", "long_name", "standard_name") if k in c_attrs]
+    for name in da.coords:
+        c = da.coords[name]
+        if name not in dims and getattr(c, "ndim", 1) == 0:  # the selected time step, a squeezed level
+            units = dict(getattr(c, "attrs", {})).get("units")
+            out.append((str(name), text(np.asarray(c.values)) + (f" {units}" if units else "")))
+    return tuple(out)
 
 
 # ----------------------------------------------------------------------------- transfer function, material

@@ -16,7 +16,7 @@ from .errors import InputError
 MAX_PLANES = 10_000_000  # slab planes per ray: a sampling this fine is a mistake, not a render
 MAX_PIXELS = 2**31 - 1  # kernels index pixels with int32
 
-COMPOSITING_MODES = ("physical", "paper")
+COMPOSITING_MODES = ("physical", "paper", "preintegrated")
 PRECISIONS = ("float32", "float64")
 INTERPOLATIONS = ("trilinear", "nearest")
 CELL_LOOKUPS = ("table", "search")
@@ -38,6 +38,10 @@ class RenderSettings:
     or interleaved row groups sized so each tile's per-pixel state fits ``max_memory``
     (bytes, or a string such as "256MB"); ``threads`` workers (None: all cores) render
     tiles concurrently. The image is bit-identical for every split and thread count.
+    ``compositing``: "physical" (point samples, rendering model §6), "paper" (the seed's formulas) or
+    "preintegrated" (each segment between two planes integrated exactly for a linear value, §12).
+    ``jitter``: each pixel's planes shifted by a fixed offset in [-dt/2, dt/2) from a hash of the pixel
+    (rings become fine noise; still the same image for every split and thread count).
     """
 
     width: int = 250
@@ -52,6 +56,7 @@ class RenderSettings:
     device: str = "cpu"
     cell_lookup: str = "table"
     gradient: str = "paper"
+    jitter: bool = False
     threads: int | None = None
     tile_size: tuple[int, int] | None = None
     max_memory: int | str | None = None
@@ -77,6 +82,10 @@ class RenderSettings:
         choice(self.interpolation, "RenderSettings.interpolation", INTERPOLATIONS)
         choice(self.cell_lookup, "RenderSettings.cell_lookup", CELL_LOOKUPS)
         choice(self.gradient, "RenderSettings.gradient", GRADIENTS)
+        if not isinstance(self.jitter, (bool, np.bool_)):
+            raise InputError(f"RenderSettings.jitter: expected True or False, got {self.jitter!r}",
+                             field="RenderSettings.jitter")
+        object.__setattr__(self, "jitter", bool(self.jitter))
         object.__setattr__(self, "background", vec(self.background, 3, "RenderSettings.background", nonnegative=True))
         object.__setattr__(self, "threads", positive_int(self.threads, "RenderSettings.threads", optional=True))
         if self.tile_size is not None:

@@ -70,6 +70,8 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--sampling-distance", type=_positive_float, metavar="D",
                    help="plane spacing in the volume's local units")
     r.add_argument("--precision", choices=("float32", "float64"))
+    r.add_argument("--compositing", metavar="MODE",
+                   help="compositing mode, one of vrwarp.settings.COMPOSITING_MODES (default: the scene's, physical)")
     r.add_argument("--device", help="cpu or cuda[:N] (default: the scene's, cpu)")
     r.add_argument("--resume", action="store_true", help="skip frames whose files are already complete")
     r.add_argument("--opaque", action="store_true",
@@ -77,6 +79,13 @@ def _parser() -> argparse.ArgumentParser:
                         "with a background set they are opaque anyway)")
     r.add_argument("--movie", metavar="OUT.mp4", help="also encode the frames into a movie (needs PyAV)")
     r.add_argument("-q", "--quiet", action="store_true", help="no progress bar and no summary")
+    eg = r.add_argument_group("error estimate (docs/accuracy.md, the per-frame estimate)")
+    eg.add_argument("--error-estimate", action="store_true",
+                    help="estimate each frame's PSNR against its converged image (three small renders, about "
+                         "a quarter of a frame's time); printed per frame and stored in the frame's metadata")
+    eg.add_argument("--target-psnr", type=_positive_float, metavar="DB",
+                    help="pick the samples per ray whose estimated PSNR reaches DB (on the first frame; "
+                         "not with --samples-per-ray or --sampling-distance)")
     sg = r.add_argument_group("screen split (the image is bit-identical for every choice)")
     sg.add_argument("--threads", type=_positive_int, metavar="N",
                     help="threads rendering a frame's tiles (default: all cores; with --workers/--scheduler: "

@@ -12,7 +12,8 @@ from ..settings import RenderSettings
 from ..studies.accuracy import (BUILTINS, DEFAULT_OUT, DEFAULT_SAMPLES, QUICK_SAMPLES, REFERENCE_FACTOR, _fmt_psnr,
                                 default_variants, describe_settings, fastest_reaching, marschner_lobb_reference,
                                 run_study, summary_lines, write_csv, write_markdown, write_plot)
-from ..studies.scenes import ML_ALPHA, ML_FM, marschner_lobb_scene, marschner_lobb_settings, silicon_scene
+from ..studies.scenes import (ML_ALPHA, ML_FM, marschner_lobb_scene, marschner_lobb_settings, silicon_scene,
+                              steep_band_scene)
 from .args import _finite_float, _positive_int
 
 
@@ -92,6 +93,11 @@ def _load(args):
     
         scene, settings = silicon_scene(), RenderSettings(samples_per_ray=72)
         name, description = "silicon-bench", "silicon 48^3 (vrwarp.studies.scenes.silicon_scene), orthographic"
+    elif args.builtin == "steep-band":
+        scene, settings = steep_band_scene(), RenderSettings(samples_per_ray=72)
+        name = "steep-band"
+        description = ("silicon 48^3 with a narrow opacity band (0.05 +- 0.003 e/bohr^3, peak 0.9; "
+                       "vrwarp.studies.scenes.steep_band_scene), orthographic")
     else:
         from ..usd import load_usd
 

@@ -12,7 +12,7 @@ def cmd_info(args, console) -> int:
     from .quicklook import describe_data, is_usd
 
     if not is_usd(args.scene) and Path(args.scene).exists():
-        print(describe_data(args.scene))
+        print(describe_data(args.scene, getattr(args, "var", None), getattr(args, "time", None)))
         return 0
     from ..usd import UsdScene
 
@@ -77,6 +77,8 @@ def describe(usd, scene, settings, frame) -> str:
         add(f"  grid      rectilinear: x {lo[0]:.4g}..{hi[0]:.4g}, y {lo[1]:.4g}..{hi[1]:.4g}, "
             f"z {lo[2]:.4g}..{hi[2]:.4g}; smallest spacing {vol.smallest_spacing():.4g}")
     add(f"            box {_fmt(lo)} .. {_fmt(hi)} (local); world scale {vol.world_scale():.4g}")
+    if vol.attrs:
+        add("  attrs     " + "; ".join(f"{k} = {v}" for k, v in vol.attrs))
     tf = scene.transfer
     scale = "; knots in log10(value)" if tf.scale == "log10" else ""
     add(f"transfer    interpolation {tf.interpolation}{scale}; opacity unit distance "

@@ -1,5 +1,6 @@
 """``vrwarp render DATAFILE`` / ``vrwarp info DATAFILE``: a first picture of any file the readers take
-(``.npy``, ``.npz``, raw + JSON, ``.cube``, the CHGCAR family, legacy ``.vtk``), with no knobs.
+(``.npy``, ``.npz``, raw + JSON, ``.cube``, the CHGCAR family, legacy ``.vtk``, NetCDF, Zarr, NIfTI),
+with no knobs.
 
 The scene is :func:`vrwarp.default_scene`: a colormap over the data's robust range, a camera that
 frames the whole volume, an ambient and a key light. Flags change one choice at a time.
@@ -13,11 +14,16 @@ from pathlib import Path
 
 from .. import jobs
 from ..errors import InputError
+from .args import _nonnegative_int
 
 USD_SUFFIXES = (".usd", ".usda", ".usdc", ".usdz")
 VIEWS = {"iso": (1.0, 0.7, 0.4), "x": (1.0, 0.0, 0.0), "-x": (-1.0, 0.0, 0.0), "y": (0.0, 1.0, 0.0),
          "-y": (0.0, -1.0, 0.0), "z": (0.0, 0.0, 1.0), "-z": (0.0, 0.0, -1.0)}
 QUICK_SIZE = 512  # pixels on the longer side of a quick look
+# --var: the reader argument that names a variable, per format; --time: the formats with a time axis
+VAR_ARGS = {"netcdf": "var", "zarr": "var", "vtk": "array", "cube": "field", "chgcar": "field", "npz": "key"}
+TIME_FORMATS = ("netcdf", "zarr", "nifti")
+IN_PLACE_FORMATS = ("netcdf", "zarr", "nifti")  # --save-usd reads these in place instead of an .npy copy
 
 
 def is_usd(path) -> bool:
@@ -37,7 +43,41 @@ def add_arguments(r) -> None:
     g.add_argument("--projection", default=None, choices=("perspective", "orthographic"))
     g.add_argument("--unshaded", action="store_true", help="emission and absorption only, no lights")
     g.add_argument("--save-usd", default=None, metavar="SCENE.usda",
-                   help="also write the scene used as USD (and its data as .npy beside it), to edit and animate")
+                   help="also write the scene used as USD (and its data as .npy beside it, except NetCDF, Zarr "
+                        "and NIfTI files, which it reads in place), to edit and animate")
+    g.add_argument("--var", default=None, metavar="NAME",
+                   help="the variable to show: of a NetCDF/Zarr file (default: its only 3-D one), a VTK array, "
+                        "a cube/CHGCAR field, an .npz member")
+    g.add_argument("--time", default=None, type=_nonnegative_int, metavar="INDEX",
+                   help="the time step of a NetCDF/Zarr variable (its time/t/Time dimension) or the volume of "
+                        "a 4-D NIfTI image (0-based)")
+
+
+def data_format(path) -> str | None:
+    """The reader token of a data file (``npy``/``npz`` for NumPy files), or None."""
+    from ..io.readers import format_for
+
+    suffix = Path(path).suffix.lower()
+    return suffix.lstrip(".") if suffix in (".npy", ".npz") else format_for(path)
+
+
+def reader_args(path, var=None, time=None) -> dict:
+    """The keyword arguments --var and --time become for this file's reader; an error for a format
+    that has no variables or no time axis."""
+    fmt = data_format(path)
+    kw = {}
+    if var is not None:
+        if fmt not in VAR_ARGS:
+            raise InputError(f"--var {var}: {path} is a {fmt or 'NumPy'} file, which has no named variables "
+                             f"(--var is for NetCDF/Zarr variables, VTK arrays, cube/CHGCAR fields, .npz members)",
+                             field="--var")
+        kw[VAR_ARGS[fmt]] = var
+    if time is not None:
+        if fmt not in TIME_FORMATS:
+            raise InputError(f"--time {time}: {path} is a {fmt or 'NumPy'} file, which has no time axis (--time "
+                             f"is for NetCDF/Zarr variables and 4-D NIfTI images)", field="--time")
+        kw["time"] = time
+    return kw
 
 
 def _opacity(text):
@@ -69,7 +109,7 @@ def quick_scene(args):
     from ..settings import RenderSettings
 
     path = Path(args.scene)
-    volume = read_volume(path)
+    volume = read_volume(path, **reader_args(path, getattr(args, "var", None), getattr(args, "time", None)))
     width = args.width or args.height or QUICK_SIZE  # one side alone: a square frame
     height = args.height or width
     scene = default_scene(volume, colormap=args.colormap or "viridis", opacity=_opacity(args.opacity),
@@ -104,7 +144,7 @@ def cmd_render_data(args, console) -> int:
     if args.save_usd:
         from ..usd.write import write_scene
 
-        saved = write_scene(args.save_usd, scene, settings)
+        saved = write_scene(args.save_usd, scene, settings, source=_in_place(args, scene.volume))
         if not args.quiet:
             print(f"vrwarp: the scene is in {saved} (render it, edit it, animate it: vrwarp render {saved})")
     if not args.quiet:
@@ -114,20 +154,38 @@ def cmd_render_data(args, console) -> int:
     return 0
 
 
+def _in_place(args, volume):
+    """For --save-usd: the NetCDF / Zarr / NIfTI file the field asset reads in place, else None (.npy)."""
+    from ..usd.write import FieldFile
+
+    fmt = data_format(args.scene)
+    if fmt not in IN_PLACE_FORMATS:
+        return None
+    variable = dict(volume.attrs).get("variable", "") if fmt in VAR_ARGS else ""  # the one the reader picked
+    time = getattr(args, "time", None)
+    return FieldFile(Path(args.scene), fmt, variable, -1 if time is None else time)
+
+
 def _fmt_range(tf) -> str:
     lo, hi = float(tf.color_positions[0]), float(tf.color_positions[-1])
     return f"{lo:.4g}..{hi:.4g}" + (" (log10)" if tf.scale == "log10" else "")
 
 
-def describe_data(path) -> str:
-    """The text of ``vrwarp info DATAFILE``."""
+def describe_data(path, var=None, time=None) -> str:
+    """The text of ``vrwarp info DATAFILE``: a NetCDF / Zarr file lists its variables first, and shows
+    the only 3-D one (its first time step unless ``time`` says) or asks for ``--var``."""
     import numpy as np
 
     from ..defaults import default_scene
     from ..io.readers import read_volume
     from ..settings import RenderSettings
 
-    volume = read_volume(path)
+    head = []
+    if data_format(path) in ("netcdf", "zarr"):
+        head, var, time = _labelled_choice(path, var, time)
+        if var is None:
+            return "\n".join([f"file        {path}"] + head)
+    volume = read_volume(path, **reader_args(path, var, time))
     v = np.asarray(volume.host_values(), dtype=np.float64)
     finite = v[np.isfinite(v)]
     lo, hi = volume.bounds()
@@ -137,7 +195,7 @@ def describe_data(path) -> str:
     grid = (f"uniform: origin {tuple(g.origin)}, spacing {tuple(g.spacing)}" if g.kind.value == "uniform"
             else f"rectilinear, smallest spacing {volume.smallest_spacing():.4g}")
     lines = [
-        f"file        {path}",
+        f"file        {path}", *head,
         f"values      {volume.values.dtype} -> (nx, ny, nz) = {volume.shape}; {finite.min():.6g} .. {finite.max():.6g} "
         f"(mean {finite.mean():.6g})",
         f"grid        {grid}; box {tuple(round(float(x), 6) for x in lo)} .. {tuple(round(float(x), 6) for x in hi)}",
@@ -145,9 +203,33 @@ def describe_data(path) -> str:
         f"camera framing the box from {VIEWS['iso']}",
         f"sampling    {sampling_line(scene, settings)} (the default sampling distance)",
         f"render it   vrwarp render {path}   (options: --colormap, --opacity, --range, --view, --projection, "
-        f"--unshaded, --width, --samples-per-ray)",
+        f"--unshaded, --width, --samples-per-ray, --var, --time)",
     ]
+    if volume.attrs:
+        lines.insert(len(head) + 3, "attributes  " + "; ".join(f"{k} = {val}" for k, val in volume.attrs))
     return "\n".join(lines)
+
+
+def _labelled_choice(path, var, time):
+    """(lines listing the variables, the variable to show or None, its time step) of a NetCDF / Zarr file."""
+    from ..io.readers.labelled import time_dim, variables
+
+    found = variables(path)
+    lines = ["variables   " + "; ".join(f"{v.name}({', '.join(f'{d}: {n}' for d, n in v.dims)}) {v.dtype}"
+                                         + (f" [{v.units}]" if v.units else "") for v in found)]
+    if var is None:
+        volumes = [v.name for v in found if len(v.dims) >= 3]
+        if len(volumes) != 1:
+            which = f"one of {', '.join(volumes)}" if volumes else "none has 3 dimensions"
+            return lines + [f"pick one    vrwarp render {path} --var NAME ({which})"], None, None
+        var = volumes[0]
+    chosen = next((v for v in found if v.name == var), None)
+    steps = dict(chosen.dims) if chosen is not None else {}
+    t = time_dim(steps)
+    if time is None and t is not None and steps[t] > 1:
+        time = 0
+        lines.append(f"shown       {var} at step 0 of {steps[t]} along {t} (--time picks another)")
+    return lines, var, time
 
 
 def sampling_line(scene, settings) -> str:

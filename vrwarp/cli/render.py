@@ -21,6 +21,50 @@ def overrides_from_args(args) -> dict:
     return {k: getattr(args, k, None) for k in jobs.OVERRIDE_KEYS}
 
 
+def check_estimate_args(args) -> None:
+    """--target-psnr picks the samples per ray itself: a sampling given by hand contradicts it."""
+    if getattr(args, "target_psnr", None) is None:
+        return
+    for flag, value in (("--samples-per-ray", args.samples_per_ray), ("--sampling-distance", args.sampling_distance)):
+        if value is not None:
+            raise InputError(f"--target-psnr picks the samples per ray itself: leave out {flag} (or --target-psnr)",
+                             field="--target-psnr")
+
+
+def _fmt_db(db) -> str:
+    return "inf" if db == float("inf") else f"{db:.1f}"
+
+
+def describe_choice(target_db: float, choice: dict, settings) -> str:
+    """'target 40 dB: 96 samples per ray, estimated 41.2 dB (estimate took 0.3 s)'."""
+    text = f"target {target_db:g} dB: {choice['samples_per_ray']} samples per ray"
+    if choice["compositing"] != settings.compositing:
+        text += f", {choice['compositing']} compositing"
+    text += f", estimated {_fmt_db(choice['psnr_estimate_db'])} dB (estimate took {choice['seconds']:.1f} s)"
+    return text + (f"; {choice['note']}" if choice["note"] else "")
+
+
+def describe_estimate(stats: dict, planes: int) -> str:
+    """A frame's estimate: 'estimated 41.2 dB at 24 samples per ray (order 1.30; took 0.31 s)'."""
+    db = stats.get("psnr_estimate_db")
+    if db is None:
+        return f"no error estimate: {stats.get('psnr_estimate_note', '')}"
+    order = stats.get("psnr_estimate_order")
+    how = f"order {order:.2f}; " if order is not None else ""
+    note = f"; {stats['psnr_estimate_note']}" if stats.get("psnr_estimate_note") else ""
+    return (f"estimated {_fmt_db(db)} dB at {planes} samples per ray ({how}took "
+            f"{stats.get('psnr_estimate_seconds', 0.0):.2f} s{note})")
+
+
+def target_overrides(args, scene, settings) -> dict:
+    """--target-psnr, chosen once on this (the first) frame: the overrides every frame renders with."""
+    choice = jobs.choose_for_target(scene, settings, args.target_psnr,
+                                    explicit_compositing=args.compositing is not None)
+    if not args.quiet:
+        print(f"{PROG}: {describe_choice(args.target_psnr, choice, settings)}", flush=True)
+    return {"samples_per_ray": choice["samples_per_ray"], "compositing": choice["compositing"]}
+
+
 def output_plan(args, usd, frames, fmt_arg):
     """(paths per frame, format) from -o / --format / the RenderProduct name."""
     from ..io import names
@@ -66,6 +110,8 @@ class _Totals:
         self.taken = self.nominal = 0
         self.rendered: list = []
         self.skipped: list = []
+        self.psnr_db: list = []  # --error-estimate: the frames' estimates (None where undefined)
+        self.estimate = 0.0  # ... and the seconds they took
 
     def print_summary(self, frames, paths, wall: float, open_seconds: float, where_desc: str | None = None,
                       workers: int | None = None, threads: str | None = None, movie=None,
@@ -97,6 +143,12 @@ class _Totals:
                       f"write {per * self.write:.1f} ms per frame, {threads} thread(s) per frame")
                 print(f"  {self.taken / n:,.0f} samples/frame of {self.nominal / n:,.0f} nominal, "
                       f"{rate / 1e6:.2f} M samples/s per frame in flight")
+        if self.psnr_db:
+            known = [db for db in self.psnr_db if db is not None]
+            span = (f"{_fmt_db(min(known))}-{_fmt_db(max(known))} dB" if len(known) > 1
+                    else f"{_fmt_db(known[0])} dB" if known else "not defined")
+            print(f"  estimated PSNR {span} over {len(self.psnr_db)} frame{'s' if len(self.psnr_db) != 1 else ''} "
+                  f"(the estimates took {self.estimate:.2f} s)")
         if movie is not None:
             print(f"  movie: {movie}")
 
@@ -112,10 +164,11 @@ def _progress_bar(console, total: int, quiet: bool):
 
 
 def cmd_render(args, console) -> int:
-    from .quicklook import cmd_render_data, is_usd
+    from .quicklook import is_usd
 
+    check_estimate_args(args)
     if not is_usd(args.scene) and Path(args.scene).exists():
-        return cmd_render_data(args, console)
+        return _render_data(args, console)
     quick = [f for f in ("colormap", "opacity", "range", "view", "projection", "save_usd") if getattr(args, f, None)]
     if quick or getattr(args, "unshaded", False):
         raise InputError(f"--{(quick or ['unshaded'])[0].replace('_', '-')} is for data files; a USD scene sets its transfer function, "
@@ -145,18 +198,45 @@ def cmd_render(args, console) -> int:
     if args.movie and not movie_available():
         raise InputError("--movie needs PyAV, which is not installed: pip install 'vrwarp[movie]' "
                          "(or pip install av); the frames themselves render without it")
+    overrides = overrides_from_args(args)
+    if args.target_psnr is not None:  # chosen once, on the first frame (docs/accuracy.md)
+        scene, settings = usd.frame(frames[0])
+        overrides.update(target_overrides(args, scene, jobs.apply_overrides(settings, overrides)))
     if args.workers is not None or args.scheduler is not None:
-        return _render_farm(args, console, usd, scene_path, frames, paths, open_seconds)
-    return _render_here(args, console, usd, scene_path, frames, paths, open_seconds)
+        return _render_farm(args, console, usd, scene_path, frames, paths, open_seconds, overrides)
+    return _render_here(args, console, usd, scene_path, frames, paths, open_seconds, overrides)
 
 
-def _render_here(args, console, usd, scene_path, frames, paths, open_seconds) -> int:
+def _render_data(args, console) -> int:
+    """A data file's quick look (cli/quicklook.py), with --target-psnr and --error-estimate around it: the
+    choice goes in through the flags the quick look reads; the estimate is printed after it (three small
+    renders of their own; the quick look's file does not record it)."""
+    from .quicklook import cmd_render_data, quick_scene
+
+    one_still = not (args.frames or args.movie or args.workers is not None or args.scheduler is not None)
+    if (args.target_psnr is None and not args.error_estimate) or not one_still:
+        return cmd_render_data(args, console)  # (which refuses the flags of an animation)
+    scene, settings = quick_scene(args)
+    if args.target_psnr is not None:
+        chosen = target_overrides(args, scene, settings)
+        args.samples_per_ray, args.compositing = chosen["samples_per_ray"], chosen["compositing"]
+        settings = jobs.apply_overrides(settings, chosen)
+    code = cmd_render_data(args, console)
+    if args.error_estimate and not args.quiet:
+        from ..driver.plan import plan_slabs
+        from ..renderer import estimate_error
+
+        plan = plan_slabs(scene, settings)
+        print(f"  {describe_estimate(estimate_error(scene, settings), plan.plane_count if plan else 0)}")
+    return code
+
+
+def _render_here(args, console, usd, scene_path, frames, paths, open_seconds, overrides) -> int:
     """Frames one after the other; each frame's write overlaps the next frame's render."""
     from ..io.frames import read_linear
     from ..io.movie import MovieWriter
 
     totals = _Totals()
-    overrides = overrides_from_args(args)
     source = jobs.scene_metadata(scene_path, usd)
     movie, movie_done, pending = None, None, None
     wall0 = time.perf_counter()
@@ -191,7 +271,9 @@ def _render_here(args, console, usd, scene_path, frames, paths, open_seconds) ->
                     bar.update(1)
                 continue
             jobs.remove_stale_temps(path)
-            rendered = jobs.render_frame(scene, settings, f)
+            rendered = jobs.render_frame(scene, settings, f, error_estimate=args.error_estimate)
+            if args.error_estimate:
+                _note_estimate(args, console, totals, f, rendered.stats)
             totals.render += rendered.seconds
             totals.taken += rendered.samples_taken
             totals.nominal += rendered.samples_nominal
@@ -221,7 +303,20 @@ def _render_here(args, console, usd, scene_path, frames, paths, open_seconds) ->
     return 0
 
 
-def _render_farm(args, console, usd, scene_path, frames, paths, open_seconds) -> int:
+def _note_estimate(args, console, totals, frame: int, stats: dict) -> None:
+    """--error-estimate: one line per frame (above the progress bar), and the run's totals."""
+    totals.psnr_db.append(stats.get("psnr_estimate_db"))
+    totals.estimate += stats.get("psnr_estimate_seconds", 0.0)
+    if args.quiet:
+        return
+    line = f"  frame {frame}: {describe_estimate(stats, stats.get('planes', 0))}"
+    if console.bar is not None:
+        console.bar.write(line, file=sys.stdout)
+    else:
+        print(line, flush=True)
+
+
+def _render_farm(args, console, usd, scene_path, frames, paths, open_seconds, overrides) -> int:
     """``render --workers N`` / ``--scheduler ADDRESS``: frames as Dask tasks, written by the workers."""
     from types import SimpleNamespace
 
@@ -234,8 +329,8 @@ def _render_farm(args, console, usd, scene_path, frames, paths, open_seconds) ->
     warnings.filterwarnings("ignore", category=ResourceWarning)  # Dask's sockets, not the user's business
     if args.max_memory is not None:  # fail before a cluster starts (the workers check it exactly)
         jobs.check_budget(SimpleNamespace(max_memory=args.max_memory, precision=args.precision or "float32"))
-    job = farm.FrameJob(scene=os.path.abspath(scene_path), overrides=overrides_from_args(args), resume=args.resume,
-                        opaque=True if args.opaque else None)
+    job = farm.FrameJob(scene=os.path.abspath(scene_path), overrides=overrides, resume=args.resume,
+                        opaque=True if args.opaque else None, error_estimate=args.error_estimate)
     abs_paths = {f: Path(os.path.abspath(paths[f])) for f in frames}
     totals, threads_used = _Totals(), set()
     bar, movie_done = None, None
@@ -254,6 +349,8 @@ def _render_farm(args, console, usd, scene_path, frames, paths, open_seconds) ->
             totals.write += res["write"]
             totals.taken += res["samples_taken"]
             totals.nominal += res["samples_nominal"]
+            if res.get("estimate") is not None:
+                _note_estimate(args, console, totals, res["frame"], res["estimate"])
             if bar is not None:
                 bar.update(1)
                 if res["status"] == "rendered":

@@ -10,6 +10,7 @@ import math
 import numpy as np
 import warp as wp
 
+from ..kernels.preintegrate import SERIES_BELOW
 from ..scene import Camera, Material, TransferFunction, Volume
 from .precision import Precision
 from .volume import DeviceVolume
@@ -70,7 +71,59 @@ def transfer_arg(tf: TransferFunction, p: Precision, device):
     a.merged_a = wp.array(opacity, dtype=T.dtype, device=device)
     a.merged_t = wp.array(transparency, dtype=T.dtype, device=device)
     a.merged_step = search_step(x.size)
+    pre = preintegration_tables(x, rgb, transparency, tf.interpolation == "constant")
+    a.pre_x, a.pre_u, a.pre_k0, a.pre_opaque = (wp.array(v, device=device) for v in
+                                                (pre["x"], pre["u"], pre["k0"], pre["opaque"]))
+    a.pre_rgb, a.pre_kc = (wp.array(pre[k], dtype=wp.vec3d, device=device) for k in ("rgb", "kc"))
     return a
+
+
+def interval_moments(u1: np.ndarray, u2: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(I0, I1) of kernels.preintegrate.moments for whole intervals (inf where u = 0 throughout)."""
+    um = 0.5 * (u1 + u2)
+    h = u2 - u1
+    with np.errstate(divide="ignore", invalid="ignore"):
+        r = np.where(um > 0, h / np.where(um > 0, um, 1.0), 0.0)
+        r2 = r * r
+        i0s = -np.log(np.where(um > 0, um, 1.0)) + r2 * (1 / 24 + r2 * (1 / 320 + r2 * (1 / 2688 + r2 / 18432)))
+        i1s = 0.5 * i0s - r * (1 / 12 + r2 * (1 / 240 + r2 * (1 / 2240 + r2 / 16128)))
+        l1 = np.where(u1 > 0, u1 * np.log(np.where(u1 > 0, u1, 1.0)), 0.0)
+        l2 = np.where(u2 > 0, u2 * np.log(np.where(u2 > 0, u2, 1.0)), 0.0)
+        hs = np.where(h != 0, h, 1.0)
+        i0c = 1.0 - (l2 - l1) / hs
+        i1c = ((-0.5 * u2 * l2 + 0.25 * u2 * u2 + u1 * (l2 - u2)) - (-0.5 * u1 * l1 + 0.25 * u1 * u1 + u1 * (l1 - u1))
+               ) / (hs * hs)
+    series = np.abs(r) < SERIES_BELOW
+    i0 = np.where(um > 0, np.where(series, i0s, i0c), np.inf)
+    i1 = np.where(um > 0, np.where(series, i1s, i1c), np.inf)
+    return i0, i1
+
+
+def preintegration_tables(x, rgb, transparency, constant: bool) -> dict:
+    """The pre-integration arrays of TransferArg (rendering model §12), float64, from the merged knots.
+
+    ``k0[i]``, ``kc[i]``: the integrals over the whole intervals below knot i of -ln u and c * -ln u,
+    the fully opaque intervals left out and counted in ``opaque[i]``."""
+    x = np.asarray(x, dtype=np.float64)
+    u = np.asarray(transparency, dtype=np.float64)
+    c = np.asarray(rgb, dtype=np.float64).reshape(-1, 3)
+    k0 = np.zeros(x.size)
+    kc = np.zeros((x.size, 3))
+    opaque = np.zeros(x.size, dtype=np.int32)
+    if x.size > 1:
+        # (inf - inf where an interval is opaque: masked out below)
+        u_hi = u[:-1] if constant else u[1:]
+        c_hi = c[:-1] if constant else c[1:]
+        i0, i1 = interval_moments(u[:-1], u_hi)
+        length = np.diff(x)
+        shut = ~np.isfinite(i0)
+        i0, i1 = np.where(shut, 0.0, i0), np.where(shut, 0.0, i1)
+        m0 = length * i0
+        mc = length[:, None] * (c[:-1] * (i0 - i1)[:, None] + c_hi * i1[:, None])
+        k0[1:] = np.cumsum(m0)
+        kc[1:] = np.cumsum(mc, axis=0)
+        opaque[1:] = np.cumsum(shut)
+    return {"x": x, "u": u, "rgb": c, "k0": k0, "kc": kc, "opaque": opaque}
 
 
 def merged_knots(tf: TransferFunction, dt) -> tuple:
@@ -165,7 +218,7 @@ def shade_arg(material: Material, volume: Volume, g_eps: float, eps_t: float, p:
 
 
 def view_arg(camera: Camera, volume: Volume, width: int, height: int, t_near: float, dt: float,
-             plane_count: int, ref_length_world: float, p: Precision):
+             plane_count: int, ref_length_world: float, p: Precision, jitter: bool = False):
     T = p.T
     eye, right, up, forward = camera.basis()
     hap, vap = camera.conformed_apertures(width, height)
@@ -184,4 +237,5 @@ def view_arg(camera: Camera, volume: Volume, width: int, height: int, t_near: fl
     v.dt = T.dtype(dt)
     v.plane_count = plane_count
     v.inv_ref_length = T.dtype(1.0 / ref_length_world)
+    v.jitter = 1 if jitter else 0
     return v

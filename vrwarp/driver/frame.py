@@ -100,7 +100,8 @@ def prepare(scene: Scene, settings: RenderSettings, general: bool, levers: Lever
     device = get_device(settings.device)
     p = precision_of(settings.precision)
     dv = cache.volume(scene.volume, p, device, need_gradients=effects.normals)
-    skip_empty = settings.compositing == "physical" and levers.empty_space_skipping
+    # a sample of opacity 0 changes nothing (physical); a segment between empty cells neither (preintegrated)
+    skip_empty = settings.compositing in ("physical", "preintegrated") and levers.empty_space_skipping
     frame = Frame(
         effects=effects, plan=plan, precision=p, device=device,
         grid=cache.grid(scene.volume, dv, p, device),
@@ -116,7 +117,7 @@ def prepare(scene: Scene, settings: RenderSettings, general: bool, levers: Lever
         keep_rays=levers.keep_rays,
         one_worker=device.is_cpu and not levers.gpu_style_launches,
         ray_inputs=(weakref.ref(scene.camera), weakref.ref(scene.volume), width, height, plan, str(device),
-                    p.name),
+                    p.name, settings.jitter),
     )
     pixel_bytes = bytes_per_pixel(p.name)
     tiles = split_tiles(width, height, settings, pixel_bytes, plan.plane_count)
@@ -146,7 +147,7 @@ def _warn_empty_transfer(scene: Scene) -> None:
 
 def _view(scene: Scene, settings: RenderSettings, plan: SlabPlan, p: Precision):
     return view_arg(scene.camera, scene.volume, settings.width, settings.height, plan.t_near, plan.dt,
-                    plan.plane_count, plan.ref_length_world, p)
+                    plan.plane_count, plan.ref_length_world, p, settings.jitter)
 
 
 def _shade(scene: Scene, g_eps: float, early_termination: float, p: Precision):
@@ -159,8 +160,9 @@ def _kernels(effects: EffectSet, p: Precision, skip_empty: bool, fused: bool) ->
     if fused:
         return (tile_kernel(effects, skip_empty),)
     ortho = effects.projection == "orthographic"
+    segments = effects.compositing == "preintegrated"
     return (ray_setup_kernel(p.dtype), *entrant_kernels(p.dtype),
-            advance_kernel(p.dtype, effects.grid, skip_empty, ortho),
+            advance_kernel(p.dtype, effects.grid, skip_empty, ortho, segments),
             shade_composite_kernel(effects), resolve_kernel(p.dtype))
 
 
@@ -185,6 +187,9 @@ class TileBuffers:
         self.last_plane = wp.empty(pixels, dtype=wp.int32, device=dev)
         self.color = wp.empty(pixels, dtype=wp.vec3d, device=dev)  # accumulators: float64 at both precisions
         self.transmittance = wp.empty(pixels, dtype=wp.float64, device=dev)
+        self.prev_value = wp.empty(pixels, dtype=frame.dtype, device=dev)  # pre-integrated segments' fronts
+        self.prev_plane = wp.empty(pixels, dtype=wp.int32, device=dev)
+        self.prev_hidden = wp.empty(pixels, dtype=wp.vec3i, device=dev)
         self.live = wp.empty(pixels, dtype=wp.int32, device=dev)
         self.live_cell = wp.empty(pixels, dtype=wp.vec3i, device=dev)  # each live sample's cell and fractions
         self.live_fraction = wp.empty(pixels, dtype=T.vec3, device=dev)
@@ -205,6 +210,7 @@ class TileBuffers:
         r.segment_ratio, r.plane_range, r.color, r.transmittance = (self.segment_ratio, self.plane_range, self.color,
                                                                     self.transmittance)
         r.last_plane = self.last_plane
+        r.prev_value, r.prev_plane, r.prev_hidden = self.prev_value, self.prev_plane, self.prev_hidden
         self.lists = T.ListArg()
         lists = self.lists
         lists.plane_depth, lists.entrants, lists.entrants_start = self.plane_depth, self.entrants, self.entrants_start
@@ -312,7 +318,7 @@ def _launch_tile_processes(frame: Frame, tile_vec, n_pix: int, b: TileBuffers) -
     b.clamp_flag.zero_()
     # process 1: every pixel's ray and plane range; the pixels listed by first plane (a counting sort)
     wp.launch(setup_k, dim=workers, inputs=[frame.view, frame.grid, tile_vec, n_pix, workers, b.plane_depth],
-              outputs=[*b.vec, b.segment_ratio, b.plane_range, b.color, b.transmittance])
+              outputs=[*b.vec, b.segment_ratio, b.plane_range, b.color, b.transmittance, b.prev_plane])
     b.per_plane.zero_()
     wp.launch(count_entrants, dim=n_pix, inputs=[b.plane_range], outputs=[b.per_plane])
     per_plane = b.per_plane.numpy()

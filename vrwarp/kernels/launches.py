@@ -41,10 +41,11 @@ def ray_setup_kernel(dtype):
         plane_range_out: wp.array(dtype=wp.vec2i),
         color_out: wp.array(dtype=wp.vec3d),
         transmittance_out: wp.array(dtype=wp.float64),
+        prev_plane_out: wp.array(dtype=wp.int32),
     ):
         setup_pixels(view, grid, tile, pixel_count, wp.tid(), stride, plane_depth, origin_world_out, step_world_out,
                      origin_grid_out, step_grid_out, view_dir_out, segment_ratio_out, plane_range_out, color_out,
-                     transmittance_out)
+                     transmittance_out, prev_plane_out)
 
     return setup_rays
 
@@ -81,10 +82,11 @@ def entrant_kernels(dtype):
 
 
 @functools.cache
-def advance_kernel(dtype, grid_kind: str = GRID_UNIFORM, skip_empty: bool = True, orthographic: bool = False):
+def advance_kernel(dtype, grid_kind: str = GRID_UNIFORM, skip_empty: bool = True, orthographic: bool = False,
+                   segments: bool = False):
     """One plane of process 2 as its own launch (GPUs; the CPU runs the whole sweep in one, see sweep.py)."""
     T = types_for(dtype)
-    advance_plane = advance_func(dtype, grid_kind, skip_empty, orthographic)
+    advance_plane = advance_func(dtype, grid_kind, skip_empty, orthographic, segments=segments)
 
     @wp.kernel(enable_backward=False, module="unique")
     def advance_samples(

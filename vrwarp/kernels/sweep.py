@@ -26,6 +26,7 @@ from .gradient import normal_funcs, sample_gradient_func
 from .interp import sample_funcs
 from .keys import GRID_UNIFORM, EffectSet
 from .lighting import shade_funcs
+from .preintegrate import preintegrate_funcs
 from .transfer import transfer_funcs
 from .types import DTYPES, finite_func, types_for
 
@@ -104,6 +105,20 @@ def ray_setup_func(dtype):
         return origin, direction
 
     @wp.func
+    def jitter_offset(view: T.ViewArg, tile: wp.vec4i, pixel: int):
+        """The pixel's plane offset in [-1/2, 1/2) planes: a 32-bit integer hash (C. Wellons' lowbias32)
+        of its index row * width + col in the image, so it does not depend on the tiling."""
+        col = tile[2] + pixel % tile[3]
+        row = tile[0] + tile[1] * (pixel / tile[3])
+        x = wp.uint32(row * view.width + col)
+        x = x ^ (x >> wp.uint32(16))
+        x = x * wp.uint32(0x21F0AAAD)
+        x = x ^ (x >> wp.uint32(15))
+        x = x * wp.uint32(0x735A2D97)
+        x = x ^ (x >> wp.uint32(15))
+        return dtype(wp.float64(x >> wp.uint32(8)) * wp.float64(1.0 / 16777216.0) - wp.float64(0.5))
+
+    @wp.func
     def steps(view: T.ViewArg, origin: vec3, direction: vec3):
         """Sample at depth t = origin_world + t * step_world (and the same in grid-local space)."""
         cos_fwd = wp.dot(direction, view.forward)  # > 0 for both projections
@@ -119,12 +134,18 @@ def ray_setup_func(dtype):
                      step_world_out: wp.array(dtype=vec3), origin_grid_out: wp.array(dtype=vec3),
                      step_grid_out: wp.array(dtype=vec3), view_dir_out: wp.array(dtype=vec3),
                      segment_ratio_out: wp.array(dtype=dtype), plane_range_out: wp.array(dtype=wp.vec2i),
-                     color_out: wp.array(dtype=wp.vec3d), transmittance_out: wp.array(dtype=wp.float64)):
+                     color_out: wp.array(dtype=wp.vec3d), transmittance_out: wp.array(dtype=wp.float64),
+                     prev_plane_out: wp.array(dtype=wp.int32)):
         """Per tile pixel, in pixel order: the ray's state and its range of planes (a worker loop)."""
         for item in range(wp.max(worker, 0), pixel_count, stride):
             pixel = wp.max(item, 0)  # no negative-index wrapping (stride's sign is unknown to the compiler)
             origin, direction = pixel_ray(view, tile, pixel)
             origin_world, step_world, origin_grid, step_grid, cos_fwd = steps(view, origin, direction)
+            if view.jitter != 0:
+                # the ray's planes at depth t_k + j dt: its origin moved along the ray (rendering model §12)
+                shift = view.dt * jitter_offset(view, tile, pixel)
+                origin_world = origin_world + shift * step_world
+                origin_grid = origin_grid + shift * step_grid
             origin_world_out[pixel] = origin_world
             step_world_out[pixel] = step_world
             origin_grid_out[pixel] = origin_grid
@@ -135,6 +156,7 @@ def ray_setup_func(dtype):
             plane_range_out[pixel] = exact_plane_range(origin_grid, step_grid, grid, view, plane_depth)
             color_out[pixel] = wp.vec3d(0.0, 0.0, 0.0)
             transmittance_out[pixel] = wp.float64(1.0)
+            prev_plane_out[pixel] = -1
 
     return setup_pixels
 
@@ -169,7 +191,7 @@ def sort_entrants(plane_range: wp.array(dtype=wp.vec2i), pixel_count: int, plane
 
 @functools.cache
 def advance_func(dtype, grid_kind: str = GRID_UNIFORM, skip_empty: bool = True, orthographic: bool = False,
-                 serial: bool = False):
+                 serial: bool = False, segments: bool = False):
     """Process 2 for plane k: keep the active pixels, list the live samples (atomic slots) and their cells.
 
     Candidates are last plane's active pixels plus the entrants whose plane range starts
@@ -187,9 +209,27 @@ def advance_func(dtype, grid_kind: str = GRID_UNIFORM, skip_empty: bool = True, 
     ``serial``: the only worker (the CPU tile launch) counts in registers and stores the counts
     once a plane; an atomic add on the counts in memory would chain every candidate to the last
     through a store and a load.
+    ``segments`` (pre-integrated compositing): a sample in an empty cell is still live when the
+    segment that ends at it may not be empty: unless it is the ray's first sample or the one before
+    it lay in an empty cell sharing a node with this one (then every value between the two maps to
+    opacity 0: adjacent cells' value ranges overlap). Empty cells are found by the cell's own test.
     """
     T = types_for(dtype)
     f = sample_funcs(dtype, grid_kind)
+    bucket_test = skip_empty and grid_kind != GRID_UNIFORM and not segments
+
+    @wp.func
+    def segment_empty(rays: T.RayArg, pixel: int, plane: int, cell: wp.vec3i, hidden: bool):
+        """Process 2's test with ``segments``; remembers the sample's cell when it is empty space."""
+        prev = rays.prev_hidden[pixel]
+        if not hidden:
+            rays.prev_hidden[pixel] = wp.vec3i(-1, 0, 0)
+            return False
+        rays.prev_hidden[pixel] = cell
+        if plane == rays.plane_range[pixel][0]:
+            return True
+        return prev[0] >= 0 and wp.abs(prev[0] - cell[0]) <= 1 and wp.abs(prev[1] - cell[1]) <= 1 and wp.abs(
+            prev[2] - cell[2]) <= 1
 
     @wp.func
     def advance_plane(plane: int, worker: int, stride: int, grid: T.GridArg, rays: T.RayArg,
@@ -235,7 +275,7 @@ def advance_func(dtype, grid_kind: str = GRID_UNIFORM, skip_empty: bool = True, 
             # the plane range holds exactly the planes whose sample is in the domain (process 1)
             p = f.sample_point(rays.origin_grid[pixel], t_plane, step)
             cell = wp.vec3i(0, 0, 0)
-            if wp.static(skip_empty and grid_kind != GRID_UNIFORM):
+            if wp.static(bucket_test):
                 # rectilinear: the test on p's bucket box (as fine as the cells) spares empty samples
                 # the exact lookup; then the cell's own test, as on uniform grids
                 b = f.buckets_of(p, grid)
@@ -246,7 +286,10 @@ def advance_func(dtype, grid_kind: str = GRID_UNIFORM, skip_empty: bool = True, 
                     continue
             else:
                 cell = f.cell_of(p, grid)
-                if wp.static(skip_empty):
+                if wp.static(skip_empty and segments):
+                    if segment_empty(rays, pixel, plane, cell, cell_visible[cell[0], cell[1], cell[2]] == wp.uint8(0)):
+                        continue
+                elif wp.static(skip_empty):
                     if cell_visible[cell[0], cell[1], cell[2]] == wp.uint8(0):
                         continue
             slot = int(0)
@@ -286,6 +329,8 @@ def shade_func(effects: EffectSet):
     shade_sample = shade_funcs(effects)
     nearest = effects.interpolation == "nearest"
     paper = effects.compositing == "paper"
+    preint = effects.compositing == "preintegrated"
+    segment, transparency = preintegrate_funcs(dtype)
     normals = effects.normals
     fused_nodes = normals and not nearest and effects.gradient == "paper"
     ortho = effects.projection == "orthographic"
@@ -296,6 +341,107 @@ def shade_func(effects: EffectSet):
         """Early ray termination (T < eps_T): the pixel's last plane is this one, so process 2 drops
         it from the next plane on without reading T (the plane range itself stays as process 1 set it)."""
         rays.last_plane[pixel] = plane
+
+    @wp.func
+    def sample_normal(grid: T.GridArg, values: wp.array3d(dtype=dtype), nodes: wp.array3d(dtype=T.vec4),
+                      shade: T.ShadeArg, rays: T.RayArg, pixel: int, t_plane: dtype, step_grid_same: vec3,
+                      cell: wp.vec3i, u: vec3, q: T.vec4, node: wp.vec3i, view_dir: vec3):
+        """The sample's shading normal (rendering model §3; zero when the variant needs none)."""
+        n = vec3(zero, zero, zero)
+        if wp.static(normals):
+            g = vec3(q[0], q[1], q[2])
+            if wp.static(nearest):
+                nq = nodes[node[0], node[1], node[2]]
+                g = vec3(nq[0], nq[1], nq[2])
+            elif wp.static(not fused_nodes):
+                step_grid = step_grid_same
+                if wp.static(not ortho):
+                    step_grid = rays.step_grid[pixel]
+                p_grid = rays.origin_grid[pixel] + t_plane * step_grid
+                g = sample_gradient(values, nodes, grid, cell, u, p_grid)
+            n = shading_normal(g, view_dir, shade)
+        return n
+
+    @wp.func
+    def value_at(grid: T.GridArg, values: wp.array3d(dtype=dtype), nodes: wp.array3d(dtype=T.vec4), p: vec3):
+        """The reconstructed value at a grid-local point in the domain, as a live sample's (process 2)."""
+        cell = S.cell_of(p, grid)
+        u = S.fraction_in(p, cell, grid)
+        value = zero
+        if wp.static(nearest):
+            node = S.nearest_node(cell, u)
+            value = values[node[0], node[1], node[2]]
+        elif wp.static(fused_nodes):
+            value = S.trilinear(nodes, cell, u)[3]
+        else:
+            value = S.trilinear(values, cell, u)
+        return value
+
+    @wp.func
+    def composite_segment(rays: T.RayArg, pixel: int, alpha: wp.float64, intensity: vec3):
+        """C += I (1 - A) T, T *= A (float64 accumulators)."""
+        t_old = rays.transmittance[pixel]
+        i64 = wp.vec3d(wp.float64(intensity[0]), wp.float64(intensity[1]), wp.float64(intensity[2]))
+        rays.color[pixel] = rays.color[pixel] + i64 * (alpha * t_old)
+        t_new = t_old * (wp.float64(1.0) - alpha)
+        rays.transmittance[pixel] = t_new
+        return t_new
+
+    @wp.func
+    def shade_segments(plane: int, grid: T.GridArg, values: wp.array3d(dtype=dtype), nodes: wp.array3d(dtype=T.vec4),
+                       tf: T.TransferArg, lights: T.LightsArg, shade: T.ShadeArg, rays: T.RayArg, lists: T.ListArg,
+                       pixel: int, value: dtype, cell: wp.vec3i, u: vec3, q: T.vec4, node: wp.vec3i,
+                       view_same: vec3, ratio_same: dtype, step_world_same: vec3, step_grid_same: vec3):
+        """Pre-integrated compositing (rendering model §12) at the sample of ``plane``: the segment from the
+        ray's previous sample to this one, a half segment of constant value before the ray's first sample
+        and after its last; lit at this sample, with each segment's extinction-weighted colour."""
+        t_plane = lists.plane_depth[plane]
+        r = rays.plane_range[pixel]
+        x_back = wp.float64(TF.lookup_position(tf, value))
+        x_front = x_back
+        length = wp.float64(0.5)  # of LEN
+        if plane > r[0]:
+            length = wp.float64(1.0)
+            front = rays.prev_value[pixel]
+            if rays.prev_plane[pixel] != plane - 1:  # the sample before was empty space: not reconstructed
+                step_grid = step_grid_same
+                if wp.static(not ortho):
+                    step_grid = rays.step_grid[pixel]
+                front = value_at(grid, values, nodes, rays.origin_grid[pixel] + lists.plane_depth[plane - 1] * step_grid)
+            x_front = wp.float64(TF.lookup_position(tf, front))
+        rays.prev_value[pixel] = value
+        rays.prev_plane[pixel] = plane
+        segment_ratio = ratio_same
+        if wp.static(not ortho):
+            segment_ratio = rays.segment_ratio[pixel]
+        ratio = wp.float64(segment_ratio)
+        mean, c_front = segment(tf, x_front, x_back)
+        alpha = wp.float64(1.0) - transparency(mean, ratio * length)
+        alpha_last = wp.float64(0.0)
+        c_last = wp.vec3d(0.0, 0.0, 0.0)
+        if plane == r[1]:
+            mean_last, c_last = segment(tf, x_back, x_back)
+            alpha_last = wp.float64(1.0) - transparency(mean_last, ratio * wp.float64(0.5))
+        if alpha > wp.float64(0.0) or alpha_last > wp.float64(0.0):
+            view_dir = view_same
+            if wp.static(not ortho):
+                view_dir = rays.view_dir[pixel]
+            n = sample_normal(grid, values, nodes, shade, rays, pixel, t_plane, step_grid_same, cell, u, q, node,
+                              view_dir)
+            step_world = step_world_same
+            if wp.static(not ortho):
+                step_world = rays.step_world[pixel]
+            p_world = rays.origin_world[pixel] + t_plane * step_world
+            t_new = rays.transmittance[pixel]
+            if alpha > wp.float64(0.0):
+                c = vec3(dtype(c_front[0]), dtype(c_front[1]), dtype(c_front[2]))
+                t_new = composite_segment(rays, pixel, alpha, shade_sample(c, p_world, n, view_dir, lights, shade))
+            if alpha_last > wp.float64(0.0):
+                c = vec3(dtype(c_last[0]), dtype(c_last[1]), dtype(c_last[2]))
+                t_new = composite_segment(rays, pixel, alpha_last, shade_sample(c, p_world, n, view_dir, lights,
+                                                                                shade))
+            if t_new < wp.float64(shade.eps_t):
+                end_ray(rays, pixel, plane)
 
     @wp.func
     def shade_plane(plane: int, worker: int, stride: int, grid: T.GridArg, values: wp.array3d(dtype=dtype),
@@ -324,6 +470,10 @@ def shade_func(effects: EffectSet):
                 value = q[3]
             else:
                 value = S.trilinear(values, cell, u)
+            if wp.static(preint):
+                shade_segments(plane, grid, values, nodes, tf, lights, shade, rays, lists, pixel, value, cell, u, q,
+                               node, view_same, ratio_same, step_world_same, step_grid_same)
+                continue
 
             # one knot search for opacity, 1 - opacity and colour (the merged knots)
             knot, w = TF.merged_interval(tf, value)
@@ -341,19 +491,8 @@ def shade_func(effects: EffectSet):
                 view_dir = view_same
                 if wp.static(not ortho):
                     view_dir = rays.view_dir[pixel]
-                n = vec3(zero, zero, zero)
-                if wp.static(normals):
-                    g = vec3(q[0], q[1], q[2])
-                    if wp.static(nearest):
-                        nq = nodes[node[0], node[1], node[2]]
-                        g = vec3(nq[0], nq[1], nq[2])
-                    elif wp.static(not fused_nodes):
-                        step_grid = step_grid_same
-                        if wp.static(not ortho):
-                            step_grid = rays.step_grid[pixel]
-                        p_grid = rays.origin_grid[pixel] + t_plane * step_grid
-                        g = sample_gradient(values, nodes, grid, cell, u, p_grid)
-                    n = shading_normal(g, view_dir, shade)
+                n = sample_normal(grid, values, nodes, shade, rays, pixel, t_plane, step_grid_same, cell, u, q, node,
+                                  view_dir)
                 step_world = step_world_same
                 if wp.static(not ortho):
                     step_world = rays.step_world[pixel]
@@ -464,7 +603,9 @@ def tile_kernel(effects: EffectSet, skip_empty: bool):
     dtype = DTYPES[effects.precision]
     T = types_for(dtype)
     setup_pixels = ray_setup_func(dtype)
-    advance_plane = advance_func(dtype, effects.grid, skip_empty, effects.projection == "orthographic", serial=True)
+    segments = effects.compositing == "preintegrated"
+    advance_plane = advance_func(dtype, effects.grid, skip_empty, effects.projection == "orthographic", serial=True,
+                                 segments=segments)
     shade_plane = shade_func(effects)
     resolve_pixels = resolve_func(dtype, reset=True)  # and C = 0, T = 1 for the next frame that keeps the rays
 
@@ -495,8 +636,11 @@ def tile_kernel(effects: EffectSet, skip_empty: bool):
             # frame's resolve)
             setup_pixels(view, grid, tile, pixel_count, 0, 1, lists.plane_depth, rays.origin_world,
                          rays.step_world, rays.origin_grid, rays.step_grid, rays.view_dir, rays.segment_ratio,
-                         rays.plane_range, rays.color, rays.transmittance)
+                         rays.plane_range, rays.color, rays.transmittance, rays.prev_plane)
             sort_entrants(rays.plane_range, pixel_count, plane_count, cursor, lists.entrants_start, lists.entrants)
+        elif wp.static(segments):
+            for pixel in range(pixel_count):  # kept rays: no segment front from the last frame
+                rays.prev_plane[pixel] = -1
         lists.clamp_flag[0] = 0
         # processes 2-4, plane by plane (process 2 stores each plane's counts, so none are zeroed here)
         for plane in range(plane_count):

@@ -84,6 +84,7 @@ def _view_struct(dtype, vec3, mat33):
         dt: dtype  # slab spacing, world units
         plane_count: wp.int32
         inv_ref_length: dtype  # 1 / (s * L_ref), world units
+        jitter: wp.int32  # 1: each pixel's planes shifted by its hash offset (rendering model §12)
 
     return ViewArg
 
@@ -106,6 +107,15 @@ def _transfer_struct(dtype, vec3):
         merged_a: wp.array(dtype=dtype)
         merged_t: wp.array(dtype=dtype)
         merged_step: wp.int32
+        # pre-integrated compositing (rendering model §12), float64 at both precisions, on the merged
+        # knots: positions, 1 - opacity, colour, and the running integrals over whole intervals of
+        # -ln(1 - a) and of c * -ln(1 - a), leaving out (and counting) the fully opaque ones
+        pre_x: wp.array(dtype=wp.float64)
+        pre_u: wp.array(dtype=wp.float64)
+        pre_rgb: wp.array(dtype=wp.vec3d)
+        pre_k0: wp.array(dtype=wp.float64)
+        pre_kc: wp.array(dtype=wp.vec3d)
+        pre_opaque: wp.array(dtype=wp.int32)
 
     return TransferArg
 
@@ -172,6 +182,11 @@ def _tile_structs(dtype, vec3):
         last_plane: wp.array(dtype=wp.int32)  # the range's end, moved up by early ray termination
         color: wp.array(dtype=wp.vec3d)  # float64 accumulators at both precisions
         transmittance: wp.array(dtype=wp.float64)
+        # pre-integrated compositing: the value of the ray's sample at plane prev_plane (-1: none yet),
+        # and the cell of its last sample when that cell is empty space ((-1, 0, 0): it was not)
+        prev_value: wp.array(dtype=dtype)
+        prev_plane: wp.array(dtype=wp.int32)
+        prev_hidden: wp.array(dtype=wp.vec3i)
 
     @wp.struct
     class ListArg:

@@ -64,6 +64,7 @@ import numpy as np
 from .. import scene as vs
 from ..settings import COMPOSITING_MODES, GRADIENTS, INTERPOLATIONS, PRECISIONS, RenderSettings
 from ..errors import InputError
+from ..metrics import PSNR_PEAK, pair, psnr, rmse
 
 __all__ = [
     "DEFAULT_SAMPLES", "QUICK_SAMPLES", "REFERENCE_FACTOR", "PSNR_PEAK", "ML_FM", "ML_ALPHA",
@@ -77,39 +78,18 @@ DEFAULT_SAMPLES = (18, 36, 72, 144, 288, 576)
 QUICK_SAMPLES = (8, 16)
 EARLY_TERMINATIONS = (0.0, 1e-4, 1e-2)
 REFERENCE_FACTOR = 8  # the reference takes >= 8x the largest samples per ray of the study
-PSNR_PEAK = 1.0
-BUILTINS = ("marschner-lobb", "silicon")
+BUILTINS = ("marschner-lobb", "silicon", "steep-band")
 DEFAULT_OUT = Path("out") / "accuracy"
 
 # ----------------------------------------------------------------------------- error metrics
 
 
-def _pair(image, reference) -> tuple[np.ndarray, np.ndarray]:
-    a = np.asarray(image, dtype=np.float64)
-    b = np.asarray(reference, dtype=np.float64)
-    if a.shape != b.shape:
-        raise InputError(f"error metrics: image shape {a.shape} differs from the reference's {b.shape}")
-    if a.size == 0:
-        raise InputError("error metrics: empty images")
-    return a, b
-
-
-def rmse(image, reference) -> float:
-    """Root mean square difference over every pixel and channel (linear RGBA)."""
-    a, b = _pair(image, reference)
-    return float(np.sqrt(np.mean((a - b) ** 2)))
+# rmse and psnr come from vrwarp.metrics: the per-frame error estimate means the same PSNR
 
 
 def max_abs_error(image, reference) -> float:
-    a, b = _pair(image, reference)
+    a, b = pair(image, reference)
     return float(np.max(np.abs(a - b)))
-
-
-def psnr(image, reference, peak: float = PSNR_PEAK) -> float:
-    """``10 log10(peak^2 / MSE)`` in dB; ``inf`` for identical images."""
-    a, b = _pair(image, reference)
-    mse = float(np.mean((a - b) ** 2))
-    return math.inf if mse == 0.0 else 10.0 * math.log10(peak * peak / mse)
 
 
 def error_metrics(image, reference, peak: float = PSNR_PEAK) -> dict:
@@ -303,6 +283,12 @@ def default_variants(baseline: RenderSettings) -> list[Variant]:
                 label = f"gradient {value}" if knob == "gradient" else (
                     f"{value} compositing" if knob == "compositing" else value)
                 out.append(Variant(label, knob, {knob: value}))
+    # rendering model §12: jitter alone, and with pre-integration (rings become noise, then go)
+    if not baseline.jitter:
+        out.append(Variant("jitter", "jitter", {"jitter": True}))
+        if baseline.compositing != "preintegrated":
+            out.append(Variant("preintegrated + jitter", "compositing", {"compositing": "preintegrated",
+                                                                        "jitter": True}))
     return out
 
 
@@ -322,7 +308,7 @@ class Study:
 
 
 CSV_FIELDS = ("scene", "variant", "knob", "samples_per_ray", "early_termination", "precision", "interpolation",
-              "gradient", "compositing", "width", "height", "frames", "median_ms", "min_ms", "samples_taken",
+              "gradient", "compositing", "jitter", "width", "height", "frames", "median_ms", "min_ms", "samples_taken",
               "rmse", "max_abs", "psnr", "pareto", "paper_clamped")
 
 
@@ -412,7 +398,8 @@ def run_study(scene: vs.Scene, baseline: RenderSettings, *, name: str = "scene",
         row = {"scene": name, "variant": variant.name, "knob": variant.knob, "samples_per_ray": n,
                "early_termination": settings.early_termination, "precision": settings.precision,
                "interpolation": settings.interpolation, "gradient": settings.gradient,
-               "compositing": settings.compositing, "width": settings.width, "height": settings.height,
+               "compositing": settings.compositing, "jitter": settings.jitter, "width": settings.width,
+               "height": settings.height,
                "frames": frames, "median_ms": 1e3 * statistics.median(times), "min_ms": 1e3 * min(times),
                "samples_taken": int(stats.get("samples_taken", 0)), "paper_clamped": clamped, **metrics}
         results[(variant.name, n)] = row

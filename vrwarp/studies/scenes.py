@@ -48,6 +48,24 @@ def silicon_scene(view_dir=(1.0, 0.7, 0.4), data_path: Path | None = None) -> vs
                     material=vs.Material(ka=0.3, kd=0.7, ks=0.3, shininess=20.0), lights=lights)
 
 
+STEEP_BAND = (0.05, 0.003)  # e/bohr^3: the band's centre and half width (7 % of the data's range)
+
+
+def steep_band_scene(view_dir=(1.0, 0.7, 0.4)) -> vs.Scene:
+    """The silicon scene with a narrow opacity band (a thin shell around the atoms): where point
+    sampling needs the most samples and shows rings, and pre-integration gains the most."""
+    centre, half = STEEP_BAND
+    base = silicon_scene(view_dir)
+    transfer = vs.TransferFunction(
+        color_positions=[0.0, 0.03, 0.06, 0.087],
+        colors=[[0.05, 0.1, 0.6], [0.1, 0.7, 0.9], [0.95, 0.8, 0.2], [0.9, 0.2, 0.1]],
+        opacity_positions=[0.0, centre - half, centre, centre + half, 0.087],
+        opacities=[0.0, 0.0, 0.9, 0.0, 0.0],
+        unit_distance=1.0,
+    )
+    return base.replace(transfer=transfer)
+
+
 def effect_scenes() -> dict:
     """The silicon scene with growing effect sets (issue: simulate only what a scene calls for)."""
     base = silicon_scene()

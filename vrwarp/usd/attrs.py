@@ -28,7 +28,10 @@ VOLUME_API = "VrwarpVolumeRenderAPI"
 SETTINGS_API = "VrwarpRenderSettingsAPI"
 
 #: field formats read whole by vrwarp.readers (grid included); npy/npz/raw are bare arrays
-FILE_FORMATS = ("cube", "chgcar", "vtk", "json")
+FILE_FORMATS = ("cube", "chgcar", "vtk", "json", "netcdf", "zarr", "nifti")
+#: the file formats with named variables (fieldName) and a time axis of their own (vrwarp:timeIndex)
+VARIABLE_FORMATS = ("netcdf", "zarr")
+TIME_FORMATS = ("netcdf", "zarr", "nifti")
 DEFAULT_RESOLUTION = (640, 480)  # when the stage has no RenderSettings prim (rendering model §9)
 
 
@@ -59,7 +62,7 @@ def _on(*kinds: str, arg: str) -> tuple[str, ...]:
 ATTRIBUTES: tuple[Attr, ...] = (
     # ---- the field prim (VrwarpArrayFieldAsset; filePath, fieldName, fieldDataType from UsdVolFieldAsset)
     Attr("filePath", FIELD_TYPE, "asset", fields=("read_array.path",)),
-    Attr("fieldName", FIELD_TYPE, "token", fields=("read_array.key",)),
+    Attr("fieldName", FIELD_TYPE, "token", fields=("read_array.key", "read_xarray.var")),
     Attr("fieldDataType", FIELD_TYPE, "token",
          tokens=("uint8", "int8", "uint16", "int16", "uint32", "int32", "half", "float", "double"),
          fields=("read_array.dtype",)),
@@ -68,7 +71,8 @@ ATTRIBUTES: tuple[Attr, ...] = (
     Attr("vrwarp:axisOrder", FIELD_TYPE, "token", "xyz", ("xyz", "zyx"), True),
     Attr("vrwarp:byteOffset", FIELD_TYPE, "int", 0, uniform=True, fields=("read_array.byte_offset",)),
     Attr("vrwarp:byteOrder", FIELD_TYPE, "token", "little", ("little", "big"), True),
-    Attr("vrwarp:timeIndex", FIELD_TYPE, "int", -1, fields=("read_array.time_index",)),
+    Attr("vrwarp:timeIndex", FIELD_TYPE, "int", -1,
+         fields=("read_array.time_index", "read_xarray.time", "read_nifti.time")),
     Attr("vrwarp:field:skewed", FIELD_TYPE, "token", "error", ("error", "affine"), True,
          ("read_cube.skewed", "read_chgcar.skewed")),
     Attr("vrwarp:field:periodic", FIELD_TYPE, "bool", False, uniform=True,
@@ -104,6 +108,7 @@ ATTRIBUTES: tuple[Attr, ...] = (
     Attr("vrwarp:render:precision", SETTINGS_API, "token", "float32", PRECISIONS, True, ("RenderSettings.precision",)),
     Attr("vrwarp:render:samplesPerRay", SETTINGS_API, "int", 0, fields=("RenderSettings.samples_per_ray",)),
     Attr("vrwarp:render:background", SETTINGS_API, "color3f", (0.0, 0.0, 0.0), fields=("RenderSettings.background",)),
+    Attr("vrwarp:render:jitter", SETTINGS_API, "bool", False, uniform=True, fields=("RenderSettings.jitter",)),
     # ---- standard USD, read through its schema API (fallbacks are USD's)
     Attr("resolution", "UsdRenderSettings", fields=("RenderSettings.width", "RenderSettings.height")),
     Attr("projection", "UsdGeomCamera", fields=("Camera.projection",)),

@@ -86,6 +86,7 @@ def render_settings(at: Attrs, prim, volume_prim, t) -> RenderSettings:
             compositing=str(at.get(prim, "vrwarp:render:compositing", t)),
             precision=str(at.get(prim, "vrwarp:render:precision", t)),
             background=background,
+            jitter=bool(at.get(prim, "vrwarp:render:jitter", t)),
         )
     except InputError as exc:
         raise at.input_error(exc, prim) from None

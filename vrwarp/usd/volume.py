@@ -2,10 +2,12 @@
 
 A bare array (.npy, .npz, .raw) is read by :func:`vrwarp.readers.read_array` from the field
 prim's layout attributes and placed on the grid of its ``vrwarp:grid:*`` attributes; a file in a
-scientific format (cube, CHGCAR, VTK, raw + JSON sidecar) is read whole by its reader, grid and
-placement included. Arrays and Volumes are cached by everything that decides them (the resolved
-file, its modification time and size, the layout, the grid, the transform), so an animation of a
-static volume reads its file once and renders the same Volume object every frame.
+scientific format (cube, CHGCAR, VTK, raw + JSON sidecar, NetCDF, Zarr, NIfTI) is read whole by its
+reader, grid and placement included (NetCDF / Zarr: ``fieldName`` is the variable; NetCDF / Zarr /
+NIfTI: ``vrwarp:timeIndex`` >= 0 the time step). Arrays and Volumes are cached by everything that
+decides them (the resolved file, its modification time and size, the layout, the grid, the
+transform), so an animation of a static volume reads its file once and renders the same Volume
+object every frame.
 """
 
 from __future__ import annotations
@@ -21,7 +23,7 @@ from pxr import UsdGeom
 from ..io import readers
 from ..errors import InputError
 from ..scene import NONFINITE_HINT, RectilinearGrid, UniformGrid, Volume
-from .attrs import BY_NAME, FIELD_ATTRS, FILE_FORMATS, Attrs, gf_to_np
+from .attrs import BY_NAME, FIELD_ATTRS, FILE_FORMATS, TIME_FORMATS, VARIABLE_FORMATS, Attrs, gf_to_np
 
 _GRID_ATTRS = ("vrwarp:grid:type", "vrwarp:grid:origin", "vrwarp:grid:spacing", "vrwarp:grid:xCoords",
                "vrwarp:grid:yCoords", "vrwarp:grid:zCoords")
@@ -93,8 +95,8 @@ class FieldReader:
             fmt = ext if ext in ("npy", "npz", "raw") else readers.format_for(resolved)
             if fmt is None:
                 raise at.error(f, "filePath", f"cannot tell the format of {asset.path!r} from its name "
-                                              f"(expected .npy, .npz, .raw, .cube, CHGCAR, .vtk or a .json "
-                                              f"sidecar, or author vrwarp:fileFormat)")
+                                              f"(expected .npy, .npz, .raw, .cube, CHGCAR, .vtk, a .json "
+                                              f"sidecar, .nc, .zarr or .nii, or author vrwarp:fileFormat)")
         dims = at.get(f, "vrwarp:dimensions", t)
         try:
             dims = tuple(int(d) for d in dims)
@@ -136,19 +138,20 @@ class FieldReader:
             for n in _GRID_ATTRS:
                 if self.at.authored(self.field_prim, n):
                     self.at.warn(f"{self.field_prim.GetPath()}.{n} is ignored: the {src.fmt} file defines the grid")
-            values, grid = file_volume.values, file_volume.grid
+            values, grid, attrs = file_volume.values, file_volume.grid, file_volume.attrs
             world = world @ file_volume.world_from_grid
             grid_key = ("file", src.fmt)
         else:
-            values = self._cached(self._arrays, src, lambda: self._read_array(src))
+            values, attrs = self._cached(self._arrays, src, lambda: self._read_array(src)), ()
             grid, grid_key = self._grid(t, values.shape)
         key = (src, grid_key, world.tobytes())
-        return self._cached(self._volumes, key, lambda: self._place(src, values, grid, world), counts=False), src
+        return self._cached(self._volumes, key, lambda: self._place(src, values, grid, world, attrs),
+                            counts=False), src
 
-    def _place(self, src: FieldSource, values, grid, world) -> Volume:
+    def _place(self, src: FieldSource, values, grid, world, attrs=()) -> Volume:
         at, f = self.at, self.field_prim
         try:
-            return Volume(values, grid, world_from_grid=world)
+            return Volume(values, grid, world_from_grid=world, attrs=attrs)
         except InputError as exc:
             msg, field = str(exc), exc.field
             if field == "Volume.values":
@@ -163,15 +166,20 @@ class FieldReader:
         """A whole Volume (values, grid, placement) from a scientific file format."""
         kw = {}
         if src.key:
-            kw = {"array": src.key} if src.fmt == "vtk" else {"field": src.key} if src.fmt in ("cube", "chgcar") else {}
+            kw = ({"array": src.key} if src.fmt == "vtk" else {"field": src.key} if src.fmt in _CELL_FORMATS
+                  else {"var": src.key} if src.fmt in VARIABLE_FORMATS else {})
         if src.fmt in _CELL_FORMATS:
             kw.update(skewed=src.skewed, periodic=src.periodic)
+        if src.fmt in TIME_FORMATS and src.time_index >= 0:
+            kw["time"] = src.time_index
         try:
             return readers.READERS[src.fmt](src.file, **kw)
         except InputError as exc:
             # the readers' advice names their keyword; from USD it is the field prim's attribute
-            msg = str(exc).replace("Pass skewed='affine'", f'Author vrwarp:field:skewed = "affine" on '
-                                                            f'{self.field_prim.GetPath()}')
+            where = self.field_prim.GetPath()
+            msg = (str(exc).replace("Pass skewed='affine'", f'Author vrwarp:field:skewed = "affine" on {where}')
+                   .replace("var= (vrwarp render --var NAME)", f"fieldName on {where}")
+                   .replace("time=0 (vrwarp render --time 0)", f"vrwarp:timeIndex = 0 on {where}"))
             raise self.at.error(self.field_prim, "filePath", f"data file {src.authored!r}: {msg}") from None
 
     def _read_array(self, src: FieldSource) -> np.ndarray:

@@ -2,13 +2,17 @@
 scene (up to USD's float32 attributes): the quick look's way into USD (``vrwarp render FILE
 --save-usd scene.usda``), to be edited and animated from there.
 
-The values are written beside the stage as an ``.npy`` (the field asset's ``filePath``); lights are
+The values are written beside the stage as an ``.npy`` (the field asset's ``filePath``), except for
+a NetCDF, Zarr or NIfTI file (:class:`FieldFile`), which the field asset reads in place with its
+variable and time step: no copy of a big file, and ``vrwarp:timeIndex`` can be animated. Lights are
 written with ``inputs:normalize = true`` and exposure 0, so their ``intensity`` is their E.
 """
 
 from __future__ import annotations
 
 import math
+import os
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -42,16 +46,33 @@ def _facing(minus_z, position=(0.0, 0.0, 0.0)) -> np.ndarray:
     return m
 
 
-def write_scene(path, scene: Scene, settings: RenderSettings, data_name: str | None = None) -> Path:
+@dataclass(frozen=True)
+class FieldFile:
+    """A data file the field asset reads in place instead of an ``.npy`` copy of the values.
+
+    ``scene.volume`` must be the Volume its reader returns for ``variable`` and ``time_index`` (the
+    quick look's): the file defines grid and placement, so the Volume prim gets no transform.
+    """
+
+    path: Path            # the data file (a Zarr store: its folder)
+    format: str           # vrwarp:fileFormat: netcdf, zarr or nifti
+    variable: str = ""    # fieldName: the NetCDF / Zarr variable ('' = the file's only volume)
+    time_index: int = -1  # vrwarp:timeIndex (< 0: the reader's default)
+
+
+def write_scene(path, scene: Scene, settings: RenderSettings, data_name: str | None = None,
+                source: FieldFile | None = None) -> Path:
     """Write ``scene`` with ``settings`` as a stage at ``path`` and its values as ``data_name`` (an
-    ``.npy`` beside it; default: the stage's stem + ``.npy``). Returns the stage's path."""
+    ``.npy`` beside it; default: the stage's stem + ``.npy``), or, with ``source``, a field asset that
+    reads that file (its path relative to the stage's folder). Returns the stage's path."""
     path = Path(path)
     if path.suffix.lower() not in (".usda", ".usd", ".usdc"):
         raise SceneFileError(f"--save-usd {path}: expected a .usda, .usd or .usdc name")
     data = path.with_name(data_name or f"{path.stem}.npy")
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
-        np.save(data, np.asarray(scene.volume.host_values()), allow_pickle=False)
+        if source is None:
+            np.save(data, np.asarray(scene.volume.host_values()), allow_pickle=False)
         stage = Usd.Stage.CreateNew(str(path))
     except Exception as exc:  # noqa: BLE001 - OSError or USD's Tf errors: one message naming the file
         raise SceneFileError(f"{path}: cannot write the USD scene: {exc}") from None
@@ -62,7 +83,7 @@ def write_scene(path, scene: Scene, settings: RenderSettings, data_name: str | N
     stage.SetDefaultPrim(UsdGeom.Xform.Define(stage, "/World").GetPrim())
     _camera(stage, scene)
     _lights(stage, scene)
-    _volume(stage, scene, settings, data.name)
+    _volume(stage, scene, settings, data.name, source, path.parent)
     _settings(stage, settings)
     stage.GetRootLayer().Save()
     return path
@@ -126,11 +147,11 @@ def _attr(prim, name, type_name, value, uniform: bool = False):
     prim.CreateAttribute(name, type_name, custom=False, variability=variability).Set(value)
 
 
-def _volume(stage, scene: Scene, settings: RenderSettings, data_file: str) -> None:
+def _volume(stage, scene: Scene, settings: RenderSettings, data_file: str, source=None, folder=None) -> None:
     vol = UsdVol.Volume.Define(stage, "/World/Volume")
     prim = vol.GetPrim()
     prim.AddAppliedSchema("VrwarpVolumeRenderAPI")
-    _set_transform(prim, scene.volume.world_from_grid)
+    _set_transform(prim, np.eye(4) if source is not None else scene.volume.world_from_grid)
     field = stage.DefinePrim("/World/Volume/density", "VrwarpArrayFieldAsset")
     vol.CreateFieldRelationship("density", field.GetPath())
     tf, mat, v = scene.transfer, scene.material, scene.volume
@@ -148,6 +169,9 @@ def _volume(stage, scene: Scene, settings: RenderSettings, data_file: str) -> No
         _attr(prim, f"vrwarp:shading:{name}", F, float(getattr(mat, name)))
     if settings.sampling_distance is not None:
         _attr(prim, "vrwarp:render:samplingDistance", F, float(settings.sampling_distance))
+    if source is not None:
+        _field_file(field, source, folder)
+        return
     field.CreateAttribute("filePath", Sdf.ValueTypeNames.Asset).Set(Sdf.AssetPath(data_file))
     _attr(field, "vrwarp:fileFormat", Sdf.ValueTypeNames.Token, "npy", uniform=True)
     _attr(field, "vrwarp:dimensions", Sdf.ValueTypeNames.Int3, Gf.Vec3i(*v.shape))
@@ -160,6 +184,22 @@ def _volume(stage, scene: Scene, settings: RenderSettings, data_file: str) -> No
         _attr(field, "vrwarp:grid:type", Sdf.ValueTypeNames.Token, "rectilinear", uniform=True)
         for axis in "xyz":
             _attr(field, f"vrwarp:grid:{axis}Coords", Sdf.ValueTypeNames.DoubleArray, getattr(g, axis).tolist())
+
+
+def _field_file(field, source: FieldFile, folder: Path) -> None:
+    """The field asset of a file read in place: path, format, variable, time step; no grid attributes
+    (the file defines the grid, and the reader would warn that they are ignored)."""
+    target = Path(source.path).resolve()
+    try:
+        asset = Path(os.path.relpath(target, Path(folder).resolve())).as_posix()
+    except ValueError:  # another drive (Windows): keep it absolute
+        asset = target.as_posix()
+    field.CreateAttribute("filePath", Sdf.ValueTypeNames.Asset).Set(Sdf.AssetPath(asset))
+    _attr(field, "vrwarp:fileFormat", Sdf.ValueTypeNames.Token, source.format, uniform=True)
+    if source.variable:
+        _attr(field, "fieldName", Sdf.ValueTypeNames.Token, source.variable)
+    if source.time_index >= 0:
+        _attr(field, "vrwarp:timeIndex", I, int(source.time_index))
 
 
 def _settings(stage, settings: RenderSettings) -> None:
@@ -175,6 +215,8 @@ def _settings(stage, settings: RenderSettings) -> None:
     _attr(prim, "vrwarp:render:earlyTermination", F, float(settings.early_termination))
     _attr(prim, "vrwarp:render:precision", Sdf.ValueTypeNames.Token, settings.precision, uniform=True)
     _attr(prim, "vrwarp:render:background", Sdf.ValueTypeNames.Color3f, Gf.Vec3f(*settings.background))
+    if settings.jitter:
+        _attr(prim, "vrwarp:render:jitter", Sdf.ValueTypeNames.Bool, True, uniform=True)
     product = UsdRender.Product.Define(stage, "/Render/Settings/Product")
     product.CreateProductNameAttr(f"{Path(stage.GetRootLayer().realPath).stem}.png")
     rs.CreateProductsRel().SetTargets([product.GetPath()])

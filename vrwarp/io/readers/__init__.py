@@ -15,6 +15,11 @@ format token   files                           reader
                big-endian BINARY)               RECTILINEAR_GRID, axis-aligned
                                                STRUCTURED_GRID; point or cell data)
 ``json``       raw binary + JSON sidecar        :func:`read_raw_json`
+``netcdf``     NetCDF-4/HDF5 ``.nc``, ``.nc4``, :func:`read_xarray` (xarray, lazy: one variable,
+               ``.h5``, ``.hdf5``               one time step; ``vrwarp[xarray]``)
+``zarr``       Zarr store (a ``.zarr`` folder)  :func:`read_xarray`
+``nifti``      NIfTI ``.nii``, ``.nii.gz``      :func:`read_nifti` (nibabel, placed by the
+                                               affine; ``vrwarp[medical]``)
 =============  ==============================  ===========================================
 
 Every reader returns ``values[i, j, k]`` = the value at ``(x[i], y[j], z[k])`` (rendering model §1),
@@ -29,8 +34,10 @@ where there is one, the line (text formats), byte offset (binary data) or JSON f
 
 One module per format: :mod:`.cube`, :mod:`.chgcar`, :mod:`.vtk` (+ :mod:`._vtk_arrays`),
 :mod:`.raw` (raw + JSON sidecar and :func:`read_array`, with the one element-type table of
-:func:`raw_dtype`) and :mod:`.npy`; shared: :mod:`._files` (reading a file, gzip), :mod:`._text`
-(token scanning and its messages), :mod:`._grid` (lattice placement, the Volume), :mod:`._args`.
+:func:`raw_dtype`), :mod:`.npy`, :mod:`.labelled` (NetCDF and Zarr through xarray, imported only
+when such a file is read) and :mod:`.nifti` (nibabel, likewise); shared: :mod:`._files` (reading a
+file, gzip), :mod:`._text` (token scanning and its messages), :mod:`._grid` (lattice placement, the
+Volume), :mod:`._args`.
 ``vrwarp.readers`` re-exports the public names.
 """
 
@@ -45,12 +52,14 @@ from ...scene import UniformGrid, Volume
 from ._files import _err
 from .chgcar import _vasp_kind, read_chgcar
 from .cube import BOHR_IN_ANGSTROM, read_cube
+from .labelled import read_xarray
+from .nifti import read_nifti
 from .raw import raw_dtype, read_array, read_raw_json
 from .vtk import read_vtk
 
 __all__ = [
     "BOHR_IN_ANGSTROM", "READERS", "format_for", "raw_dtype", "read_array", "read_chgcar", "read_cube",
-    "read_raw_json", "read_vtk", "read_volume",
+    "read_nifti", "read_raw_json", "read_vtk", "read_volume", "read_xarray",
 ]
 
 
@@ -60,15 +69,21 @@ READERS = {
     "chgcar": read_chgcar,
     "vtk": read_vtk,
     "json": read_raw_json,
+    "netcdf": read_xarray,
+    "zarr": read_xarray,
+    "nifti": read_nifti,
 }
 
-_EXTENSIONS = {".cube": "cube", ".cub": "cube", ".vtk": "vtk", ".json": "json", ".chgcar": "chgcar"}
+_EXTENSIONS = {".cube": "cube", ".cub": "cube", ".vtk": "vtk", ".json": "json", ".chgcar": "chgcar",
+               ".nc": "netcdf", ".nc4": "netcdf", ".h5": "netcdf", ".hdf5": "netcdf", ".zarr": "zarr",
+               ".nii": "nifti"}
 
 
 def format_for(path) -> str | None:
     """The reader token for a file name, or None when no reader here knows it.
 
-    ``.cube``/``.cub`` -> "cube"; ``.vtk`` -> "vtk"; ``.json`` -> "json"; VASP names
+    ``.cube``/``.cub`` -> "cube"; ``.vtk`` -> "vtk"; ``.json`` -> "json"; ``.nc``/``.nc4``/``.h5``/
+    ``.hdf5`` -> "netcdf"; ``.zarr`` (a folder) -> "zarr"; ``.nii`` -> "nifti"; VASP names
     (``CHGCAR``, ``CHG``, ``AECCAR0..2``, ``PARCHG``, ``LOCPOT``, ``ELFCAR``, also with a
     prefix/suffix such as ``Si.CHGCAR`` or ``CHGCAR_sum``, and ``*.chgcar``) -> "chgcar";
     a trailing ``.gz`` is ignored. A ``.raw`` file maps to "json" only when its sidecar
@@ -118,7 +133,8 @@ def read_volume(path, format: str = "auto", **kw):
         fmt = format_for(path)
         if fmt is None:
             raise _err(path, f"unknown volume file type (known: .cube/.cub, .vtk, .json (+ .raw), VASP CHGCAR-"
-                             f"style names); pass format= one of {', '.join(READERS)}")
+                             f"style names, .nc/.nc4/.h5/.hdf5, .zarr, .nii/.nii.gz); pass format= one of "
+                             f"{', '.join(READERS)}")
     if fmt not in READERS:
         raise InputError(f"read_volume format: expected 'auto' or one of {', '.join(READERS)}; got {format!r}")
     reader = READERS[fmt]

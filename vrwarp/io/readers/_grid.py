@@ -57,10 +57,10 @@ def _close_periodic(values: np.ndarray) -> np.ndarray:
     return np.pad(values, ((0, 1), (0, 1), (0, 1)), mode="wrap")
 
 
-def _volume(path, values, grid, world=None, nonfinite=None) -> Volume:
+def _volume(path, values, grid, world=None, nonfinite=None, attrs=()) -> Volume:
     try:
         return Volume(np.ascontiguousarray(values), grid,
-                      world_from_grid=np.eye(4) if world is None else world, nonfinite=nonfinite)
+                      world_from_grid=np.eye(4) if world is None else world, nonfinite=nonfinite, attrs=attrs)
     except SceneFileError:
         raise
     except InputError as exc:
