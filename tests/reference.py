@@ -615,6 +615,8 @@ def render_reference(scene, settings, *, return_info: bool = False):
         prev_at = np.full(P, np.nan)  # preintegrated: the lookup position of the ray's sample on the last plane
         # (planes in the domain are consecutive, so the sample before a live one is the last plane's)
         prev_inside = np.zeros(P, dtype=bool)
+        prev_pw = np.zeros((P, 3))  # and its world position and interpolated gradient
+        prev_g = np.zeros((P, 3))
         for k in range(n_planes):
             pw, pl, box, inside = plane_points(k)
             has_prev, prev_inside = prev_inside, inside
@@ -647,6 +649,8 @@ def render_reference(scene, settings, *, return_info: bool = False):
                 length_f = np.where(has_front, 1.0, 0.5)
             prev_at[:] = np.nan
             prev_at[idx] = at
+            if mode == "preintegrated":
+                prev_pw_next = pw
             if shading:
                 view = -dirs[idx]
                 if need_normals:
@@ -654,9 +658,18 @@ def render_reference(scene, settings, *, return_info: bool = False):
                     nrm, has = normals(g, m_wg, view, g_eps)
                 else:
                     nrm, has = np.zeros((idx.size, 3)), np.zeros(idx.size, dtype=bool)
-                I = shade(col, nrm, has, view, pw[idx], scene.lights, mat)
                 if mode == "preintegrated":
+                    # the segment lit at its middle with the mean of its ends' gradients (rendering model §12)
+                    p_seg = np.where(has_front[:, None], 0.5 * (prev_pw[idx] + pw[idx]), pw[idx])
+                    n_seg, has_seg = nrm, has
+                    if need_normals:
+                        g_seg = np.where(has_front[:, None], 0.5 * (prev_g[idx] + g), g)
+                        n_seg, has_seg = normals(g_seg, m_wg, view, g_eps)
+                        prev_g[idx] = g
+                    I = shade(col, n_seg, has_seg, view, p_seg, scene.lights, mat)
                     I_b = shade(col_b, nrm, has, view, pw[idx], scene.lights, mat)
+                else:
+                    I = shade(col, nrm, has, view, pw[idx], scene.lights, mat)
                 for light in scene.lights:
                     if light_kind(light) == "spot":
                         cm = spot_cone_margin(light, pw[idx])
@@ -669,6 +682,7 @@ def render_reference(scene, settings, *, return_info: bool = False):
                 I = col
                 I_b = col_b if mode == "preintegrated" else None
             if mode == "preintegrated":
+                prev_pw = prev_pw_next
                 C[idx], T[idx] = composite_segments(C[idx], T[idx], I, I_b, mean_f, mean_b, seg_len[idx] / (s * l_ref),
                                                     length_f, last)
                 continue

@@ -81,9 +81,11 @@ def test_default_variants_change_one_knob_each():
     variants = acc.default_variants(base)
     names = [v.name for v in variants]
     assert names == ["baseline", "eps_T=0", "eps_T=0.01", "float64", "nearest", "gradient analytic",
-                     "gradient central", "paper compositing"]
+                     "gradient central", "paper compositing", "preintegrated compositing", "jitter",
+                     "preintegrated + jitter"]
     for v in variants:
-        assert len(v.changes) == (0 if v.name == "baseline" else 1)
+        # one knob each; "preintegrated + jitter" is the one pair (rendering model §12)
+        assert len(v.changes) == (0 if v.name == "baseline" else 2 if "+" in v.name else 1)
     # the USD reader stores eps_T as float32: 1e-4 is still recognised as the baseline's value
     assert "eps_T=0.0001" not in [v.name for v in acc.default_variants(dataclasses.replace(
         base, early_termination=float(np.float32(1e-4))))]
@@ -199,7 +201,7 @@ def test_quick_run_writes_csv_markdown_and_plot(tmp_path, capsys):
     out = capsys.readouterr().out
     assert "target 5 dB: fastest is" in out
     rows = _rows(tmp_path / "marschner-lobb.csv")
-    assert len(rows) == 8 * len(acc.QUICK_SAMPLES)
+    assert len(rows) == 11 * len(acc.QUICK_SAMPLES)  # baseline + 10 variants (default_variants)
     assert {r["variant"] for r in rows} >= {"baseline", "float64", "nearest", "gradient central", "paper compositing"}
     assert all(float(r["rmse"]) > 0 and float(r["median_ms"]) > 0 for r in rows)
     assert any(r["pareto"] == "True" for r in rows)

@@ -374,7 +374,7 @@ def test_image_too_large_for_32_bit_pixel_indices():
 @pytest.mark.parametrize("name,value,options", [
     ("precision", "float16", "float32, float64"),
     ("precision", "FLOAT32", "float32, float64"),
-    ("compositing", "over", "physical, paper"),
+    ("compositing", "over", "physical, paper, preintegrated"),
     ("interpolation", "cubic", "trilinear, nearest"),
     ("cell_lookup", "hash", "table, search"),
     ("precision", None, "float32, float64"),

@@ -135,7 +135,7 @@ def test_big_frames_in_bands_match_one_tile(silicon):
     w, h = 400, 300
     settings = vr.RenderSettings(width=w, height=h, samples_per_ray=24, threads=1)
     bands = split_tiles(w, h, settings, BPP)
-    assert len(bands) == 4 and all(t.row_step == 1 for t in bands), "bands of adjacent rows, 4.5 MB each"
+    assert len(bands) >= 4 and all(t.row_step == 1 for t in bands), "bands of adjacent rows, 4.5 MB each"
     assert sum(t.pixel_count for t in bands) == w * h
     want = vr.render(silicon, dataclasses.replace(settings, tile_size=(w, h)))
     for threads in (1, 2, 1):

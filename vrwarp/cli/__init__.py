@@ -71,7 +71,10 @@ def _parser() -> argparse.ArgumentParser:
                    help="plane spacing in the volume's local units")
     r.add_argument("--precision", choices=("float32", "float64"))
     r.add_argument("--compositing", metavar="MODE",
-                   help="compositing mode, one of vrwarp.settings.COMPOSITING_MODES (default: the scene's, physical)")
+                   help="physical, preintegrated (segments integrated exactly: no rings from narrow opacity bands) "
+                        "or paper (default: the scene's, physical)")
+    r.add_argument("--jitter", action="store_const", const=True, default=None,
+                   help="shift each pixel's planes by a fixed hash offset: rings of coarse sampling become fine noise")
     r.add_argument("--device", help="cpu or cuda[:N] (default: the scene's, cpu)")
     r.add_argument("--resume", action="store_true", help="skip frames whose files are already complete")
     r.add_argument("--opaque", action="store_true",

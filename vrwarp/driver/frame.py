@@ -188,6 +188,7 @@ class TileBuffers:
         self.color = wp.empty(pixels, dtype=wp.vec3d, device=dev)  # accumulators: float64 at both precisions
         self.transmittance = wp.empty(pixels, dtype=wp.float64, device=dev)
         self.prev_value = wp.empty(pixels, dtype=frame.dtype, device=dev)  # pre-integrated segments' fronts
+        self.prev_gradient = wp.empty(pixels, dtype=T.vec3, device=dev)
         self.prev_plane = wp.empty(pixels, dtype=wp.int32, device=dev)
         self.prev_hidden = wp.empty(pixels, dtype=wp.vec3i, device=dev)
         self.live = wp.empty(pixels, dtype=wp.int32, device=dev)
@@ -210,7 +211,8 @@ class TileBuffers:
         r.segment_ratio, r.plane_range, r.color, r.transmittance = (self.segment_ratio, self.plane_range, self.color,
                                                                     self.transmittance)
         r.last_plane = self.last_plane
-        r.prev_value, r.prev_plane, r.prev_hidden = self.prev_value, self.prev_plane, self.prev_hidden
+        r.prev_value, r.prev_gradient = self.prev_value, self.prev_gradient
+        r.prev_plane, r.prev_hidden = self.prev_plane, self.prev_hidden
         self.lists = T.ListArg()
         lists = self.lists
         lists.plane_depth, lists.entrants, lists.entrants_start = self.plane_depth, self.entrants, self.entrants_start

@@ -343,39 +343,52 @@ def shade_func(effects: EffectSet):
         rays.last_plane[pixel] = plane
 
     @wp.func
-    def sample_normal(grid: T.GridArg, values: wp.array3d(dtype=dtype), nodes: wp.array3d(dtype=T.vec4),
-                      shade: T.ShadeArg, rays: T.RayArg, pixel: int, t_plane: dtype, step_grid_same: vec3,
-                      cell: wp.vec3i, u: vec3, q: T.vec4, node: wp.vec3i, view_dir: vec3):
-        """The sample's shading normal (rendering model §3; zero when the variant needs none)."""
-        n = vec3(zero, zero, zero)
+    def gradient_at(grid: T.GridArg, values: wp.array3d(dtype=dtype), nodes: wp.array3d(dtype=T.vec4),
+                    p_grid: vec3, cell: wp.vec3i, u: vec3, q: T.vec4, node: wp.vec3i):
+        """The sample's grid-local gradient (rendering model §3; zero when the variant needs none)."""
+        g = vec3(zero, zero, zero)
         if wp.static(normals):
             g = vec3(q[0], q[1], q[2])
             if wp.static(nearest):
                 nq = nodes[node[0], node[1], node[2]]
                 g = vec3(nq[0], nq[1], nq[2])
             elif wp.static(not fused_nodes):
+                g = sample_gradient(values, nodes, grid, cell, u, p_grid)
+        return g
+
+    @wp.func
+    def sample_normal(grid: T.GridArg, values: wp.array3d(dtype=dtype), nodes: wp.array3d(dtype=T.vec4),
+                      shade: T.ShadeArg, rays: T.RayArg, pixel: int, t_plane: dtype, step_grid_same: vec3,
+                      cell: wp.vec3i, u: vec3, q: T.vec4, node: wp.vec3i, view_dir: vec3):
+        """The sample's shading normal (rendering model §3; zero when the variant needs none)."""
+        n = vec3(zero, zero, zero)
+        if wp.static(normals):
+            p_grid = vec3(zero, zero, zero)
+            if wp.static(not fused_nodes and not nearest):
                 step_grid = step_grid_same
                 if wp.static(not ortho):
                     step_grid = rays.step_grid[pixel]
                 p_grid = rays.origin_grid[pixel] + t_plane * step_grid
-                g = sample_gradient(values, nodes, grid, cell, u, p_grid)
-            n = shading_normal(g, view_dir, shade)
+            n = shading_normal(gradient_at(grid, values, nodes, p_grid, cell, u, q, node), view_dir, shade)
         return n
 
     @wp.func
-    def value_at(grid: T.GridArg, values: wp.array3d(dtype=dtype), nodes: wp.array3d(dtype=T.vec4), p: vec3):
-        """The reconstructed value at a grid-local point in the domain, as a live sample's (process 2)."""
+    def sample_at(grid: T.GridArg, values: wp.array3d(dtype=dtype), nodes: wp.array3d(dtype=T.vec4), p: vec3):
+        """(value, gradient) at a grid-local point in the domain, as a live sample's (process 2)."""
         cell = S.cell_of(p, grid)
         u = S.fraction_in(p, cell, grid)
+        node = wp.vec3i(0, 0, 0)
+        q = T.vec4(zero, zero, zero, zero)
         value = zero
         if wp.static(nearest):
             node = S.nearest_node(cell, u)
             value = values[node[0], node[1], node[2]]
         elif wp.static(fused_nodes):
-            value = S.trilinear(nodes, cell, u)[3]
+            q = S.trilinear(nodes, cell, u)
+            value = q[3]
         else:
             value = S.trilinear(values, cell, u)
-        return value
+        return value, gradient_at(grid, values, nodes, p, cell, u, q, node)
 
     @wp.func
     def composite_segment(rays: T.RayArg, pixel: int, alpha: wp.float64, intensity: vec3):
@@ -393,29 +406,41 @@ def shade_func(effects: EffectSet):
                        pixel: int, value: dtype, cell: wp.vec3i, u: vec3, q: T.vec4, node: wp.vec3i,
                        view_same: vec3, ratio_same: dtype, step_world_same: vec3, step_grid_same: vec3):
         """Pre-integrated compositing (rendering model §12) at the sample of ``plane``: the segment from the
-        ray's previous sample to this one, a half segment of constant value before the ray's first sample
-        and after its last; lit at this sample, with each segment's extinction-weighted colour."""
+        ray's previous sample to this one, lit at its middle (the mean of its ends' gradients), then a
+        half segment of constant value before the ray's first sample and after its last, lit here;
+        each with its extinction-weighted colour."""
         t_plane = lists.plane_depth[plane]
         r = rays.plane_range[pixel]
+        step_grid = step_grid_same
+        if wp.static(not ortho):
+            step_grid = rays.step_grid[pixel]
+        g_back = vec3(zero, zero, zero)
+        if wp.static(normals):
+            g_back = gradient_at(grid, values, nodes, rays.origin_grid[pixel] + t_plane * step_grid, cell, u, q, node)
         x_back = wp.float64(TF.lookup_position(tf, value))
         x_front = x_back
+        g_seg = g_back
+        t_seg = t_plane
         length = wp.float64(0.5)  # of LEN
         if plane > r[0]:
             length = wp.float64(1.0)
+            t_front = lists.plane_depth[plane - 1]
             front = rays.prev_value[pixel]
+            g_front = rays.prev_gradient[pixel]
             if rays.prev_plane[pixel] != plane - 1:  # the sample before was empty space: not reconstructed
-                step_grid = step_grid_same
-                if wp.static(not ortho):
-                    step_grid = rays.step_grid[pixel]
-                front = value_at(grid, values, nodes, rays.origin_grid[pixel] + lists.plane_depth[plane - 1] * step_grid)
+                front, g_front = sample_at(grid, values, nodes, rays.origin_grid[pixel] + t_front * step_grid)
             x_front = wp.float64(TF.lookup_position(tf, front))
+            g_seg = dtype(0.5) * (g_front + g_back)
+            t_seg = dtype(0.5) * (t_front + t_plane)
         rays.prev_value[pixel] = value
         rays.prev_plane[pixel] = plane
+        if wp.static(normals):
+            rays.prev_gradient[pixel] = g_back
         segment_ratio = ratio_same
         if wp.static(not ortho):
             segment_ratio = rays.segment_ratio[pixel]
         ratio = wp.float64(segment_ratio)
-        mean, c_front = segment(tf, x_front, x_back)
+        mean, c_seg = segment(tf, x_front, x_back)
         alpha = wp.float64(1.0) - transparency(mean, ratio * length)
         alpha_last = wp.float64(0.0)
         c_last = wp.vec3d(0.0, 0.0, 0.0)
@@ -426,18 +451,23 @@ def shade_func(effects: EffectSet):
             view_dir = view_same
             if wp.static(not ortho):
                 view_dir = rays.view_dir[pixel]
-            n = sample_normal(grid, values, nodes, shade, rays, pixel, t_plane, step_grid_same, cell, u, q, node,
-                              view_dir)
             step_world = step_world_same
             if wp.static(not ortho):
                 step_world = rays.step_world[pixel]
-            p_world = rays.origin_world[pixel] + t_plane * step_world
             t_new = rays.transmittance[pixel]
             if alpha > wp.float64(0.0):
-                c = vec3(dtype(c_front[0]), dtype(c_front[1]), dtype(c_front[2]))
-                t_new = composite_segment(rays, pixel, alpha, shade_sample(c, p_world, n, view_dir, lights, shade))
+                c = vec3(dtype(c_seg[0]), dtype(c_seg[1]), dtype(c_seg[2]))
+                n = vec3(zero, zero, zero)
+                if wp.static(normals):
+                    n = shading_normal(g_seg, view_dir, shade)
+                p_seg = rays.origin_world[pixel] + t_seg * step_world
+                t_new = composite_segment(rays, pixel, alpha, shade_sample(c, p_seg, n, view_dir, lights, shade))
             if alpha_last > wp.float64(0.0):
                 c = vec3(dtype(c_last[0]), dtype(c_last[1]), dtype(c_last[2]))
+                n = vec3(zero, zero, zero)
+                if wp.static(normals):
+                    n = shading_normal(g_back, view_dir, shade)
+                p_world = rays.origin_world[pixel] + t_plane * step_world
                 t_new = composite_segment(rays, pixel, alpha_last, shade_sample(c, p_world, n, view_dir, lights,
                                                                                 shade))
             if t_new < wp.float64(shade.eps_t):

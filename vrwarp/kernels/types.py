@@ -185,6 +185,7 @@ def _tile_structs(dtype, vec3):
         # pre-integrated compositing: the value of the ray's sample at plane prev_plane (-1: none yet),
         # and the cell of its last sample when that cell is empty space ((-1, 0, 0): it was not)
         prev_value: wp.array(dtype=dtype)
+        prev_gradient: wp.array(dtype=vec3)  # its gradient (variants with normals)
         prev_plane: wp.array(dtype=wp.int32)
         prev_hidden: wp.array(dtype=wp.vec3i)
 
