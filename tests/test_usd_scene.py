@@ -776,7 +776,7 @@ def test_silicon_renders_like_the_hand_built_scene(frame):
 
     scene, settings = load_usd(SILICON, frame)
     assert settings == vr.RenderSettings(width=250, height=250, samples_per_ray=72, sampling_distance=0.5,
-                                         early_termination=float(F32(1e-4)))
+                                         early_termination=float(F32(1e-4)), jitter=True)
     hand = silicon_by_hand(frame)
     np.testing.assert_allclose(scene.camera.world_from_camera, hand.camera.world_from_camera, atol=1e-12)
     for got, want in zip(scene.lights, hand.lights):
