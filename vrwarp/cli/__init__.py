@@ -112,6 +112,9 @@ def _parser() -> argparse.ArgumentParser:
     i = sub.add_parser("info", help="print what a scene contains and which effects it calls for")
     i.add_argument("scene", metavar="SCENE.usda|DATAFILE")
     i.add_argument("--frame", type=int, help="frame to describe (default: the first)")
+    i.add_argument("--var", default=None, metavar="NAME", help="a data file's variable (NetCDF, Zarr, VTK, ...)")
+    i.add_argument("--time", type=_nonnegative_int, default=None, metavar="INDEX",
+                   help="a data file's time step (NetCDF, Zarr, NIfTI)")
     i.set_defaults(func=cmd_info)
 
     register_accuracy(sub)
