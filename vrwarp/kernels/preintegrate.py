@@ -35,6 +35,8 @@ def preintegrate_funcs(dtype):
     @wp.func
     def moments(u1: wp.float64, u2: wp.float64):
         """(I0, I1): the means over t in [0, 1] of -ln u and t * -ln u, u = u1 + t (u2 - u1); OPAQUE if u = 0."""
+        if u1 == wp.float64(1.0) and u2 == wp.float64(1.0):
+            return wp.float64(0.0), wp.float64(0.0)  # transparent: the common case, no logarithm
         um = wp.float64(0.5) * (u1 + u2)
         if um <= wp.float64(0.0):
             return opaque_at, opaque_at
@@ -55,21 +57,24 @@ def preintegrate_funcs(dtype):
         return i0, (f2 - f1) / (h * h)
 
     @wp.func
-    def weight_in(tf: T.TransferArg, i: int, x: wp.float64):
-        """x's weight in interval i (0 for constant TFs: the lower knot's value)."""
-        if tf.constant != 0:
+    def weight_in(x: wp.array(dtype=wp.float64), constant: int, i: int, p: wp.float64):
+        """p's weight in interval i (0 for constant TFs: the lower knot's value)."""
+        if constant != 0:
             return wp.float64(0.0)
-        return wp.clamp((x - tf.pre_x[i]) / (tf.pre_x[i + 1] - tf.pre_x[i]), wp.float64(0.0), wp.float64(1.0))
+        return wp.clamp((p - x[i]) / (x[i + 1] - x[i]), wp.float64(0.0), wp.float64(1.0))
 
     @wp.func
-    def piece(tf: T.TransferArg, i: int, p: wp.float64, q: wp.float64):
-        """(integral of -ln u, integral of c * -ln u) over [p, q] inside interval i; OPAQUE if opaque there."""
-        wp_ = weight_in(tf, i, p)
-        wq = weight_in(tf, i, q)
-        u0 = tf.pre_u[i]
-        u1 = tf.pre_u[i + 1]
-        c0 = tf.pre_rgb[i]
-        c1 = tf.pre_rgb[i + 1]
+    def piece(x: wp.array(dtype=wp.float64), u: wp.array(dtype=wp.float64), rgb: wp.array(dtype=wp.vec3d),
+              constant: int, i: int, p: wp.float64, q: wp.float64):
+        """(integral of -ln u, integral of c * -ln u) over [p, q] inside interval i; OPAQUE if opaque there.
+
+        Arrays, not the TransferArg struct: a struct argument is copied at every call that is not inlined."""
+        wp_ = weight_in(x, constant, i, p)
+        wq = weight_in(x, constant, i, q)
+        u0 = u[i]
+        u1 = u[i + 1]
+        c0 = rgb[i]
+        c1 = rgb[i + 1]
         up = u0 + (u1 - u0) * wp_
         uq = u0 + (u1 - u0) * wq
         cp = c0 + (c1 - c0) * wp_
@@ -98,7 +103,7 @@ def preintegrate_funcs(dtype):
         if x >= tf.pre_x[n - 1]:
             return tf.pre_u[n - 1], tf.pre_rgb[n - 1]
         i = search(tf.pre_x, tf.merged_step, x)
-        w = weight_in(tf, i, x)
+        w = weight_in(tf.pre_x, tf.constant, i, x)
         return tf.pre_u[i] + (tf.pre_u[i + 1] - tf.pre_u[i]) * w, tf.pre_rgb[i] + (tf.pre_rgb[i + 1] - tf.pre_rgb[i]) * w
 
     @wp.func
@@ -139,15 +144,22 @@ def preintegrate_funcs(dtype):
         return c
 
     @wp.func
+    def point(tf: T.TransferArg, x: wp.float64):
+        """(-ln u, c) at one lookup position: a segment of constant value (OPAQUE where u = 0)."""
+        u, c = at_position(tf, x)
+        if u <= wp.float64(0.0):
+            return opaque_at, c
+        if u == wp.float64(1.0):
+            return wp.float64(0.0), c
+        return -wp.log(u), c
+
+    @wp.func
     def segment(tf: T.TransferArg, x_front: wp.float64, x_back: wp.float64):
         """(mean of -ln u over the segment, the colour weighted by -ln u): mean OPAQUE if it is opaque.
 
         A segment of zero length gives -ln u and c at its value, as a point sample does."""
         if x_front == x_back:
-            u, c = at_position(tf, x_front)
-            if u <= wp.float64(0.0):
-                return opaque_at, c
-            return -wp.log(u), c
+            return point(tf, x_front)
         n = tf.pre_x.shape[0]
         lo = wp.min(x_front, x_back)
         hi = wp.max(x_front, x_back)
@@ -169,12 +181,12 @@ def preintegrate_funcs(dtype):
             i = search(tf.pre_x, tf.merged_step, a)
             j = search(tf.pre_x, tf.merged_step, b)
             if i == j:
-                e0, ec = piece(tf, i, a, b)
+                e0, ec = piece(tf.pre_x, tf.pre_u, tf.pre_rgb, tf.constant, i, a, b)
                 m0 = m0 + e0
                 mc = mc + ec
             else:
-                e0, ec = piece(tf, i, a, tf.pre_x[i + 1])
-                f0, fc = piece(tf, j, tf.pre_x[j], b)
+                e0, ec = piece(tf.pre_x, tf.pre_u, tf.pre_rgb, tf.constant, i, a, tf.pre_x[i + 1])
+                f0, fc = piece(tf.pre_x, tf.pre_u, tf.pre_rgb, tf.constant, j, tf.pre_x[j], b)
                 m0 = m0 + e0 + f0 + (tf.pre_k0[j] - tf.pre_k0[i + 1])
                 mc = mc + ec + fc + (tf.pre_kc[j] - tf.pre_kc[i + 1])
                 if tf.pre_opaque[j] != tf.pre_opaque[i + 1]:
@@ -190,6 +202,8 @@ def preintegrate_funcs(dtype):
         """A = exp(-ratio * mean): the segment's transparency (0 where opaque)."""
         if mean >= opaque_at:
             return wp.float64(0.0)
+        if mean == wp.float64(0.0):
+            return wp.float64(1.0)
         return wp.exp(-ratio * mean)
 
-    return segment, transparency
+    return segment, point, transparency

@@ -330,7 +330,7 @@ def shade_func(effects: EffectSet):
     nearest = effects.interpolation == "nearest"
     paper = effects.compositing == "paper"
     preint = effects.compositing == "preintegrated"
-    segment, transparency = preintegrate_funcs(dtype)
+    segment, point, transparency = preintegrate_funcs(dtype)
     normals = effects.normals
     fused_nodes = normals and not nearest and effects.gradient == "paper"
     ortho = effects.projection == "orthographic"
@@ -445,7 +445,7 @@ def shade_func(effects: EffectSet):
         alpha_last = wp.float64(0.0)
         c_last = wp.vec3d(0.0, 0.0, 0.0)
         if plane == r[1]:
-            mean_last, c_last = segment(tf, x_back, x_back)
+            mean_last, c_last = point(tf, x_back)
             alpha_last = wp.float64(1.0) - transparency(mean_last, ratio * wp.float64(0.5))
         if alpha > wp.float64(0.0) or alpha_last > wp.float64(0.0):
             view_dir = view_same
