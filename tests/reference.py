@@ -386,12 +386,13 @@ def spot_cone_margin(light, p: np.ndarray) -> np.ndarray:
 
 
 def shade(c: np.ndarray, n: np.ndarray, has_normal: np.ndarray, view: np.ndarray, p: np.ndarray,
-          lights, material) -> np.ndarray:
+          lights, material, light_scale=None) -> np.ndarray:
     """Phong shading (SPEC 5) of M samples: returns I (M, 3).
 
     ``I = ka c sum(ambient E) + sum_l S_l E_l (kd kd_l c max(N.L, 0) + ks ks_l spec_l)``,
     ``spec_l = max(R.V, 0)^n`` if ``N.L > 0`` else 0, ``R = 2(N.L)N - L``, ``0^0 = 1``,
     specular untinted. Samples without a normal get the ambient term only.
+    ``light_scale``: per light, None or an (M,) factor on its E (a shadow's transmittance, SPEC 11.4).
     """
     c = np.asarray(c, dtype=np.float64)
     n = np.where(np.asarray(has_normal)[:, None], n, 0.0)
@@ -402,10 +403,12 @@ def shade(c: np.ndarray, n: np.ndarray, has_normal: np.ndarray, view: np.ndarray
         if light_kind(light) == "ambient":
             amb = amb + light_strength(light)
     out = ka * c * amb
-    for light in lights:
+    for li, light in enumerate(lights):
         if light_kind(light) == "ambient":
             continue
         L, S, e = light_terms(light, p)
+        if light_scale is not None and light_scale[li] is not None:
+            S = S * np.asarray(light_scale[li], dtype=np.float64)[:, None]
         nl = np.sum(n * L, axis=-1)
         r = 2.0 * nl[:, None] * n - L
         rv = np.maximum(np.sum(r * view, axis=-1), 0.0)

@@ -10,8 +10,8 @@ from . import readers  # noqa: F401 (vrwarp.readers.read_volume, ...)
 from ._version import __version__
 from .defaults import EmptyTransferWarning, default_scene
 from .effects import EffectSet, effect_set
-from .errors import (EmptyFrameWarning, InputError, PaperClampWarning, RenderError, SaturatedFrameWarning,
-                     SceneFileError, VrwarpError)
+from .errors import (BlendLightsWarning, EmptyFrameWarning, InputError, PaperClampWarning, RenderError,
+                     SaturatedFrameWarning, SceneFileError, VrwarpError)
 from .io.names import expand_pattern
 from .jobs import parse_frames
 from .picture import Picture, show
@@ -52,7 +52,7 @@ def load_usd(path, frame=None):
 
 
 __all__ = [
-    "AmbientLight", "Camera", "DirectionalLight", "EffectSet", "EmptyFrameWarning", "EmptyTransferWarning", "GridKind", "InputError", "Levers", "Material",
+    "AmbientLight", "BlendLightsWarning", "Camera", "DirectionalLight", "EffectSet", "EmptyFrameWarning", "EmptyTransferWarning", "GridKind", "InputError", "Levers", "Material",
     "PaperClampWarning", "Picture", "PointLight", "RectilinearGrid", "RenderError", "RenderSettings", "Renderer", "SaturatedFrameWarning", "Scene",
     "SceneFileError", "SpotLight", "TransferFunction", "UniformGrid", "Volume", "VrwarpError", "__version__",
     "default_scene", "effect_set", "estimate_error", "expand_pattern", "load_usd", "parse_frames", "render", "show", "write_image",

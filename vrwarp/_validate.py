@@ -101,3 +101,10 @@ def positive_int(value, name: str, *, optional: bool = False) -> int | None:
         what = "a positive integer or None" if optional else "a positive integer"
         raise InputError(f"{name}: expected {what}, got {value!r}", field=name)
     return int(value)
+
+
+def flag(value, name: str) -> bool:
+    """True or False (a NumPy bool too; not 0/1), or an InputError naming the argument."""
+    if not isinstance(value, (bool, np.bool_)):
+        raise InputError(f"{name}: expected True or False, got {value!r}", field=name)
+    return bool(value)

@@ -13,6 +13,7 @@ import numpy as np
 
 from .kernels.keys import (GRID_RECTILINEAR_SEARCH, GRID_RECTILINEAR_TABLE, GRID_UNIFORM,  # noqa: F401 (re-exported)
                            EffectSet, GridKey)
+from .errors import InputError
 from .scene import AmbientLight, DirectionalLight, Material, PointLight, Scene, SpotLight
 from .settings import RenderSettings
 
@@ -46,39 +47,100 @@ def active_lights(scene: Scene) -> dict[str, list]:
 
 
 def effect_set(scene: Scene, settings: RenderSettings) -> EffectSet:
-    """The effect set of ``scene`` rendered with ``settings``."""
+    """The effect set of ``scene`` rendered with ``settings`` (an InputError for a combination the
+    model does not define, :func:`check_effects`)."""
+    check_effects(scene, settings)
+    if settings.blend != "composite":
+        return _blend_effect_set(scene, settings)
     mat = scene.material
     lights = active_lights(scene)
     surface = lights["directional"] + lights["point"] + lights["spot"]
     diffuse = mat.shading and mat.kd > 0 and any(l.diffuse > 0 for l in surface)
     specular = mat.shading and mat.ks > 0 and any(l.specular > 0 for l in surface)
-    if scene.volume.grid.kind.value == "uniform":
-        grid = GRID_UNIFORM
-    else:
-        grid = GRID_RECTILINEAR_TABLE if settings.cell_lookup == "table" else GRID_RECTILINEAR_SEARCH
+    lit = diffuse or specular
+    gradient_opacity = scene.transfer.has_gradient_opacity
     return EffectSet(
         precision=settings.precision,
-        grid=grid,
+        grid=_grid_key(scene, settings),
         interpolation=settings.interpolation,
         compositing=settings.compositing,
         projection=scene.camera.projection,
-        gradient=settings.gradient if (diffuse or specular) else "paper",
+        gradient=settings.gradient if (lit or gradient_opacity) else "paper",
         shading=mat.shading,
         ambient=bool(lights["ambient"]),
         diffuse=diffuse,
         specular=specular,
-        directional=bool(lights["directional"]) and (diffuse or specular),
-        point=bool(lights["point"]) and (diffuse or specular),
-        spot=bool(lights["spot"]) and (diffuse or specular),
+        directional=bool(lights["directional"]) and lit,
+        point=bool(lights["point"]) and lit,
+        spot=bool(lights["spot"]) and lit,
+        shadows=lit and any(l.shadows for l in surface),
+        gradient_opacity=gradient_opacity,
+        clipping=_clipping(scene),
+        color_field=scene.color_volume is not None,
     )
+
+
+def _grid_key(scene: Scene, settings: RenderSettings) -> str:
+    if scene.volume.grid.kind.value == "uniform":
+        return GRID_UNIFORM
+    return GRID_RECTILINEAR_TABLE if settings.cell_lookup == "table" else GRID_RECTILINEAR_SEARCH
+
+
+def _clipping(scene: Scene) -> bool:
+    return bool(scene.camera.clipping_planes) or scene.crop_box is not None
+
+
+def _blend_effect_set(scene: Scene, settings: RenderSettings) -> EffectSet:
+    """A blend mode (SPEC 11.3): one value per ray, raw TF opacity, no shading, no lights; compositing
+    does not apply (keyed as physical, so the compositing mode compiles no extra blend variant).
+    Gradients only for gradient opacity."""
+    gradient_opacity = scene.transfer.has_gradient_opacity
+    return EffectSet(
+        precision=settings.precision,
+        grid=_grid_key(scene, settings),
+        interpolation=settings.interpolation,
+        compositing="physical",
+        projection=scene.camera.projection,
+        gradient=settings.gradient if gradient_opacity else "paper",
+        shading=False,
+        blend=settings.blend,
+        gradient_opacity=gradient_opacity,
+        clipping=_clipping(scene),
+        color_field=scene.color_volume is not None,
+    )
+
+
+def check_effects(scene: Scene, settings: RenderSettings) -> None:
+    """Refuse what the rendering model leaves undefined (§13): pre-integrated segments are integrated over
+    the transfer function of one field's value, so neither a colour field nor gradient opacity (which
+    varies along a segment with |grad v|) fits them."""
+    if settings.compositing != "preintegrated" or settings.blend != "composite":
+        return
+    if scene.transfer.has_gradient_opacity:
+        raise InputError("RenderSettings.compositing: 'preintegrated' does not support gradient opacity "
+                         "(TransferFunction.gradient_opacities); use 'physical'", field="RenderSettings.compositing")
+    if scene.color_volume is not None:
+        raise InputError("RenderSettings.compositing: 'preintegrated' does not support a colour field "
+                         "(Scene.color_volume); use 'physical'", field="RenderSettings.compositing")
+
+
+def blend_warnings(scene: Scene, settings: RenderSettings) -> list[str]:
+    """The texts of the :class:`~vrwarp.errors.BlendLightsWarning` a blend mode gives (to be warned once
+    per frame prepared): blend modes are unshaded, so a scene's lights are not used."""
+    if settings.blend == "composite" or not scene.lights:
+        return []
+    n = len(scene.lights)
+    return [f"RenderSettings.blend = {settings.blend!r} is unshaded: the scene's {n} light{'s' if n > 1 else ''} "
+            f"(and the material's shading and any shadows) are not used"]
 
 
 def general_form(scene: Scene, settings: RenderSettings) -> tuple[Scene, EffectSet, dict]:
     """The scene as the general kernel sees it: every term compiled in, absent ones fed zeros.
 
     Unshaded scenes become ambient-only with ka = 1 and E = 1 (so I = c exactly); every light
-    kind gets at least one light of zero strength. Used by the benchmark and the tests to
-    show that specialization changes only the time, not the image.
+    kind gets at least one light of zero strength. The effects beyond the paper (rendering model §13)
+    are kept as they are; a blend mode, unshaded by definition, is its own general form (no lights).
+    Used by the benchmark and the tests to show that specialization changes only the time, not the image.
     """
     effects = effect_set(scene, settings)
     lights = active_lights(scene)
@@ -90,8 +152,12 @@ def general_form(scene: Scene, settings: RenderSettings) -> tuple[Scene, EffectS
     zero = {"ambient": AmbientLight(intensity=0.0), "directional": DirectionalLight(intensity=0.0),
             "point": PointLight(intensity=0.0), "spot": SpotLight(intensity=0.0)}
     lights = {kind: ls if ls else [zero[kind]] for kind, ls in lights.items()}
+    if effects.blend != "composite":  # unshaded by definition: nothing more to compile in
+        return scene, effects, {kind: [] for kind in zero}
     general = EffectSet(precision=effects.precision, grid=effects.grid, interpolation=effects.interpolation,
                         compositing=effects.compositing, projection=effects.projection, gradient=effects.gradient,
                         shading=True, ambient=True, diffuse=True, specular=True, directional=True, point=True,
-                        spot=True)
+                        spot=True, blend=effects.blend, shadows=effects.shadows,
+                        gradient_opacity=effects.gradient_opacity, clipping=effects.clipping,
+                        color_field=effects.color_field)
     return scene.replace(material=material), general, lights

@@ -48,6 +48,10 @@ class PaperClampWarning(UserWarning):
     """'paper' compositing would have made a transmittance grow; it was clamped (rendering model §6)."""
 
 
+class BlendLightsWarning(UserWarning):
+    """A blend mode (mip, minip, average) renders unshaded: the scene's lights are not used (rendering model §13)."""
+
+
 @contextmanager
 def frame_failure(frame, keep_cause: bool = True):
     """Inside: a VrwarpError passes through; any other exception becomes a RenderError naming the frame.

@@ -24,13 +24,14 @@ from .settings import RenderSettings
 MAX_FRAMES = 1_000_000  # frames in one run: more is a typo, and the list is built before any check
 
 OVERRIDE_KEYS = ("width", "height", "samples_per_ray", "sampling_distance", "precision", "compositing", "jitter",
-                 "device", "threads", "tile_size", "max_memory")
+                 "blend", "device", "threads", "tile_size", "max_memory")
 # the per-frame error estimate's stats (vrwarp.estimate) that a frame file records, under these names
 ESTIMATE_KEYS = ("psnr_estimate_db", "psnr_estimate_order", "psnr_estimate_correlation", "psnr_estimate_samples",
                  "psnr_estimate_seconds", "psnr_estimate_note")
 
 # the command-line flag of each setting, for messages about overridden settings
-OPTION_OF = {"RenderSettings.compositing": "--compositing", "RenderSettings.threads": "--threads",
+OPTION_OF = {"RenderSettings.compositing": "--compositing", "RenderSettings.blend": "--blend",
+             "RenderSettings.threads": "--threads",
              "RenderSettings.tile_size": "--tile-size", "RenderSettings.max_memory": "--max-memory",
              "RenderSettings.device": "--device"}
 
@@ -103,7 +104,7 @@ def apply_overrides(settings: RenderSettings, overrides: dict) -> RenderSettings
         changes["sampling_distance"] = o["sampling_distance"]
         if o["samples_per_ray"] is None:
             changes["samples_per_ray"] = None  # asked for a distance: the scene's sample count must not win
-    for key in ("precision", "compositing", "jitter", "device", "threads", "tile_size", "max_memory"):
+    for key in ("precision", "compositing", "jitter", "blend", "device", "threads", "tile_size", "max_memory"):
         if o[key] is not None:
             changes[key] = o[key]
     try:

@@ -21,6 +21,7 @@ import numpy as np
 
 from ._validate import affine as _affine
 from ._validate import choice as _choice
+from ._validate import flag as _flag
 from ._validate import increasing as _increasing
 from ._validate import scalar as _scalar
 from ._validate import vec as _vec
@@ -397,6 +398,9 @@ class TransferFunction:
     ``scale="log10"`` looks the knots up at ``log10(value)`` instead of the value (knot
     positions are then in decades; values <= 0 take the first knot's colour and opacity):
     for fields spanning many decades. Reconstruction still interpolates the data itself.
+    ``gradient_opacity_positions`` / ``gradient_opacities`` (both or neither; SPEC 11.5): the opacity is
+    multiplied by g(|grad v|), piecewise linear over gradient norms in value units per grid-local length
+    (always linear, clamped at the end knots), before the unit-distance correction.
     """
 
     color_positions: np.ndarray
@@ -406,6 +410,8 @@ class TransferFunction:
     interpolation: str = "linear"
     unit_distance: float | None = None
     scale: str = "linear"
+    gradient_opacity_positions: np.ndarray | None = None
+    gradient_opacities: np.ndarray | None = None
 
     def __post_init__(self):
         cp = _knots(self.color_positions, "TransferFunction.color_positions")
@@ -449,6 +455,20 @@ class TransferFunction:
         if self.unit_distance is not None:
             object.__setattr__(self, "unit_distance",
                                _scalar(self.unit_distance, "TransferFunction.unit_distance", positive=True))
+        gp, g = _gradient_opacity(self.gradient_opacity_positions, self.gradient_opacities)
+        object.__setattr__(self, "gradient_opacity_positions", gp)
+        object.__setattr__(self, "gradient_opacities", g)
+
+    @property
+    def has_gradient_opacity(self) -> bool:
+        return self.gradient_opacity_positions is not None
+
+    def gradient_opacity_at(self, gradient_norms) -> np.ndarray:
+        """g(|grad v|) (NumPy, float64): linear between the knots, clamped outside; 1 without gradient opacity."""
+        x = np.asarray(gradient_norms, dtype=np.float64)
+        if not self.has_gradient_opacity:
+            return np.ones_like(x)
+        return np.interp(x, self.gradient_opacity_positions, self.gradient_opacities)
 
     def lookup_position(self, values) -> np.ndarray:
         """Where the knots are looked up: the value, or log10 of it (values <= 0: -inf)."""
@@ -488,6 +508,31 @@ class TransferFunction:
         colors = _colormap_linear_rgb(cmap, COLORMAP_KNOTS)
         op_pos, ops = _opacity_knots(opacity, lo, hi)
         return cls(np.linspace(lo, hi, COLORMAP_KNOTS), colors, op_pos, ops, scale=scale)
+
+
+def _gradient_opacity(positions, values) -> tuple[np.ndarray | None, np.ndarray | None]:
+    """The gradient-opacity knots (SPEC 11.5), read-only float64, or (None, None) when neither is given."""
+    pn, vn = "TransferFunction.gradient_opacity_positions", "TransferFunction.gradient_opacities"
+    if positions is None and values is None:
+        return None, None
+    if positions is None or values is None:
+        missing, given = (pn, vn) if positions is None else (vn, pn)
+        raise InputError(f"{missing}: not given, but {given.split('.')[1]} is (both or neither)", field=missing)
+    p = _knots(positions, pn)
+    if p[0] < 0:
+        raise InputError(f"{pn}[0] = {float(p[0])!r}: gradient norms are >= 0", field=pn)
+    try:
+        g = np.array(values, dtype=np.float64).reshape(-1)
+    except (TypeError, ValueError) as exc:
+        raise InputError(f"{vn}: expected a list of numbers", field=vn) from exc
+    if g.size != p.size:
+        raise InputError(f"{vn}: {g.size} values for {p.size} gradient_opacity_positions", field=vn)
+    bad = np.nonzero(~(np.isfinite(g) & (g >= 0) & (g <= 1)))[0]
+    if bad.size:
+        i = int(bad[0])
+        raise InputError(f"{vn}[{i}] = {float(g[i])!r}: gradient opacities must be in [0, 1]", field=vn)
+    g.setflags(write=False)
+    return p, g
 
 
 def _piecewise(v, xp, fp, interpolation):
@@ -646,6 +691,8 @@ def _light_common(self, kind: str) -> None:
     for name in ("diffuse", "specular"):
         if hasattr(self, name):
             object.__setattr__(self, name, _scalar(getattr(self, name), f"{kind}.{name}", minimum=0.0))
+    if hasattr(self, "shadows"):
+        object.__setattr__(self, "shadows", _flag(self.shadows, f"{kind}.shadows"))
 
 
 def _unit(v, name: str) -> tuple[float, float, float]:
@@ -674,15 +721,24 @@ class AmbientLight:
         return np.asarray(self.color) * self.intensity
 
 
+# shadows (SPEC 11.4) is keyword-only: it goes after every positional field, also SpotLight's
+_SHADOWS = dict(default=False, kw_only=True)
+
+
 @dataclass(frozen=True)
 class DirectionalLight:
-    """Light travelling along ``direction`` (world; normalised on construction)."""
+    """Light travelling along ``direction`` (world; normalised on construction).
+
+    ``shadows``: E at a sample is attenuated by the volume between it and the domain's boundary,
+    toward the light (SPEC 11.4).
+    """
 
     direction: tuple[float, float, float] = (0.0, 0.0, -1.0)
     color: tuple[float, float, float] = (1.0, 1.0, 1.0)
     intensity: float = 1.0
     diffuse: float = 1.0
     specular: float = 1.0
+    shadows: bool = field(**_SHADOWS)
 
     def __post_init__(self):
         object.__setattr__(self, "direction", _unit(self.direction, "DirectionalLight.direction"))
@@ -695,7 +751,11 @@ class DirectionalLight:
 
 @dataclass(frozen=True)
 class PointLight:
-    """Inverse-square point light at ``position`` (world); ``radius`` only bounds 1/r^2 near it."""
+    """Inverse-square point light at ``position`` (world); ``radius`` only bounds 1/r^2 near it.
+
+    ``shadows``: E at a sample is attenuated by the volume between it and the light (or the domain's
+    boundary, whichever comes first; SPEC 11.4).
+    """
 
     position: tuple[float, float, float] = (0.0, 0.0, 0.0)
     radius: float = 0.0
@@ -703,6 +763,7 @@ class PointLight:
     intensity: float = 1.0
     diffuse: float = 1.0
     specular: float = 1.0
+    shadows: bool = field(**_SHADOWS)
 
     def __post_init__(self):
         object.__setattr__(self, "position", _vec(self.position, 3, f"{type(self).__name__}.position"))
@@ -746,6 +807,9 @@ class Camera:
 
     Focal length, apertures and offsets are in tenths of a scene unit (USD's
     convention); ``clipping_range`` is (near, far) depth in world units.
+    ``clipping_planes`` (UsdGeom ``clippingPlanes``, SPEC 11.6): planes (a, b, c, d) in camera space
+    (the camera's local space, looking down -Z, +Y up); a sample at camera-space (x, y, z) is cut
+    off where ``a x + b y + c z + d < 0``.
     """
 
     world_from_camera: np.ndarray
@@ -757,9 +821,11 @@ class Camera:
     vertical_aperture_offset: float = 0.0
     clipping_range: tuple[float, float] = (1e-3, 1e6)
     exposure_scale: float = 1.0
+    clipping_planes: tuple[tuple[float, float, float, float], ...] = ()
 
     def __post_init__(self):
         object.__setattr__(self, "world_from_camera", _affine(self.world_from_camera, "Camera.world_from_camera"))
+        object.__setattr__(self, "clipping_planes", _clipping_planes(self.clipping_planes))
         _choice(self.projection, "Camera.projection", ("perspective", "orthographic"))
         for name in ("focal_length", "horizontal_aperture", "vertical_aperture"):
             object.__setattr__(self, name, _scalar(getattr(self, name), f"Camera.{name}", positive=True))
@@ -815,6 +881,13 @@ class Camera:
         axes = [m[:3, c] / np.linalg.norm(m[:3, c]) for c in range(3)]
         return m[:3, 3].copy(), axes[0], axes[1], -axes[2]
 
+    def world_clipping_planes(self) -> np.ndarray:
+        """The clipping planes as world-space rows (n, 4) (float64): a world point p is cut off where
+        ``plane @ [p, 1] < 0``. Camera space is ``inv(world_from_camera) @ [p, 1]``, so the rows are
+        ``plane @ inv(world_from_camera)`` (exact also for a camera transform with scale)."""
+        planes = np.array(self.clipping_planes, dtype=np.float64).reshape(-1, 4)
+        return planes @ np.linalg.inv(self.world_from_camera)
+
     def conformed_apertures(self, width: int, height: int) -> tuple[float, float]:
         """(horizontal, vertical) aperture expanded to the image aspect (UsdRender expandAperture)."""
         hap, vap = self.horizontal_aperture, self.vertical_aperture
@@ -826,6 +899,28 @@ class Camera:
 
 
 FRAME_APERTURE = 20.955  # the perspective frame's longer aperture side (tenths of a unit)
+
+
+def _clipping_planes(planes) -> tuple[tuple[float, float, float, float], ...]:
+    """Camera.clipping_planes as a tuple of (a, b, c, d) float tuples (frozen; camera space)."""
+    name = "Camera.clipping_planes"
+    try:
+        a = np.array(planes, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise InputError(f"{name}: expected a list of (a, b, c, d) planes, got {planes!r}", field=name) from exc
+    if a.size == 0:
+        return ()
+    if a.ndim == 1 and a.size == 4:
+        raise InputError(f"{name}: expected a list of planes, got a single plane (write clipping_planes=[plane])",
+                         field=name)
+    if a.ndim != 2 or a.shape[1] != 4:
+        raise InputError(f"{name}: expected planes of 4 numbers (a, b, c, d), got shape {a.shape}", field=name)
+    for i, plane in enumerate(a):
+        if not np.all(np.isfinite(plane)):
+            raise InputError(f"{name}[{i}] = {plane.tolist()}: values must be finite", field=name)
+        if not np.any(plane[:3] != 0):
+            raise InputError(f"{name}[{i}] = {plane.tolist()}: the normal (a, b, c) must be non-zero", field=name)
+    return tuple(tuple(float(v) for v in plane) for plane in a)
 
 
 def _frame_basis(direction, up):
@@ -882,11 +977,18 @@ def _framed_camera(cls, volume, direction, up, projection, margin, aspect, focal
 
 @dataclass(frozen=True, eq=False)
 class Scene:
+    """What to render. ``crop_box`` ((x0, y0, z0), (x1, y1, z1)), grid-local units: only samples inside
+    that closed box are live (SPEC 11.6). ``color_volume``: a Volume on the same grid, shape and
+    placement as ``volume`` whose value (reconstructed at the same sample) gives the TF colour; the
+    opacity and the normals stay ``volume``'s (SPEC 11.7)."""
+
     volume: Volume
     transfer: TransferFunction
     camera: Camera
     material: Material = field(default_factory=Material)
     lights: tuple = ()
+    crop_box: tuple[tuple[float, float, float], tuple[float, float, float]] | None = None
+    color_volume: Volume | None = None
 
     def __post_init__(self):
         if not isinstance(self.volume, Volume):
@@ -914,6 +1016,10 @@ class Scene:
                 raise InputError(f"Scene.lights[{i}]: expected a vrwarp light, got {type(light).__name__}",
                                  field=f"Scene.lights[{i}]")
         object.__setattr__(self, "lights", lights)
+        if self.crop_box is not None:
+            object.__setattr__(self, "crop_box", _crop_box(self.crop_box))
+        if self.color_volume is not None:
+            _check_color_volume(self.color_volume, self.volume)
 
     def unit_distance(self) -> float:
         """L_ref in local units: the transfer function's, else the smallest node spacing."""
@@ -922,6 +1028,58 @@ class Scene:
 
     def replace(self, **changes) -> "Scene":
         return dataclasses.replace(self, **changes)
+
+
+def _crop_box(box) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
+    """Scene.crop_box as ((x0, y0, z0), (x1, y1, z1)) floats with x0 < x1, y0 < y1, z0 < z1 (grid-local)."""
+    name = "Scene.crop_box"
+    try:
+        a = np.array(box, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise InputError(f"{name}: expected ((x0, y0, z0), (x1, y1, z1)), got {box!r}", field=name) from exc
+    if a.shape != (2, 3):
+        raise InputError(f"{name}: expected 2 corners of 3 numbers ((x0, y0, z0), (x1, y1, z1)), got shape "
+                         f"{a.shape}", field=name)
+    if not np.all(np.isfinite(a)):
+        raise InputError(f"{name}: values must be finite, got {a.tolist()}", field=name)
+    for axis, (lo, hi) in zip("xyz", a.T):
+        if not lo < hi:
+            raise InputError(f"{name}: expected {axis}0 < {axis}1, got {axis}0 = {lo!r}, {axis}1 = {hi!r}",
+                             field=name)
+    return tuple(float(v) for v in a[0]), tuple(float(v) for v in a[1])
+
+
+def _grid_text(volume: Volume) -> str:
+    g = volume.grid
+    if isinstance(g, UniformGrid):
+        return f"UniformGrid(origin={g.origin}, spacing={g.spacing})"
+    lo, hi = volume.bounds()
+    return f"RectilinearGrid over {tuple(lo.tolist())}..{tuple(hi.tolist())}"
+
+
+def _same_grid(a: Volume, b: Volume) -> bool:
+    if type(a.grid) is not type(b.grid):
+        return False
+    if isinstance(a.grid, UniformGrid):
+        return a.grid == b.grid
+    return all(np.array_equal(p, q) for p, q in zip(a.axes(), b.axes()))
+
+
+def _check_color_volume(color: Volume, volume: Volume) -> None:
+    """The colour field must sit on exactly the volume's nodes: same shape, grid and placement (SPEC 11.7)."""
+    name = "Scene.color_volume"
+    if not isinstance(color, Volume):
+        raise InputError(f"{name}: expected vrwarp.Volume or None, got {type(color).__name__}", field=name)
+    if color.shape != volume.shape:
+        raise InputError(f"{name}: shape {color.shape} differs from the volume's {volume.shape} (the colour "
+                         f"field needs the same nodes)", field=name)
+    if not _same_grid(color, volume):
+        raise InputError(f"{name}: grid {_grid_text(color)} differs from the volume's {_grid_text(volume)} "
+                         f"(the colour field needs the same nodes)", field=name)
+    if not np.array_equal(color.world_from_grid, volume.world_from_grid):
+        raise InputError(f"{name}: world_from_grid {color.world_from_grid.tolist()} differs from the volume's "
+                         f"{volume.world_from_grid.tolist()} (the colour field needs the same placement)",
+                         field=name)
 
 
 _F32_MAX = float(np.finfo(np.float32).max)
@@ -1002,6 +1160,7 @@ def check_precision(scene: Scene, precision: str, *, check_values: bool = True) 
                          f"changes the specular term; use 0 or render with precision='float64'",
                          field="Material.shininess")
     _f32_finite(cam.world_from_camera, "Camera.world_from_camera")
+    _check_effects_float32(scene, check_values)
     for i, light in enumerate(scene.lights):
         kind, path = f"Scene.lights[{i}] ({type(light).__name__})", f"Scene.lights[{i}]"
         _f32_finite(light.strength, f"{kind} color * intensity", f"{path}.intensity")
@@ -1014,3 +1173,21 @@ def check_precision(scene: Scene, precision: str, *, check_values: bool = True) 
                 raise InputError(f"{kind}.focus: {light.focus!r} underflows to 0 in float32, where 0^0 = 1 "
                                  f"changes the focus term; use 0 or render with precision='float64'",
                                  field=f"{path}.focus")
+
+
+def _check_effects_float32(scene: Scene, check_values: bool) -> None:
+    """float32 checks of the effects beyond the paper (SPEC 11.4-11.7)."""
+    tf = scene.transfer
+    if tf.has_gradient_opacity:
+        _f32_increasing(tf.gradient_opacity_positions, "TransferFunction.gradient_opacity_positions")
+    if scene.camera.clipping_planes:
+        _f32_finite(scene.camera.clipping_planes, "Camera.clipping_planes")
+    if scene.crop_box is not None:
+        box = np.array(scene.crop_box)
+        for axis in range(3):
+            _f32_increasing(box[:, axis], "Scene.crop_box")
+    if scene.color_volume is not None and check_values:
+        values = scene.color_volume.values
+        if not is_device_array(values) and np.issubdtype(values.dtype, np.floating) and values.size:
+            if float(np.max(np.abs(values))) > _F32_MAX:
+                _f32_finite(values, "Scene.color_volume values", "Scene.color_volume")

@@ -17,6 +17,7 @@ MAX_PLANES = 10_000_000  # slab planes per ray: a sampling this fine is a mistak
 MAX_PIXELS = 2**31 - 1  # kernels index pixels with int32
 
 COMPOSITING_MODES = ("physical", "paper", "preintegrated")
+BLEND_MODES = ("composite", "mip", "minip", "average")  # SPEC 11.3; all but composite are unshaded
 PRECISIONS = ("float32", "float64")
 INTERPOLATIONS = ("trilinear", "nearest")
 CELL_LOOKUPS = ("table", "search")
@@ -42,6 +43,10 @@ class RenderSettings:
     "preintegrated" (each segment between two planes integrated exactly for a linear value, §12).
     ``jitter``: each pixel's planes shifted by a fixed offset in [-dt/2, dt/2) from a hash of the pixel
     (rings become fine noise; still the same image for every split and thread count).
+    ``blend``: "composite" (front-to-back compositing), or one value per ray: "mip" (the largest
+    reconstructed value of its in-domain samples), "minip" (the smallest), "average" (their mean), shown
+    with the raw TF opacity, unshaded; blend modes ignore ``compositing`` and ``early_termination``
+    (rendering model §13).
     """
 
     width: int = 250
@@ -60,6 +65,7 @@ class RenderSettings:
     threads: int | None = None
     tile_size: tuple[int, int] | None = None
     max_memory: int | str | None = None
+    blend: str = "composite"
 
     def __post_init__(self):
         for name in ("width", "height"):
@@ -82,6 +88,7 @@ class RenderSettings:
         choice(self.interpolation, "RenderSettings.interpolation", INTERPOLATIONS)
         choice(self.cell_lookup, "RenderSettings.cell_lookup", CELL_LOOKUPS)
         choice(self.gradient, "RenderSettings.gradient", GRADIENTS)
+        choice(self.blend, "RenderSettings.blend", BLEND_MODES)
         if not isinstance(self.jitter, (bool, np.bool_)):
             raise InputError(f"RenderSettings.jitter: expected True or False, got {self.jitter!r}",
                              field="RenderSettings.jitter")
@@ -136,5 +143,5 @@ def parse_bytes(value, name: str) -> int:
     return n
 
 
-__all__ = ["CELL_LOOKUPS", "COMPOSITING_MODES", "GRADIENTS", "INTERPOLATIONS", "MAX_PIXELS", "MAX_PLANES",
+__all__ = ["BLEND_MODES", "CELL_LOOKUPS", "COMPOSITING_MODES", "GRADIENTS", "INTERPOLATIONS", "MAX_PIXELS", "MAX_PLANES",
            "PRECISIONS", "RenderSettings", "parse_bytes"]

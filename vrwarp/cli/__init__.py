@@ -75,6 +75,9 @@ def _parser() -> argparse.ArgumentParser:
                         "or paper (default: the scene's, physical)")
     r.add_argument("--jitter", action="store_const", const=True, default=None,
                    help="shift each pixel's planes by a fixed hash offset: rings of coarse sampling become fine noise")
+    r.add_argument("--blend", metavar="MODE",
+                   help="composite, or one value per ray shown unshaded: mip (maximum), minip (minimum) or "
+                        "average (default: the scene's, composite)")
     r.add_argument("--device", help="cpu or cuda[:N] (default: the scene's, cpu)")
     r.add_argument("--resume", action="store_true", help="skip frames whose files are already complete")
     r.add_argument("--opaque", action="store_true",

@@ -52,7 +52,8 @@ def describe(usd, scene, settings, frame) -> str:
         else "sampling distance = opacity unit distance")
     add(f"settings    {usd.settings_path or '(no RenderSettings prim: defaults)'}: {settings.width}x{settings.height}, "
         f"{sampling}, compositing {settings.compositing}, precision {settings.precision}, "
-        f"early termination {settings.early_termination:g}, background {_fmt(settings.background)}")
+        f"early termination {settings.early_termination:g}, background {_fmt(settings.background)}"
+        f"{'' if settings.blend == 'composite' else f', blend {settings.blend} (unshaded)'}")
     from .quicklook import sampling_line
 
     add(f"sampling    {sampling_line(scene, settings)}")
@@ -63,6 +64,8 @@ def describe(usd, scene, settings, frame) -> str:
         f"{cam.horizontal_aperture:g} x {cam.vertical_aperture:g} (conformed {hap:.4g} x {vap:.4g}), "
         f"clipping {cam.clipping_range[0]:g}..{cam.clipping_range[1]:g}, exposure x{cam.exposure_scale:g}")
     add(f"            eye {_fmt(eye)}, looking along {_fmt(fwd)}")
+    for plane in cam.clipping_planes:
+        add(f"            clipping plane {_fmt(plane)} (camera space; cut where a x + b y + c z + d < 0)")
     vol = scene.volume
     vals = vol.values
     lo, hi = vol.bounds()
@@ -79,12 +82,22 @@ def describe(usd, scene, settings, frame) -> str:
     add(f"            box {_fmt(lo)} .. {_fmt(hi)} (local); world scale {vol.world_scale():.4g}")
     if vol.attrs:
         add("  attrs     " + "; ".join(f"{k} = {v}" for k, v in vol.attrs))
+    if scene.crop_box is not None:
+        add(f"  crop box  {_fmt(scene.crop_box[0])} .. {_fmt(scene.crop_box[1])} (local)")
+    if scene.color_volume is not None:
+        cv = scene.color_volume.host_values()
+        add(f"  colour    field {usd.color_field_path or usd.field_path}: values {float(np.min(cv)):.6g} .. "
+            f"{float(np.max(cv)):.6g} (the transfer function's colour; opacity from {usd.field_path})")
     tf = scene.transfer
     scale = "; knots in log10(value)" if tf.scale == "log10" else ""
     add(f"transfer    interpolation {tf.interpolation}{scale}; opacity unit distance "
         f"{tf.unit_distance if tf.unit_distance is not None else f'{scene.unit_distance():g} (smallest spacing)'}")
     add("  colours   " + ", ".join(f"{p:.4g}:{_fmt(c, 3)}" for p, c in zip(tf.color_positions, tf.colors)))
     add("  opacities " + ", ".join(f"{p:.4g}:{o:.3g}" for p, o in zip(tf.opacity_positions, tf.opacities)))
+    if tf.has_gradient_opacity:
+        add("  gradient  opacity x " + ", ".join(f"{p:.4g}:{g:.3g}" for p, g in
+                                                zip(tf.gradient_opacity_positions, tf.gradient_opacities))
+            + " over |grad v| (value per local unit)")
     m = scene.material
     add(f"material    shading {'on' if m.shading else 'off (emission-absorption)'}, ka {m.ka:.4g}, kd {m.kd:.4g}, "
         f"ks {m.ks:.4g}, shininess {m.shininess:.4g}")
@@ -101,18 +114,19 @@ def describe(usd, scene, settings, frame) -> str:
             add(f"  {info.path}: {info.kind}, invisible at frame {frame}")
             continue
         e = _fmt(np.asarray(light.color) * light.intensity)
+        shadows = ", casts shadows" if getattr(light, "shadows", False) else ""
         if isinstance(light, AmbientLight):
             add(f"  {info.path}: ambient, E {e}")
         elif isinstance(light, DirectionalLight):
             add(f"  {info.path}: directional along {_fmt(light.direction)}, E {e}, diffuse {light.diffuse:g}, "
-                f"specular {light.specular:g}")
+                f"specular {light.specular:g}{shadows}")
         elif isinstance(light, SpotLight):
             add(f"  {info.path}: spot at {_fmt(light.position)} along {_fmt(light.axis)}, cone {light.cone_angle:g} "
                 f"deg, softness {light.softness:g}, focus {light.focus:g}, E {e}/r^2, radius {light.radius:g}, "
-                f"diffuse {light.diffuse:g}, specular {light.specular:g}")
+                f"diffuse {light.diffuse:g}, specular {light.specular:g}{shadows}")
         else:
             add(f"  {info.path}: point at {_fmt(light.position)}, E {e}/r^2, radius {light.radius:g}, "
-                f"diffuse {light.diffuse:g}, specular {light.specular:g}")
+                f"diffuse {light.diffuse:g}, specular {light.specular:g}{shadows}")
     animated = usd.animated_attributes()
     add("animated    " + (", ".join(animated) if animated else "nothing (a still)"))
     add(f"effects     {effect_set(scene, settings).describe()}")

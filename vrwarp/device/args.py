@@ -75,6 +75,14 @@ def transfer_arg(tf: TransferFunction, p: Precision, device):
     a.pre_x, a.pre_u, a.pre_k0, a.pre_opaque = (wp.array(v, device=device) for v in
                                                 (pre["x"], pre["u"], pre["k0"], pre["opaque"]))
     a.pre_rgb, a.pre_kc = (wp.array(pre[k], dtype=wp.vec3d, device=device) for k in ("rgb", "kc"))
+    gx = getattr(tf, "gradient_opacity_positions", None)
+    gg = getattr(tf, "gradient_opacities", None)
+    gx = np.zeros(1) if gx is None else np.asarray(gx, dtype=np.float64)
+    gg = np.ones(1) if gg is None else np.asarray(gg, dtype=np.float64)
+    a.gop_x = wp.array(gx.astype(dt), dtype=T.dtype, device=device)
+    a.gop_g = wp.array(gg.astype(dt), dtype=T.dtype, device=device)
+    a.gop_inv_width = wp.array(_inverse_widths(gx, dt), dtype=T.dtype, device=device)
+    a.gop_step = search_step(gx.size)
     return a
 
 
@@ -218,7 +226,8 @@ def shade_arg(material: Material, volume: Volume, g_eps: float, eps_t: float, p:
 
 
 def view_arg(camera: Camera, volume: Volume, width: int, height: int, t_near: float, dt: float,
-             plane_count: int, ref_length_world: float, p: Precision, jitter: bool = False):
+             plane_count: int, ref_length_world: float, p: Precision, jitter: bool = False, crop_box=None,
+             device=None):
     T = p.T
     eye, right, up, forward = camera.basis()
     hap, vap = camera.conformed_apertures(width, height)
@@ -238,4 +247,11 @@ def view_arg(camera: Camera, volume: Volume, width: int, height: int, t_near: fl
     v.plane_count = plane_count
     v.inv_ref_length = T.dtype(1.0 / ref_length_world)
     v.jitter = 1 if jitter else 0
+    # clipping (rendering model §13): no crop box is the domain box; planes stay in camera space
+    lo, hi = volume.bounds() if crop_box is None else (np.asarray(crop_box[0], float), np.asarray(crop_box[1], float))
+    v.crop_lo, v.crop_hi = T.vec3(*lo), T.vec3(*hi)
+    planes = np.asarray(getattr(camera, "clipping_planes", ()) or (), dtype=np.float64).reshape(-1, 4)
+    v.clip_count = int(planes.shape[0])
+    vec4 = wp.types.vector(4, T.dtype)
+    v.clip_planes = wp.array(planes if planes.size else np.zeros((1, 4)), dtype=vec4, device=device)
     return v

@@ -100,6 +100,11 @@ class DeviceCache:
         return self._placeholder(("nodes", p.name, str(device)),
                                  lambda: wp.zeros((1, 1, 1), dtype=p.T.vec4, device=device))
 
+    def no_values(self, p: Precision, device) -> wp.array:
+        """A 1-node value volume for variants that never read it (no colour field)."""
+        return self._placeholder(("values", p.name, str(device)),
+                                 lambda: wp.zeros((1, 1, 1), dtype=p.T.dtype, device=device))
+
     def no_visibility(self, device) -> wp.array:
         """A 1-cell visibility grid for variants that do not skip empty space (never read)."""
         return self._placeholder(("visibility", str(device)), lambda: wp.ones((1, 1, 1), dtype=wp.uint8, device=device))

@@ -52,6 +52,7 @@ class Frame:
     shade: object
     values: object
     nodes: object  # vec4 (node gradient, value) or a placeholder
+    color_values: object  # the colour field's values (rendering model §13) or a placeholder
     exposure: float
     background: object
     skip_empty: bool
@@ -99,25 +100,28 @@ def prepare(scene: Scene, settings: RenderSettings, general: bool, levers: Lever
     ensure_warp()
     device = get_device(settings.device)
     p = precision_of(settings.precision)
-    dv = cache.volume(scene.volume, p, device, need_gradients=effects.normals)
-    # a sample of opacity 0 changes nothing (physical); a segment between empty cells neither (preintegrated)
-    skip_empty = settings.compositing in ("physical", "preintegrated") and levers.empty_space_skipping
+    dv = cache.volume(scene.volume, p, device, need_gradients=effects.gradients)
+    # a sample of opacity 0 changes nothing (physical); a segment between empty cells neither (preintegrated);
+    # a blend mode's v* may lie in empty space (then the pixel is the background), so it sees every sample
+    skip_empty = (settings.compositing in ("physical", "preintegrated") and effects.blend == "composite"
+                  and levers.empty_space_skipping)
     frame = Frame(
         effects=effects, plan=plan, precision=p, device=device,
         grid=cache.grid(scene.volume, dv, p, device),
-        view=_view(scene, settings, plan, p),
+        view=_view(scene, settings, plan, p, device),
         tf=cache.transfer(scene.transfer, p, device),
         lights=cache.lights(lights, p, device),
         shade=_shade(scene, dv.g_eps, settings.early_termination, p),
         values=dv.values,
         nodes=dv.nodes if effects.node_gradients else cache.no_nodes(p, device),
+        color_values=_color_values(scene, effects, p, device, cache),
         exposure=exposure, background=p.T.vec3(*settings.background),
         skip_empty=skip_empty,
         kernels=_kernels(effects, p, skip_empty, device.is_cpu and levers.fused_sweep),
         keep_rays=levers.keep_rays,
         one_worker=device.is_cpu and not levers.gpu_style_launches,
         ray_inputs=(weakref.ref(scene.camera), weakref.ref(scene.volume), width, height, plan, str(device),
-                    p.name, settings.jitter),
+                    p.name, settings.jitter, _crop_key(scene)),
     )
     pixel_bytes = bytes_per_pixel(p.name)
     tiles = split_tiles(width, height, settings, pixel_bytes, plan.plane_count)
@@ -137,6 +141,19 @@ def prepare(scene: Scene, settings: RenderSettings, general: bool, levers: Lever
     return Prepared(effects=effects, plan=plan, exposure=exposure, frame=frame, tiles=tiles, workers=workers)
 
 
+def _color_values(scene: Scene, effects: EffectSet, p: Precision, device, cache: DeviceCache):
+    """The colour field on the device (its own cached copy), else the 1-node placeholder."""
+    if not effects.color_field:
+        return cache.no_values(p, device)
+    return cache.volume(scene.color_volume, p, device, need_gradients=False).values
+
+
+def _crop_key(scene: Scene):
+    """The crop box as a hashable value (process 1 depends on it)."""
+    box = getattr(scene, "crop_box", None)
+    return None if box is None else tuple(tuple(float(x) for x in corner) for corner in box)
+
+
 def _warn_empty_transfer(scene: Scene) -> None:
     from ..defaults import EmptyTransferWarning, check_transfer_covers
 
@@ -145,9 +162,10 @@ def _warn_empty_transfer(scene: Scene) -> None:
         warnings.warn(text, EmptyTransferWarning, stacklevel=5)
 
 
-def _view(scene: Scene, settings: RenderSettings, plan: SlabPlan, p: Precision):
+def _view(scene: Scene, settings: RenderSettings, plan: SlabPlan, p: Precision, device):
     return view_arg(scene.camera, scene.volume, settings.width, settings.height, plan.t_near, plan.dt,
-                    plan.plane_count, plan.ref_length_world, p, settings.jitter)
+                    plan.plane_count, plan.ref_length_world, p, settings.jitter, getattr(scene, "crop_box", None),
+                    device)
 
 
 def _shade(scene: Scene, g_eps: float, early_termination: float, p: Precision):
@@ -161,9 +179,9 @@ def _kernels(effects: EffectSet, p: Precision, skip_empty: bool, fused: bool) ->
         return (tile_kernel(effects, skip_empty),)
     ortho = effects.projection == "orthographic"
     segments = effects.compositing == "preintegrated"
-    return (ray_setup_kernel(p.dtype), *entrant_kernels(p.dtype),
+    return (ray_setup_kernel(p.dtype, effects.clipping), *entrant_kernels(p.dtype),
             advance_kernel(p.dtype, effects.grid, skip_empty, ortho, segments),
-            shade_composite_kernel(effects), resolve_kernel(p.dtype))
+            shade_composite_kernel(effects), resolve_kernel(p.dtype, effects.blend, effects.gradient_opacity))
 
 
 # ----------------------------------------------------------------------------- tile state
@@ -301,7 +319,8 @@ def render_tile(frame: Frame, tile: Tile, b: TileBuffers) -> tuple[int, bool]:
         b.rays_of = None  # until the launch has written them
         wp.launch(frame.kernels[0], dim=1,
                   inputs=[frame.view, tile_vec, n_pix, frame.plan.plane_count, frame.grid, frame.cell_visible,
-                          frame.values, frame.nodes, frame.tf, frame.lights, frame.shade, frame.dtype(frame.exposure),
+                          frame.values, frame.nodes, frame.color_values, frame.tf, frame.lights, frame.shade,
+                          frame.dtype(frame.exposure),
                           frame.background, b.cursor, int(ready)],
                   outputs=[b.lists, b.rays, frame.rgba])
         b.rays_of = (frame.ray_inputs, tile)
@@ -335,8 +354,9 @@ def _launch_tile_processes(frame: Frame, tile_vec, n_pix: int, b: TileBuffers) -
     if starts[-1] > 0:  # else no ray meets the volume: background only
         advance = wp.launch(advance_k, dim=workers, inputs=[0, workers, frame.grid, b.rays, frame.cell_visible],
                             outputs=[b.lists], record_cmd=True)
-        shade = wp.launch(shade_k, dim=workers, inputs=[0, workers, frame.grid, frame.values, frame.nodes, frame.tf,
-                                                        frame.lights, frame.shade, b.lists],
+        shade = wp.launch(shade_k, dim=workers, inputs=[0, workers, frame.grid, frame.values, frame.nodes,
+                                                        frame.color_values, frame.tf, frame.lights, frame.shade,
+                                                        b.lists],
                           outputs=[b.rays], record_cmd=True)
         for k in range(frame.plan.plane_count):
             for launch in (advance, shade):
@@ -344,5 +364,6 @@ def _launch_tile_processes(frame: Frame, tile_vec, n_pix: int, b: TileBuffers) -
                 launch.launch()
 
     # process 5 (in memory): this tile's final pixels
-    wp.launch(resolve_k, dim=workers, inputs=[tile_vec, frame.dtype(frame.exposure), frame.background, b.color,
+    wp.launch(resolve_k, dim=workers, inputs=[tile_vec, frame.dtype(frame.exposure), frame.background, frame.tf,
+                                              b.color,
                                               b.transmittance, n_pix, workers], outputs=[frame.rgba])

@@ -40,24 +40,36 @@ class EffectSet:
     directional: bool = False
     point: bool = False
     spot: bool = False
+    # effects beyond the paper (rendering model §13)
+    blend: str = "composite"  # composite | mip | minip | average; not composite: unshaded, no lights
+    shadows: bool = False  # some contributing directional, point or spot light casts shadows
+    gradient_opacity: bool = False  # the opacity is multiplied by g(|grad v|): gradients even when unshaded
+    clipping: bool = False  # clipping planes or a crop box cut samples off
+    color_field: bool = False  # the TF colour is looked up at a second field's value
 
     @property
     def normals(self) -> bool:
-        """Gradients and normals are needed only by diffuse or specular terms."""
+        """Normals are needed only by diffuse or specular terms."""
         return self.shading and (self.diffuse or self.specular)
+
+    @property
+    def gradients(self) -> bool:
+        """A sample gradient is computed: for normals, or for gradient opacity (also unshaded)."""
+        return self.normals or self.gradient_opacity
 
     @property
     def node_gradients(self) -> bool:
         """The precomputed node-gradient volume is read (paper gradients, or nearest interpolation)."""
-        return self.normals and (self.gradient == "paper" or self.interpolation == "nearest")
+        return self.gradients and (self.gradient == "paper" or self.interpolation == "nearest")
 
     def describe(self) -> str:
         on = [f.name for f in fields(self) if isinstance(getattr(self, f.name), bool) and getattr(self, f.name)]
         if self.normals:
             on.append("normals")
-        gradient = f" gradient={self.gradient}" if self.normals else ""
+        gradient = f" gradient={self.gradient}" if self.gradients else ""
+        blend = f" blend={self.blend}" if self.blend != "composite" else ""
         return (f"precision={self.precision} grid={self.grid} interpolation={self.interpolation} "
-                f"compositing={self.compositing} projection={self.projection}{gradient} effects=[{', '.join(on) or 'emission-absorption only'}] "
+                f"compositing={self.compositing}{blend} projection={self.projection}{gradient} effects=[{', '.join(on) or 'emission-absorption only'}] "
                 f"variant={self.variant_name()}")
 
     def variant_name(self) -> str:
@@ -65,7 +77,14 @@ class EffectSet:
         bits = "".join(c for c, on in zip("sadpPDS", (self.shading, self.ambient, self.diffuse, self.specular,
                                                       self.point, self.directional, self.spot)) if on)
         grid = {GRID_UNIFORM: "u", GRID_RECTILINEAR_SEARCH: "rs", GRID_RECTILINEAR_TABLE: "rt"}[self.grid]
-        gradient = f"-g{self.gradient[0]}" if self.normals and self.gradient != "paper" else ""
+        gradient = f"-g{self.gradient[0]}" if self.gradients and self.gradient != "paper" else ""
         ortho = "-o" if self.projection == "orthographic" else ""
         return (f"{self.precision[-2:]}-{grid}-{self.interpolation[0]}-{self.compositing[:2]}-{bits or 'ea'}"
-                f"{gradient}{ortho}")
+                f"{gradient}{ortho}{self._beyond_suffix()}")
+
+    def _beyond_suffix(self) -> str:
+        """The effects beyond the paper, '' when none (the paper's variants keep their names)."""
+        blend = {"composite": "", "mip": "-mip", "minip": "-minip", "average": "-avg"}[self.blend]
+        flags = (("-sh", self.shadows), ("-go", self.gradient_opacity), ("-cl", self.clipping),
+                 ("-cf", self.color_field))
+        return blend + "".join(tag for tag, on in flags if on)

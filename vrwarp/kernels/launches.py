@@ -17,11 +17,11 @@ from .types import DTYPES, types_for
 
 
 @functools.cache
-def ray_setup_kernel(dtype):
+def ray_setup_kernel(dtype, clipping: bool = False):
     """Process 1 as its own launch (GPUs; the CPU runs a whole tile in one launch, see sweep.py)."""
     T = types_for(dtype)
     vec3 = T.vec3
-    setup_pixels = ray_setup_func(dtype)
+    setup_pixels = ray_setup_func(dtype, clipping)
 
     @wp.kernel(enable_backward=False, module="unique")
     def setup_rays(
@@ -117,6 +117,7 @@ def shade_composite_kernel(effects: EffectSet):
         grid: T.GridArg,
         values: wp.array3d(dtype=dtype),
         nodes: wp.array3d(dtype=T.vec4),  # (node gradient, value); read only by variants that need it
+        color_values: wp.array3d(dtype=dtype),  # the colour field; read only by variants that need it
         tf: T.TransferArg,
         lights: T.LightsArg,
         shade: T.ShadeArg,
@@ -124,22 +125,23 @@ def shade_composite_kernel(effects: EffectSet):
         # outputs
         rays: T.RayArg,  # C and T
     ):
-        shade_plane(plane, wp.tid(), stride, grid, values, nodes, tf, lights, shade, rays, lists)
+        shade_plane(plane, wp.tid(), stride, grid, values, nodes, tf, lights, shade, rays, lists, color_values)
 
     return shade_composite_samples
 
 
 @functools.cache
-def resolve_kernel(dtype):
+def resolve_kernel(dtype, blend: str = "composite", gradient_opacity: bool = False):
     """Process 5 (in memory) as its own launch (GPUs; the CPU runs a whole tile in one, see sweep.py)."""
     T = types_for(dtype)
-    resolve_pixels = resolve_func(dtype)
+    resolve_pixels = resolve_func(dtype, False, blend, gradient_opacity)
 
     @wp.kernel(enable_backward=False, module="unique")
     def resolve_pixels_kernel(
         tile: wp.vec4i,
         exposure: dtype,
         background: T.vec3,
+        tf: T.TransferArg,  # blend modes: the pixel from v*
         color_in: wp.array(dtype=wp.vec3d),
         transmittance_in: wp.array(dtype=wp.float64),
         pixel_count: wp.int32,
@@ -147,7 +149,7 @@ def resolve_kernel(dtype):
         # outputs
         rgba_out: wp.array2d(dtype=wp.vec4f),  # (H, W) RGBA
     ):
-        resolve_pixels(tile, exposure, background, color_in, transmittance_in, pixel_count, wp.tid(), stride,
+        resolve_pixels(tile, exposure, background, tf, color_in, transmittance_in, pixel_count, wp.tid(), stride,
                        rgba_out)
 
     return resolve_pixels_kernel

@@ -34,14 +34,18 @@ from .types import DTYPES, finite_func, types_for
 # ------------------------------------------------------------------ process 1: ray setup
 
 @functools.cache
-def ray_setup_func(dtype):
-    """Process 1 for a range of tile pixels, as a @wp.func (the GPU kernel and the CPU tile launch call it)."""
+def ray_setup_func(dtype, clipping: bool = False):
+    """Process 1 for a range of tile pixels, as a @wp.func (the GPU kernel and the CPU tile launch call it).
+
+    ``clipping``: the plane range is also cut to the crop box and the camera's clipping planes
+    (rendering model §13): both are convex, so what remains of a ray is one run of planes."""
     T = types_for(dtype)
     S = sample_funcs(dtype)
     vec3 = T.vec3
     zero = dtype(0.0)
     one = dtype(1.0)
     half = dtype(0.5)
+    big = dtype(3.0e38)
 
     @wp.func
     def plane_range(origin_grid: vec3, step_grid: vec3, grid: T.GridArg, view: T.ViewArg):
@@ -59,12 +63,80 @@ def ray_setup_func(dtype):
                 t_out = wp.min(t_out, wp.max(t1, t2))
             elif origin_grid[a] < grid.lo[a] or origin_grid[a] > grid.hi[a]:
                 t_out = t_lo - view.dt  # never inside: empty range
+        return planes_between(t_in, t_out, view)
+
+    @wp.func
+    def planes_between(t_in: dtype, t_out: dtype, view: T.ViewArg):
+        """The planes whose depth lies in [t_in, t_out], with one plane of margin either side."""
         # plane k sits at depth t_near + (k + 0.5) dt
         inv_dt = one / view.dt
         f_in = wp.clamp((t_in - view.t_near) * inv_dt - half, dtype(-4.0), dtype(view.plane_count + 4))
         f_out = wp.clamp((t_out - view.t_near) * inv_dt - half, dtype(-4.0), dtype(view.plane_count + 4))
         k_first = wp.max(int(wp.ceil(f_in)) - 1, 0)
         k_last = wp.min(int(wp.floor(f_out)) + 1, view.plane_count - 1)
+        return wp.vec2i(k_first, k_last)
+
+    @wp.func
+    def kept(p_grid: vec3, p_world: vec3, view: T.ViewArg):
+        """True where a sample is inside the crop box (grid-local, closed) and no clipping plane cuts it
+        (camera space: x right, y up, z = -depth; cut where a x + b y + c z + d < 0)."""
+        for a in range(3):
+            if p_grid[a] < view.crop_lo[a] or p_grid[a] > view.crop_hi[a]:
+                return False
+        d = p_world - view.eye
+        p_cam = vec3(wp.dot(d, view.right), wp.dot(d, view.up), -wp.dot(d, view.forward))
+        for i in range(view.clip_count):
+            c = view.clip_planes[wp.max(i, 0)]
+            if c[0] * p_cam[0] + c[1] * p_cam[1] + c[2] * p_cam[2] + c[3] < zero:
+                return False
+        return True
+
+    @wp.func
+    def clip_range(r: wp.vec2i, origin_grid: vec3, step_grid: vec3, origin_world: vec3, step_world: vec3,
+                   view: T.ViewArg, plane_depth: wp.array(dtype=dtype)):
+        """The plane range r cut to the crop box and the clipping planes: bounded from their t-intervals,
+        then narrowed from both ends by the per-sample test."""
+        t_in = -big
+        t_out = big
+        for a in range(3):
+            if step_grid[a] != zero:
+                inv_step = one / step_grid[a]
+                t1 = (view.crop_lo[a] - origin_grid[a]) * inv_step
+                t2 = (view.crop_hi[a] - origin_grid[a]) * inv_step
+                t_in = wp.max(t_in, wp.min(t1, t2))
+                t_out = wp.min(t_out, wp.max(t1, t2))
+            elif origin_grid[a] < view.crop_lo[a] or origin_grid[a] > view.crop_hi[a]:
+                t_out = -big
+        d = origin_world - view.eye
+        o_cam = vec3(wp.dot(d, view.right), wp.dot(d, view.up), -wp.dot(d, view.forward))
+        s_cam = vec3(wp.dot(step_world, view.right), wp.dot(step_world, view.up), -wp.dot(step_world, view.forward))
+        for i in range(view.clip_count):
+            c = view.clip_planes[wp.max(i, 0)]
+            alpha = c[0] * o_cam[0] + c[1] * o_cam[1] + c[2] * o_cam[2] + c[3]  # kept where alpha + beta t >= 0
+            beta = c[0] * s_cam[0] + c[1] * s_cam[1] + c[2] * s_cam[2]
+            if beta > zero:
+                t_in = wp.max(t_in, -alpha / beta)
+            elif beta < zero:
+                t_out = wp.min(t_out, -alpha / beta)
+            elif alpha < zero:
+                t_out = -big
+        k_first = r[0]
+        k_last = r[1]
+        if t_out < t_in:
+            return wp.vec2i(k_first, k_first - 1)
+        b = planes_between(t_in, t_out, view)
+        k_first = wp.max(k_first, b[0])
+        k_last = wp.min(k_last, b[1])
+        while k_first <= k_last:
+            t = plane_depth[wp.max(k_first, 0)]
+            if kept(S.sample_point(origin_grid, t, step_grid), origin_world + t * step_world, view):
+                break
+            k_first = k_first + 1
+        while k_last >= k_first:
+            t = plane_depth[wp.max(k_last, 0)]
+            if kept(S.sample_point(origin_grid, t, step_grid), origin_world + t * step_world, view):
+                break
+            k_last = k_last - 1
         return wp.vec2i(k_first, k_last)
 
     @wp.func
@@ -153,7 +225,10 @@ def ray_setup_func(dtype):
             view_dir_out[pixel] = -direction
             # LEN = dt / cos_fwd (orthographic: cos_fwd = 1)
             segment_ratio_out[pixel] = view.dt / cos_fwd * view.inv_ref_length
-            plane_range_out[pixel] = exact_plane_range(origin_grid, step_grid, grid, view, plane_depth)
+            r = exact_plane_range(origin_grid, step_grid, grid, view, plane_depth)
+            if wp.static(clipping):
+                r = clip_range(r, origin_grid, step_grid, origin_world, step_world, view, plane_depth)
+            plane_range_out[pixel] = r
             color_out[pixel] = wp.vec3d(0.0, 0.0, 0.0)
             transmittance_out[pixel] = wp.float64(1.0)
             prev_plane_out[pixel] = -1
@@ -332,7 +407,11 @@ def shade_func(effects: EffectSet):
     preint = effects.compositing == "preintegrated"
     segment, point, transparency = preintegrate_funcs(dtype)
     normals = effects.normals
-    fused_nodes = normals and not nearest and effects.gradient == "paper"
+    blend = getattr(effects, "blend", "composite")
+    gop = getattr(effects, "gradient_opacity", False)  # rendering model §13: a(v) * g(|grad v|)
+    color_field = getattr(effects, "color_field", False)
+    gradients = normals or gop
+    fused_nodes = gradients and not nearest and effects.gradient == "paper"
     ortho = effects.projection == "orthographic"
     single = dtype is wp.float32
 
@@ -347,7 +426,7 @@ def shade_func(effects: EffectSet):
                     p_grid: vec3, cell: wp.vec3i, u: vec3, q: T.vec4, node: wp.vec3i):
         """The sample's grid-local gradient (rendering model §3; zero when the variant needs none)."""
         g = vec3(zero, zero, zero)
-        if wp.static(normals):
+        if wp.static(gradients):
             g = vec3(q[0], q[1], q[2])
             if wp.static(nearest):
                 nq = nodes[node[0], node[1], node[2]]
@@ -403,8 +482,9 @@ def shade_func(effects: EffectSet):
     @wp.func
     def shade_segments(plane: int, grid: T.GridArg, values: wp.array3d(dtype=dtype), nodes: wp.array3d(dtype=T.vec4),
                        tf: T.TransferArg, lights: T.LightsArg, shade: T.ShadeArg, rays: T.RayArg, lists: T.ListArg,
-                       pixel: int, value: dtype, cell: wp.vec3i, u: vec3, q: T.vec4, node: wp.vec3i,
-                       view_same: vec3, ratio_same: dtype, step_world_same: vec3, step_grid_same: vec3):
+                       pixel: int, value: dtype, color_value: dtype, cell: wp.vec3i, u: vec3, q: T.vec4,
+                       node: wp.vec3i, view_same: vec3, ratio_same: dtype, step_world_same: vec3,
+                       step_grid_same: vec3):
         """Pre-integrated compositing (rendering model §12) at the sample of ``plane``: the segment from the
         ray's previous sample to this one, lit at its middle (the mean of its ends' gradients), then a
         half segment of constant value before the ray's first sample and after its last, lit here;
@@ -415,7 +495,7 @@ def shade_func(effects: EffectSet):
         if wp.static(not ortho):
             step_grid = rays.step_grid[pixel]
         g_back = vec3(zero, zero, zero)
-        if wp.static(normals):
+        if wp.static(gradients):
             g_back = gradient_at(grid, values, nodes, rays.origin_grid[pixel] + t_plane * step_grid, cell, u, q, node)
         x_back = wp.float64(TF.lookup_position(tf, value))
         x_front = x_back
@@ -434,7 +514,7 @@ def shade_func(effects: EffectSet):
             t_seg = dtype(0.5) * (t_front + t_plane)
         rays.prev_value[pixel] = value
         rays.prev_plane[pixel] = plane
-        if wp.static(normals):
+        if wp.static(gradients):
             rays.prev_gradient[pixel] = g_back
         segment_ratio = ratio_same
         if wp.static(not ortho):
@@ -447,6 +527,14 @@ def shade_func(effects: EffectSet):
         if plane == r[1]:
             mean_last, c_last = point(tf, x_back)
             alpha_last = wp.float64(1.0) - transparency(mean_last, ratio * wp.float64(0.5))
+        if wp.static(color_field):  # the colour at the back sample's colour-field value (rendering model §13)
+            c_knot, c_w = TF.merged_interval(tf, color_value)
+            c_here = TF.at_knots(tf.merged_rgb, c_knot, c_w)
+            c_seg = wp.vec3d(wp.float64(c_here[0]), wp.float64(c_here[1]), wp.float64(c_here[2]))
+            c_last = c_seg
+        if wp.static(gop):  # the segment's opacity times g at its middle; the half segment's at the sample
+            alpha = alpha * wp.float64(gradient_factor(tf, g_seg))
+            alpha_last = alpha_last * wp.float64(gradient_factor(tf, g_back))
         if alpha > wp.float64(0.0) or alpha_last > wp.float64(0.0):
             view_dir = view_same
             if wp.static(not ortho):
@@ -474,9 +562,33 @@ def shade_func(effects: EffectSet):
                 end_ray(rays, pixel, plane)
 
     @wp.func
+    def blend_sample(rays: T.RayArg, pixel: int, value: dtype, color_value: dtype, factor: dtype):
+        """Blend modes (rendering model §13): the ray keeps (v*, its colour-field value, its gradient-opacity
+        factor) in C and its count of samples in T - 1 (T starts at 1); mip/minip keep the first extreme."""
+        n = rays.transmittance[pixel] - wp.float64(1.0)
+        acc = rays.color[pixel]
+        here = wp.vec3d(wp.float64(value), wp.float64(color_value), wp.float64(factor))
+        if wp.static(blend == "average"):
+            acc = acc + here
+        elif wp.static(blend == "mip"):
+            if n == wp.float64(0.0) or here[0] > acc[0]:
+                acc = here
+        else:
+            if n == wp.float64(0.0) or here[0] < acc[0]:
+                acc = here
+        rays.color[pixel] = acc
+        rays.transmittance[pixel] = rays.transmittance[pixel] + wp.float64(1.0)
+
+    @wp.func
+    def gradient_factor(tf: T.TransferArg, g: vec3):
+        """g(|grad v|): the gradient-opacity knots, piecewise linear, clamped (rendering model §13)."""
+        i, w = TF.knot_interval(tf.gop_x, tf.gop_inv_width, 0, tf.gop_step, wp.length(g))
+        return TF.at_knots(tf.gop_g, i, w)
+
+    @wp.func
     def shade_plane(plane: int, worker: int, stride: int, grid: T.GridArg, values: wp.array3d(dtype=dtype),
                     nodes: wp.array3d(dtype=T.vec4), tf: T.TransferArg, lights: T.LightsArg, shade: T.ShadeArg,
-                    rays: T.RayArg, lists: T.ListArg):
+                    rays: T.RayArg, lists: T.ListArg, color_values: wp.array3d(dtype=dtype)):
         t_plane = lists.plane_depth[plane]
         eps_t = wp.float64(shade.eps_t)
         # orthographic: every ray has pixel 0's direction, step and segment ratio, read once
@@ -500,9 +612,22 @@ def shade_func(effects: EffectSet):
                 value = q[3]
             else:
                 value = S.trilinear(values, cell, u)
+            color_value = value
+            if wp.static(color_field):  # colour from the second field, at the same sample
+                color_value = S.trilinear(color_values, cell, u)
+            if wp.static(blend != "composite"):
+                factor = dtype(1.0)
+                if wp.static(gop):
+                    step_grid = step_grid_same
+                    if wp.static(not ortho):
+                        step_grid = rays.step_grid[pixel]
+                    factor = gradient_factor(tf, gradient_at(grid, values, nodes, rays.origin_grid[pixel]
+                                                             + t_plane * step_grid, cell, u, q, node))
+                blend_sample(rays, pixel, value, color_value, factor)
+                continue
             if wp.static(preint):
-                shade_segments(plane, grid, values, nodes, tf, lights, shade, rays, lists, pixel, value, cell, u, q,
-                               node, view_same, ratio_same, step_world_same, step_grid_same)
+                shade_segments(plane, grid, values, nodes, tf, lights, shade, rays, lists, pixel, value, color_value,
+                               cell, u, q, node, view_same, ratio_same, step_world_same, step_grid_same)
                 continue
 
             # one knot search for opacity, 1 - opacity and colour (the merged knots)
@@ -511,6 +636,16 @@ def shade_func(effects: EffectSet):
             tr = wp.float64(1.0) - wp.float64(a)  # 1 - a
             if a > dtype(0.5):
                 tr = wp.float64(TF.at_knots(tf.merged_t, knot, w))
+            if wp.static(gop):
+                if a > zero:
+                    step_grid = step_grid_same
+                    if wp.static(not ortho):
+                        step_grid = rays.step_grid[pixel]
+                    factor = gradient_factor(tf, gradient_at(grid, values, nodes, rays.origin_grid[pixel]
+                                                             + t_plane * step_grid, cell, u, q, node))
+                    if factor < dtype(1.0):
+                        a = a * factor
+                        tr = wp.float64(1.0) - wp.float64(a)
             t_old = rays.transmittance[pixel]  # float64 at both precisions
             segment_ratio = ratio_same
             if wp.static(not ortho):
@@ -518,6 +653,9 @@ def shade_func(effects: EffectSet):
             ratio = wp.float64(segment_ratio)
             if a > zero:
                 c = TF.at_knots(tf.merged_rgb, knot, w)
+                if wp.static(color_field):
+                    c_knot, c_w = TF.merged_interval(tf, color_value)
+                    c = TF.at_knots(tf.merged_rgb, c_knot, c_w)
                 view_dir = view_same
                 if wp.static(not ortho):
                     view_dir = rays.view_dir[pixel]
@@ -562,13 +700,15 @@ def shade_func(effects: EffectSet):
 # ------------------------------------------------------------------ the final pixels
 
 @functools.cache
-def resolve_func(dtype, reset: bool = False):
+def resolve_func(dtype, reset: bool = False, blend: str = "composite", gop: bool = False):
     """Final pixels: linear RGB ``exposure * (C + T * background)``, alpha ``1 - T``, float32, row 0 on top.
 
     ``reset``: the one-worker pass also sets C = 0 and T = 1 again, for a next frame that keeps
-    these rays (the CPU tile launch), while the pixel is at hand."""
+    these rays (the CPU tile launch), while the pixel is at hand. ``blend`` (rendering model §13):
+    mip, minip, average: the pixel is ``c(v*) a(v*) + (1 - a(v*)) background`` from the ray's v*."""
     T = types_for(dtype)
     vec3 = T.vec3
+    TF = transfer_funcs(dtype)
 
     f32_max = dtype(3.4028234663852886e38)
     finite = finite_func(dtype)
@@ -600,9 +740,44 @@ def resolve_func(dtype, reset: bool = False):
                         wp.float32(wp.min(rgb[2], f32_max)), wp.float32(dtype(wp.float64(1.0) - t)))
 
     @wp.func
-    def resolve_pixels(tile: wp.vec4i, exposure: dtype, background: vec3, color_in: wp.array(dtype=wp.vec3d),
-                       transmittance_in: wp.array(dtype=wp.float64), pixel_count: int, worker: int, stride: int,
-                       rgba_out: wp.array2d(dtype=wp.vec4f)):
+    def blended(tf: T.TransferArg, color_in: wp.array(dtype=wp.vec3d), transmittance_in: wp.array(dtype=wp.float64),
+                pixel: int):
+        """(C, T) of a blend-mode ray as compositing leaves them: C = c a, T = 1 - a at its v* (raw opacity)."""
+        n = transmittance_in[pixel] - wp.float64(1.0)  # samples the ray met
+        if n == wp.float64(0.0):
+            return wp.vec3d(0.0, 0.0, 0.0), wp.float64(1.0)
+        acc = color_in[pixel]
+        if wp.static(blend == "average"):
+            acc = acc / n
+        knot, w = TF.merged_interval(tf, dtype(acc[0]))
+        a = wp.float64(TF.at_knots(tf.merged_a, knot, w))
+        if wp.static(gop):
+            a = a * acc[2]
+        c_knot, c_w = TF.merged_interval(tf, dtype(acc[1]))
+        c = TF.at_knots(tf.merged_rgb, c_knot, c_w)
+        return wp.vec3d(wp.float64(c[0]), wp.float64(c[1]), wp.float64(c[2])) * a, wp.float64(1.0) - a
+
+    @wp.func
+    def resolved_blend(exposure: dtype, bg: wp.vec3d, tf: T.TransferArg, color_in: wp.array(dtype=wp.vec3d),
+                       transmittance_in: wp.array(dtype=wp.float64), pixel: int):
+        big = wp.float64(3.4028234663852886e38)
+        cc, t = blended(tf, color_in, transmittance_in, pixel)
+        c = cc + t * bg
+        rgb = scaled(exposure, vec3(dtype(wp.min(c[0], big)), dtype(wp.min(c[1], big)), dtype(wp.min(c[2], big))))
+        return wp.vec4f(wp.float32(wp.min(rgb[0], f32_max)), wp.float32(wp.min(rgb[1], f32_max)),
+                        wp.float32(wp.min(rgb[2], f32_max)), wp.float32(dtype(wp.float64(1.0) - t)))
+
+    @wp.func
+    def pixel_rgba(exposure: dtype, bg: wp.vec3d, tf: T.TransferArg, color_in: wp.array(dtype=wp.vec3d),
+                   transmittance_in: wp.array(dtype=wp.float64), pixel: int):
+        if wp.static(blend != "composite"):
+            return resolved_blend(exposure, bg, tf, color_in, transmittance_in, pixel)
+        return resolved(exposure, bg, color_in, transmittance_in, pixel)
+
+    @wp.func
+    def resolve_pixels(tile: wp.vec4i, exposure: dtype, background: vec3, tf: T.TransferArg,
+                       color_in: wp.array(dtype=wp.vec3d), transmittance_in: wp.array(dtype=wp.float64),
+                       pixel_count: int, worker: int, stride: int, rgba_out: wp.array2d(dtype=wp.vec4f)):
         """Every tile pixel (a worker loop); one that met nothing has C = 0 and T = 1 (the background)."""
         bg = wp.vec3d(wp.float64(background[0]), wp.float64(background[1]), wp.float64(background[2]))
         cols = wp.max(tile[3], 1)
@@ -612,15 +787,15 @@ def resolve_func(dtype, reset: bool = False):
                 row = tile[0] + tile[1] * r
                 for c in range(cols):
                     pixel = wp.max(r * cols + c, 0)
-                    rgba_out[row, tile[2] + c] = resolved(exposure, bg, color_in, transmittance_in, pixel)
+                    rgba_out[row, tile[2] + c] = pixel_rgba(exposure, bg, tf, color_in, transmittance_in, pixel)
                     if wp.static(reset):
                         color_in[pixel] = wp.vec3d(0.0, 0.0, 0.0)
                         transmittance_in[pixel] = wp.float64(1.0)
         else:
             for item in range(wp.max(worker, 0), pixel_count, stride):
                 pixel = wp.max(item, 0)  # no negative-index wrapping
-                rgba_out[tile[0] + tile[1] * (pixel / cols), tile[2] + pixel % cols] = resolved(
-                    exposure, bg, color_in, transmittance_in, pixel)
+                rgba_out[tile[0] + tile[1] * (pixel / cols), tile[2] + pixel % cols] = pixel_rgba(
+                    exposure, bg, tf, color_in, transmittance_in, pixel)
 
     return resolve_pixels
 
@@ -632,12 +807,14 @@ def tile_kernel(effects: EffectSet, skip_empty: bool):
     """Processes 1-4 for every plane of one tile, and its final pixels, in one launch (the CPU path)."""
     dtype = DTYPES[effects.precision]
     T = types_for(dtype)
-    setup_pixels = ray_setup_func(dtype)
+    setup_pixels = ray_setup_func(dtype, getattr(effects, "clipping", False))
     segments = effects.compositing == "preintegrated"
     advance_plane = advance_func(dtype, effects.grid, skip_empty, effects.projection == "orthographic", serial=True,
                                  segments=segments)
     shade_plane = shade_func(effects)
-    resolve_pixels = resolve_func(dtype, reset=True)  # and C = 0, T = 1 for the next frame that keeps the rays
+    # and C = 0, T = 1 for the next frame that keeps the rays
+    resolve_pixels = resolve_func(dtype, True, getattr(effects, "blend", "composite"),
+                                  getattr(effects, "gradient_opacity", False))
 
     @wp.kernel(enable_backward=False, module="unique")
     def render_tile(
@@ -649,6 +826,7 @@ def tile_kernel(effects: EffectSet, skip_empty: bool):
         cell_visible: wp.array3d(dtype=wp.uint8),
         values: wp.array3d(dtype=dtype),
         nodes: wp.array3d(dtype=T.vec4),
+        color_values: wp.array3d(dtype=dtype),  # the colour field (rendering model §13), else a placeholder
         tf: T.TransferArg,
         lights: T.LightsArg,
         shade: T.ShadeArg,
@@ -675,8 +853,8 @@ def tile_kernel(effects: EffectSet, skip_empty: bool):
         # processes 2-4, plane by plane (process 2 stores each plane's counts, so none are zeroed here)
         for plane in range(plane_count):
             advance_plane(plane, 0, 1, grid, rays, cell_visible, lists)
-            shade_plane(plane, 0, 1, grid, values, nodes, tf, lights, shade, rays, lists)
+            shade_plane(plane, 0, 1, grid, values, nodes, tf, lights, shade, rays, lists, color_values)
         # the tile's final pixels
-        resolve_pixels(tile, exposure, background, rays.color, rays.transmittance, pixel_count, 0, 1, rgba_out)
+        resolve_pixels(tile, exposure, background, tf, rays.color, rays.transmittance, pixel_count, 0, 1, rgba_out)
 
     return render_tile

@@ -85,4 +85,5 @@ def transfer_funcs(dtype):
         return m
 
     return SimpleNamespace(transfer_opacity=transfer_opacity, max_opacity=max_opacity,
-                           merged_interval=merged_interval, at_knots=at_knots, lookup_position=lookup_position)
+                           merged_interval=merged_interval, at_knots=at_knots, lookup_position=lookup_position,
+                           knot_interval=knot_interval)

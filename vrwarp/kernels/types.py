@@ -85,6 +85,12 @@ def _view_struct(dtype, vec3, mat33):
         plane_count: wp.int32
         inv_ref_length: dtype  # 1 / (s * L_ref), world units
         jitter: wp.int32  # 1: each pixel's planes shifted by its hash offset (rendering model §12)
+        # clipping (rendering model §13): the crop box (grid-local; the domain when none) and the
+        # camera's clipping planes (a, b, c, d) in camera space
+        crop_lo: vec3
+        crop_hi: vec3
+        clip_count: wp.int32
+        clip_planes: wp.array(dtype=wp.types.vector(4, dtype))
 
     return ViewArg
 
@@ -116,6 +122,11 @@ def _transfer_struct(dtype, vec3):
         pre_k0: wp.array(dtype=wp.float64)
         pre_kc: wp.array(dtype=wp.vec3d)
         pre_opaque: wp.array(dtype=wp.int32)
+        # gradient opacity (rendering model §13): g(|grad v|) knots, piecewise linear; (0, 1) when none
+        gop_x: wp.array(dtype=dtype)
+        gop_g: wp.array(dtype=dtype)
+        gop_inv_width: wp.array(dtype=dtype)
+        gop_step: wp.int32
 
     return TransferArg
 

@@ -21,7 +21,7 @@ import numpy as np
 from pxr import Tf, Usd
 
 from ..errors import InputError, SceneFileError
-from ..settings import COMPOSITING_MODES, PRECISIONS
+from ..settings import BLEND_MODES, COMPOSITING_MODES, PRECISIONS
 
 FIELD_TYPE = "VrwarpArrayFieldAsset"
 VOLUME_API = "VrwarpVolumeRenderAPI"
@@ -94,6 +94,11 @@ ATTRIBUTES: tuple[Attr, ...] = (
     Attr("vrwarp:transfer:scale", VOLUME_API, "token", "linear", ("linear", "log10"), True,
          ("TransferFunction.scale",)),
     Attr("vrwarp:transfer:opacityUnitDistance", VOLUME_API, "float", fields=("TransferFunction.unit_distance",)),
+    Attr("vrwarp:transfer:gradientOpacityPositions", VOLUME_API, "float[]",
+         fields=("TransferFunction.gradient_opacity_positions",)),
+    Attr("vrwarp:transfer:gradientOpacities", VOLUME_API, "float[]", fields=("TransferFunction.gradient_opacities",)),
+    Attr("vrwarp:transfer:colorField", VOLUME_API, "token", uniform=True, fields=("Scene.color_volume",)),
+    Attr("vrwarp:cropBox", VOLUME_API, "float3[]", fields=("Scene.crop_box",)),
     Attr("vrwarp:shading:enable", VOLUME_API, "bool", True, fields=("Material.shading",)),
     Attr("vrwarp:shading:ka", VOLUME_API, "float", 0.1, fields=("Material.ka",)),
     Attr("vrwarp:shading:kd", VOLUME_API, "float", 0.7, fields=("Material.kd",)),
@@ -109,6 +114,7 @@ ATTRIBUTES: tuple[Attr, ...] = (
     Attr("vrwarp:render:samplesPerRay", SETTINGS_API, "int", 0, fields=("RenderSettings.samples_per_ray",)),
     Attr("vrwarp:render:background", SETTINGS_API, "color3f", (0.0, 0.0, 0.0), fields=("RenderSettings.background",)),
     Attr("vrwarp:render:jitter", SETTINGS_API, "bool", False, uniform=True, fields=("RenderSettings.jitter",)),
+    Attr("vrwarp:render:blend", SETTINGS_API, "token", "composite", BLEND_MODES, True, ("RenderSettings.blend",)),
     # ---- standard USD, read through its schema API (fallbacks are USD's)
     Attr("resolution", "UsdRenderSettings", fields=("RenderSettings.width", "RenderSettings.height")),
     Attr("projection", "UsdGeomCamera", fields=("Camera.projection",)),
@@ -119,6 +125,7 @@ ATTRIBUTES: tuple[Attr, ...] = (
     Attr("verticalApertureOffset", "UsdGeomCamera", fields=("Camera.vertical_aperture_offset",)),
     Attr("clippingRange", "UsdGeomCamera", fields=("Camera.clipping_range",)),
     Attr("exposure", "UsdGeomCamera", fields=("Camera.exposure_scale",)),
+    Attr("clippingPlanes", "UsdGeomCamera", fields=("Camera.clipping_planes",)),
     Attr("inputs:color", "UsdLuxLightAPI", fields=_on(*_LIGHTS, arg="color")),
     Attr("inputs:intensity", "UsdLuxLightAPI", fields=_on(*_LIGHTS, arg="intensity")),
     Attr("inputs:diffuse", "UsdLuxLightAPI", fields=_on(*_LIGHTS[1:], arg="diffuse")),
@@ -128,6 +135,7 @@ ATTRIBUTES: tuple[Attr, ...] = (
     Attr("inputs:shaping:cone:softness", "UsdLuxShapingAPI", fields=("SpotLight.softness",)),
     Attr("inputs:shaping:focus", "UsdLuxShapingAPI", fields=("SpotLight.focus",)),
     Attr("inputs:shaping:focusTint", "UsdLuxShapingAPI", fields=("SpotLight.focus_tint",)),
+    Attr("inputs:shadow:enable", "UsdLuxShadowAPI", fields=_on(*_LIGHTS[1:], arg="shadows")),
 )
 
 BY_NAME = {a.name: a for a in ATTRIBUTES}

@@ -45,6 +45,7 @@ def camera(at: Attrs, prim, t) -> Camera:
         exposure = float(2.0 ** float(cam.GetExposureAttr().Get(t) or 0.0))
     if not math.isfinite(exposure):
         raise at.error(prim, "exposure", f"linear exposure scale is not finite ({exposure})")
+    planes = cam.GetClippingPlanesAttr().Get(t)
     try:
         return Camera(
             world_from_camera=world,
@@ -56,6 +57,7 @@ def camera(at: Attrs, prim, t) -> Camera:
             vertical_aperture_offset=float(cam.GetVerticalApertureOffsetAttr().Get(t)),
             clipping_range=(float(near_far[0]), float(near_far[1])),
             exposure_scale=exposure,
+            clipping_planes=[tuple(float(v) for v in plane) for plane in planes or ()],
         )
     except InputError as exc:
         raise at.input_error(exc, prim) from None
@@ -87,6 +89,7 @@ def render_settings(at: Attrs, prim, volume_prim, t) -> RenderSettings:
             precision=str(at.get(prim, "vrwarp:render:precision", t)),
             background=background,
             jitter=bool(at.get(prim, "vrwarp:render:jitter", t)),
+            blend=str(at.get(prim, "vrwarp:render:blend", t)),
         )
     except InputError as exc:
         raise at.input_error(exc, prim) from None
@@ -101,7 +104,10 @@ def transfer_function(at: Attrs, prim, t, volume: Volume) -> TransferFunction:
     cols = at.array(prim, "vrwarp:transfer:colors", t, width=3)
     op = at.array(prim, "vrwarp:transfer:opacityPositions", t)
     ops = at.array(prim, "vrwarp:transfer:opacities", t)
-    for (pos, val, pn, vn) in ((cp, cols, "colorPositions", "colors"), (op, ops, "opacityPositions", "opacities")):
+    gp = at.array(prim, "vrwarp:transfer:gradientOpacityPositions", t)
+    gs = at.array(prim, "vrwarp:transfer:gradientOpacities", t)
+    for (pos, val, pn, vn) in ((cp, cols, "colorPositions", "colors"), (op, ops, "opacityPositions", "opacities"),
+                               (gp, gs, "gradientOpacityPositions", "gradientOpacities")):
         if (pos is None) != (val is None):
             missing, present = (pn, vn) if pos is None else (vn, pn)
             raise at.error(prim, f"vrwarp:transfer:{missing}", f"not authored, but vrwarp:transfer:{present} is "
@@ -123,9 +129,20 @@ def transfer_function(at: Attrs, prim, t, volume: Volume) -> TransferFunction:
             interpolation=str(at.get(prim, "vrwarp:transfer:interpolation", t)),
             scale=str(at.get(prim, "vrwarp:transfer:scale", t)),
             unit_distance=unit,
+            gradient_opacity_positions=gp, gradient_opacities=gs,
         )
     except InputError as exc:
         raise at.input_error(exc, prim) from None
+
+
+def crop_box(at: Attrs, prim, t):
+    """The Volume's vrwarp:cropBox, two points (min, max) in Volume-local units, or None."""
+    box = at.array(prim, "vrwarp:cropBox", t, width=3)
+    if box is None:
+        return None
+    if box.shape[0] != 2:
+        raise at.error(prim, "vrwarp:cropBox", f"expected 2 points (min, max), got {box.shape[0]}")
+    return tuple(map(tuple, box.tolist()))
 
 
 def material(at: Attrs, prim, t) -> Material:
@@ -160,6 +177,13 @@ def _emission(at: Attrs, prim, t) -> tuple[np.ndarray, float, bool]:
     return color, intensity * 2.0 ** exposure, bool(api.GetNormalizeAttr().Get(t))
 
 
+def shadowed(prim, t) -> bool:
+    """UsdLux ShadowAPI applied with inputs:shadow:enable true (its fallback is true) at time t."""
+    if not prim.HasAPI(UsdLux.ShadowAPI):
+        return False
+    return bool(UsdLux.ShadowAPI(prim).GetShadowEnableAttr().Get(t))
+
+
 def light(at: Attrs, prim, kind: str, t):
     """The vrwarp light of a light prim classified as ``kind`` (ambient, directional, point, spot)."""
     try:
@@ -178,6 +202,7 @@ def _light(at: Attrs, prim, kind: str, t):
     diffuse = float(_value(at, prim, api.GetDiffuseAttr(), "inputs:diffuse", t))
     specular = float(_value(at, prim, api.GetSpecularAttr(), "inputs:specular", t))
     minus_z = _floats(-world[:3, 2])
+    shadows = shadowed(prim, t)
     if kind == "directional":
         angle = float(_value(at, prim, UsdLux.DistantLight(prim).GetAngleAttr(), "inputs:angle", t))
         if not normalize and angle != 0.0:
@@ -187,7 +212,7 @@ def _light(at: Attrs, prim, kind: str, t):
         if not np.any(np.asarray(minus_z) != 0):
             raise at.error(prim, "xformOp", "the light's transform collapses its -Z axis")
         return DirectionalLight(direction=minus_z, color=color, intensity=strength, diffuse=diffuse,
-                                specular=specular)
+                                specular=specular, shadows=shadows)
     sphere = UsdLux.SphereLight(prim)
     radius = float(_value(at, prim, sphere.GetRadiusAttr(), "inputs:radius", t))
     if radius < 0:
@@ -197,11 +222,11 @@ def _light(at: Attrs, prim, kind: str, t):
     position = _floats(world[:3, 3])
     if kind == "point":
         return PointLight(position=position, radius=radius, color=color, intensity=strength, diffuse=diffuse,
-                          specular=specular)
+                          specular=specular, shadows=shadows)
     shaping = UsdLux.ShapingAPI(prim)
     tint = shaping.GetShapingFocusTintAttr().Get(t)
     return SpotLight(position=position, axis=minus_z, radius=radius, color=color, intensity=strength,
-                     diffuse=diffuse, specular=specular,
+                     diffuse=diffuse, specular=specular, shadows=shadows,
                      cone_angle=float(_value(at, prim, shaping.GetShapingConeAngleAttr(),
                                              "inputs:shaping:cone:angle", t)),
                      softness=float(_value(at, prim, shaping.GetShapingConeSoftnessAttr(),

@@ -111,6 +111,12 @@ class UsdScene:
         check_names(at, prims)  # after the checks that can refuse the stage: a refusal is one line
         self.field = FieldReader(at, self.volume_prim, self.field_prim)
         self.stats = self.field.stats
+        self.color_field_prim = find_color_field(at, stage, self.volume_prim, self.field_prim)
+        self.color_field_path = str(self.color_field_prim.GetPath()) if self.color_field_prim else None
+        self.color_field = None
+        if self.color_field_prim is not None:  # its reads count in the same stats
+            self.color_field = FieldReader(at, self.volume_prim, self.color_field_prim)
+            self.color_field.stats = self.stats
 
     def warn(self, message: str) -> None:
         """Issue a UsdSceneWarning once per stage."""
@@ -158,11 +164,24 @@ class UsdScene:
             camera = convert.camera(at, self.camera_prim, t)
         else:  # no camera in the stage: a view that frames the volume, at the image's aspect
             camera = Camera.frame(volume, aspect=settings.width / settings.height)
+        crop = convert.crop_box(at, self.volume_prim, t)
+        color_volume = self._color_volume(t, volume)
         try:
-            scene = Scene(volume=volume, transfer=transfer, camera=camera, material=material, lights=lights)
+            scene = Scene(volume=volume, transfer=transfer, camera=camera, material=material, lights=lights,
+                          crop_box=crop, color_volume=color_volume)
         except InputError as exc:
+            if exc.field in ("Scene.crop_box", "Scene.color_volume"):  # said of the Volume's attribute
+                raise at.input_error(exc, self.volume_prim) from None
             raise SceneFileError(f"{self.name}: {exc}", field=exc.field) from None
         return scene, settings
+
+    def _color_volume(self, t, volume):
+        """The colour field's Volume at t (SPEC 11.7): None without one, the volume itself when it is the
+        scalar field's."""
+        if self.color_field is not None:
+            return self.color_field.volume(t)[0]
+        authored = self.attrs.string(self.volume_prim, "vrwarp:transfer:colorField", None)
+        return volume if authored else None
 
     def light_report(self, frame=None) -> list:
         """Per light prim at the frame: (LightInfo, status, light or None); status is 'on',
@@ -292,9 +311,6 @@ def find_camera(at: Attrs, stage, prims, settings):
 
 def check_camera(at: Attrs, prim) -> None:
     cam = UsdGeom.Camera(prim)
-    cp = cam.GetClippingPlanesAttr()
-    if cp.HasAuthoredValue() and len(cp.Get() or []) > 0:
-        at.warn(f"{prim.GetPath()}.clippingPlanes are ignored")
     fs = cam.GetFStopAttr()
     if fs.HasAuthoredValue() and (fs.Get() or 0) > 0:
         at.warn(f"{prim.GetPath()}.fStop > 0: depth of field is not rendered (pinhole camera)")
@@ -352,12 +368,27 @@ def find_volume(at: Attrs, stage, prims):
                                if a.HasAuthoredValue()):
         at.warn(f"{vol.GetPath()} has no {VOLUME_API}: using the default transfer function and material")
     name = at.get(vol, "vrwarp:scalarField")
+    fprim = field_prim(at, stage, vol, name, "vrwarp:scalarField")
+    return vol, fprim, has_api
+
+
+def find_color_field(at: Attrs, stage, vol, scalar_prim):
+    """The field prim that vrwarp:transfer:colorField names (SPEC 11.7), or None when not authored."""
+    name = at.string(vol, "vrwarp:transfer:colorField", None)
+    if not name:
+        return None
+    fprim = field_prim(at, stage, vol, name, "vrwarp:transfer:colorField")
+    return None if fprim.GetPath() == scalar_prim.GetPath() else fprim
+
+
+def field_prim(at: Attrs, stage, vol, name: str, by: str):
+    """The field prim of the Volume's ``field:<name>`` relationship, named by the token attribute ``by``."""
     fields = UsdVol.Volume(vol).GetFieldPaths()
     rel = f"field:{name}"
     if name not in fields:
         have = ", ".join(f"field:{k}" for k in sorted(fields)) or "none"
-        raise at.error(vol, rel, f"no such field relationship (vrwarp:scalarField = {name!r}; "
-                                 f"the Volume has: {have})")
+        where = rel if by == "vrwarp:scalarField" else by  # the scalar field's error names the relationship
+        raise at.error(vol, where, f"no such field relationship {rel} ({by} = {name!r}; the Volume has: {have})")
     fprim = stage.GetPrimAtPath(fields[name])
     if not fprim:
         raise at.error(vol, rel, f"target {fields[name]} does not exist")
@@ -371,7 +402,7 @@ def find_volume(at: Attrs, stage, prims):
         a = fprim.GetAttribute(n)
         if a and a.HasAuthoredValue():
             at.warn(f"{fprim.GetPath()}.{n} is ignored")
-    return vol, fprim, has_api
+    return fprim
 
 
 def _light_kind(at: Attrs, p) -> str:
@@ -452,9 +483,7 @@ def check_light(at: Attrs, p, kind: str) -> None:
     if UsdLux.LightAPI(p).GetFiltersRel().GetTargets():
         at.warn(f"{path}.light:filters: light filters are ignored")
     if p.HasAPI(UsdLux.ShadowAPI):
-        a = UsdLux.ShadowAPI(p).GetShadowEnableAttr()
-        if a.HasAuthoredValue() and any(bool(a.Get(t)) for t in ([Usd.TimeCode.Default()] + a.GetTimeSamples())):
-            at.warn(f"{path}.inputs:shadow:enable: shadows are not rendered")
+        check_shadow(at, p, kind)
     if p.HasAPI(UsdLux.ShapingAPI):
         if kind != "spot":
             at.warn(f"{path}: ShapingAPI on a {p.GetTypeName()} is ignored")
@@ -472,3 +501,19 @@ def check_light(at: Attrs, p, kind: str) -> None:
                 at.warn(f"{path}.{n}: ambient lights have no diffuse/specular multiplier; ignored")
         if UsdLux.DomeLight(p).GetPortalsRel().GetTargets() if p.IsA(UsdLux.DomeLight) else False:
             at.warn(f"{path}.portals are ignored")
+
+
+SHADOW_IGNORED = ("inputs:shadow:color", "inputs:shadow:distance", "inputs:shadow:falloff",
+                  "inputs:shadow:falloffGamma")
+
+
+def check_shadow(at: Attrs, p, kind: str) -> None:
+    """Warnings for the ShadowAPI a light carries: what of it is not rendered (rendering model §13)."""
+    path = p.GetPath()
+    if kind == "ambient":
+        at.warn(f"{path}: ShadowAPI on a {p.GetTypeName()} is ignored (ambient light is never shadowed)")
+        return
+    for n in SHADOW_IGNORED:
+        a = p.GetAttribute(n)
+        if a and a.HasAuthoredValue():
+            at.warn(f"{path}.{n} is ignored (shadows are the volume's own transmittance)")

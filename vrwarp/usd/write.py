@@ -69,10 +69,13 @@ def write_scene(path, scene: Scene, settings: RenderSettings, data_name: str | N
     if path.suffix.lower() not in (".usda", ".usd", ".usdc"):
         raise SceneFileError(f"--save-usd {path}: expected a .usda, .usd or .usdc name")
     data = path.with_name(data_name or f"{path.stem}.npy")
+    color_data = data.with_name(f"{data.stem}_color.npy") if scene.color_volume is not None else None
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
         if source is None:
             np.save(data, np.asarray(scene.volume.host_values()), allow_pickle=False)
+        if color_data is not None:
+            np.save(color_data, np.asarray(scene.color_volume.host_values()), allow_pickle=False)
         stage = Usd.Stage.CreateNew(str(path))
     except Exception as exc:  # noqa: BLE001 - OSError or USD's Tf errors: one message naming the file
         raise SceneFileError(f"{path}: cannot write the USD scene: {exc}") from None
@@ -84,6 +87,8 @@ def write_scene(path, scene: Scene, settings: RenderSettings, data_name: str | N
     _camera(stage, scene)
     _lights(stage, scene)
     _volume(stage, scene, settings, data.name, source, path.parent)
+    if color_data is not None:
+        _color_field(stage, scene, color_data.name)
     _settings(stage, settings)
     stage.GetRootLayer().Save()
     return path
@@ -101,6 +106,8 @@ def _camera(stage, scene: Scene) -> None:
     cam.GetClippingRangeAttr().Set(Gf.Vec2f(*(float(v) for v in c.clipping_range)))
     if c.exposure_scale != 1.0:
         cam.GetExposureAttr().Set(float(math.log2(c.exposure_scale)))
+    if c.clipping_planes:  # camera space, as UsdGeom has them
+        cam.GetClippingPlanesAttr().Set([Gf.Vec4f(*plane) for plane in c.clipping_planes])
     _set_transform(cam.GetPrim(), c.world_from_camera)
 
 
@@ -120,26 +127,33 @@ def _lights(stage, scene: Scene) -> None:
         if isinstance(light, AmbientLight):
             _light_common(UsdLux.DomeLight.Define(stage, where), light.color, light.intensity)
             continue
-        if isinstance(light, DirectionalLight):
-            d = UsdLux.DistantLight.Define(stage, where)
-            d.CreateAngleAttr(0.0)
-            _light_common(d, light.color, light.intensity, light.diffuse, light.specular)
-            _set_transform(d.GetPrim(), _facing(light.direction))
-            continue
-        s = UsdLux.SphereLight.Define(stage, where)
-        s.CreateRadiusAttr(float(light.radius))
-        s.CreateTreatAsPointAttr(light.radius == 0.0)
-        _light_common(s, light.color, light.intensity, light.diffuse, light.specular)
-        axis = light.axis if isinstance(light, SpotLight) else (0.0, 0.0, -1.0)
-        _set_transform(s.GetPrim(), _facing(axis, light.position))
-        if isinstance(light, SpotLight):
-            shaping = UsdLux.ShapingAPI.Apply(s.GetPrim())
-            shaping.CreateShapingConeAngleAttr(float(light.cone_angle))
-            shaping.CreateShapingConeSoftnessAttr(float(light.softness))
-            shaping.CreateShapingFocusAttr(float(light.focus))
-            shaping.CreateShapingFocusTintAttr(Gf.Vec3f(*(float(v) for v in light.focus_tint)))
-        elif not isinstance(light, PointLight):  # pragma: no cover - the four kinds are all there is
-            raise SceneFileError(f"--save-usd: cannot write a {type(light).__name__}")
+        _light(stage, where, light)
+        if light.shadows:  # ShadowAPI applied means on (its enable falls back to true); authored for clarity
+            UsdLux.ShadowAPI.Apply(stage.GetPrimAtPath(where)).CreateShadowEnableAttr(True)
+
+
+def _light(stage, where: str, light) -> None:
+    """A directional, point or spot light at ``where``."""
+    if isinstance(light, DirectionalLight):
+        d = UsdLux.DistantLight.Define(stage, where)
+        d.CreateAngleAttr(0.0)
+        _light_common(d, light.color, light.intensity, light.diffuse, light.specular)
+        _set_transform(d.GetPrim(), _facing(light.direction))
+        return
+    if not isinstance(light, PointLight):  # pragma: no cover - the four kinds are all there is
+        raise SceneFileError(f"--save-usd: cannot write a {type(light).__name__}")
+    s = UsdLux.SphereLight.Define(stage, where)
+    s.CreateRadiusAttr(float(light.radius))
+    s.CreateTreatAsPointAttr(light.radius == 0.0)
+    _light_common(s, light.color, light.intensity, light.diffuse, light.specular)
+    axis = light.axis if isinstance(light, SpotLight) else (0.0, 0.0, -1.0)
+    _set_transform(s.GetPrim(), _facing(axis, light.position))
+    if isinstance(light, SpotLight):
+        shaping = UsdLux.ShapingAPI.Apply(s.GetPrim())
+        shaping.CreateShapingConeAngleAttr(float(light.cone_angle))
+        shaping.CreateShapingConeSoftnessAttr(float(light.softness))
+        shaping.CreateShapingFocusAttr(float(light.focus))
+        shaping.CreateShapingFocusTintAttr(Gf.Vec3f(*(float(v) for v in light.focus_tint)))
 
 
 def _attr(prim, name, type_name, value, uniform: bool = False):
@@ -164,6 +178,7 @@ def _volume(stage, scene: Scene, settings: RenderSettings, data_file: str, sourc
     _attr(prim, "vrwarp:transfer:scale", Sdf.ValueTypeNames.Token, tf.scale, uniform=True)
     if tf.unit_distance is not None:
         _attr(prim, "vrwarp:transfer:opacityUnitDistance", F, float(tf.unit_distance))
+    _beyond(prim, scene)
     _attr(prim, "vrwarp:shading:enable", Sdf.ValueTypeNames.Bool, bool(mat.shading))
     for name in ("ka", "kd", "ks", "shininess"):
         _attr(prim, f"vrwarp:shading:{name}", F, float(getattr(mat, name)))
@@ -172,6 +187,31 @@ def _volume(stage, scene: Scene, settings: RenderSettings, data_file: str, sourc
     if source is not None:
         _field_file(field, source, folder)
         return
+    _npy_field(field, v, data_file)
+
+
+def _beyond(prim, scene: Scene) -> None:
+    """The Volume's attributes of the effects beyond the paper (rendering model §13), where present."""
+    tf = scene.transfer
+    if tf.has_gradient_opacity:
+        _attr(prim, "vrwarp:transfer:gradientOpacityPositions", Sdf.ValueTypeNames.FloatArray,
+              tf.gradient_opacity_positions.tolist())
+        _attr(prim, "vrwarp:transfer:gradientOpacities", Sdf.ValueTypeNames.FloatArray, tf.gradient_opacities.tolist())
+    if scene.crop_box is not None:
+        _attr(prim, "vrwarp:cropBox", Sdf.ValueTypeNames.Float3Array, [Gf.Vec3f(*c) for c in scene.crop_box])
+
+
+def _color_field(stage, scene: Scene, data_file: str) -> None:
+    """The colour field (SPEC 11.7): a second field prim on the same grid, named by vrwarp:transfer:colorField."""
+    vol = UsdVol.Volume(stage.GetPrimAtPath("/World/Volume"))
+    field = stage.DefinePrim("/World/Volume/color", "VrwarpArrayFieldAsset")
+    vol.CreateFieldRelationship("color", field.GetPath())
+    _attr(vol.GetPrim(), "vrwarp:transfer:colorField", Sdf.ValueTypeNames.Token, "color", uniform=True)
+    _npy_field(field, scene.color_volume, data_file)
+
+
+def _npy_field(field, v, data_file: str) -> None:
+    """A field prim reading ``data_file`` (an .npy beside the stage) on the grid of Volume ``v``."""
     field.CreateAttribute("filePath", Sdf.ValueTypeNames.Asset).Set(Sdf.AssetPath(data_file))
     _attr(field, "vrwarp:fileFormat", Sdf.ValueTypeNames.Token, "npy", uniform=True)
     _attr(field, "vrwarp:dimensions", Sdf.ValueTypeNames.Int3, Gf.Vec3i(*v.shape))
@@ -217,6 +257,8 @@ def _settings(stage, settings: RenderSettings) -> None:
     _attr(prim, "vrwarp:render:background", Sdf.ValueTypeNames.Color3f, Gf.Vec3f(*settings.background))
     if settings.jitter:
         _attr(prim, "vrwarp:render:jitter", Sdf.ValueTypeNames.Bool, True, uniform=True)
+    if settings.blend != "composite":
+        _attr(prim, "vrwarp:render:blend", Sdf.ValueTypeNames.Token, settings.blend, uniform=True)
     product = UsdRender.Product.Define(stage, "/Render/Settings/Product")
     product.CreateProductNameAttr(f"{Path(stage.GetRootLayer().realPath).stem}.png")
     rs.CreateProductsRel().SetTargets([product.GetPath()])
