@@ -1,4 +1,4 @@
-"""An independent float64 NumPy reference renderer for SPEC.md sections 1-8.
+"""An independent float64 NumPy reference renderer for SPEC.md sections 1-8 and 11.3-11.7.
 
 Independence is the point of this module: it reads only the raw input fields
 of vrwarp's scene dataclasses (``Volume.values/grid/world_from_grid``,
@@ -10,10 +10,11 @@ calls no helper method of the package (no ``axes()``, ``bounds()``,
 
 Structure: small plain functions (camera rays, cell lookup, trilinear and
 nearest reconstruction, node gradients, transfer function, lights, shading,
-opacity correction, compositing) that kernel-level tests can use one by one,
-and :func:`render_reference`, which strings them together the way SPEC 6
-describes: all pixel rays advance together, one plane parallel to the screen
-at a time, front to back.
+opacity correction, compositing, clipping, shadow rays) that kernel-level tests
+can use one by one, and :func:`render_reference`, which strings them together
+the way SPEC 6 describes: all pixel rays advance together, one plane parallel to
+the screen at a time, front to back (``_Frame`` sets up rays and planes,
+``_CompositeSweep`` and ``_BlendSweep`` sweep them).
 
 Interpretations of points where the SPEC leaves room (also noted inline):
 
@@ -36,6 +37,13 @@ Interpretations of points where the SPEC leaves room (also noted inline):
   the previous T, applied to every live sample.
 * Early termination: on plane k a pixel is live when ``T >= eps_T`` with the T
   left by planes 0..k-1; with ``eps_T = 0`` every in-domain sample is live.
+* Effects beyond the paper (SPEC 11, rendering model §13): a sample is *present* when it is in the
+  domain and no clipping plane (camera space = ``inv(world_from_camera)`` of the world point) or the
+  crop box cuts it off; only present samples are live, and for pre-integration a cut sample ends a run
+  of segments like the domain's boundary. Gradient opacity multiplies ``a`` by ``g(|g_local|)`` of the
+  same interpolated node gradient as the normals. Shadows: :func:`shadow_transmittance` (a fixed-step
+  march of the transfer function's own opacity; no gradient opacity on shadow rays). Blend modes:
+  :class:`_BlendSweep` (the colour field's value and the gradient norm are reduced with the value).
 
 Besides the image, :func:`render_reference` can return diagnostics
 (``return_info=True``): per-pixel *margins* to every discontinuity of the
@@ -58,6 +66,8 @@ __all__ = [
     "max_gradient_norm", "world_gradient", "normals", "tf_eval", "smoothstep", "light_kind", "light_strength",
     "light_terms", "spot_cone_margin", "shade", "opacity_correction", "composite_step", "composite",
     "render_reference", "fragile_pixels", "jitter_offsets", "segment_integral", "composite_segments",
+    "SHADOW_STEP_FRACTION", "lookup_position", "gradient_opacity", "clip_plane_values", "crop_box_distance",
+    "cut_off", "shadow_transmittance",
 ]
 
 
@@ -521,6 +531,114 @@ def composite_segments(C, T, I_front, I_back, mean_front, mean_back, ratio, leng
     return C, T * A2
 
 
+# ----------------------------------------------------------------------------- effects beyond the paper (§13)
+
+
+# The shadow marcher's fixed step: this fraction of the smallest node spacing (local units), times s in
+# world units (rendering model §4). A midpoint rule, so its error falls as the step squared; the tests
+# measure it by halving the step (tests/test_beyond_host.py, tests/test_beyond_render.py).
+SHADOW_STEP_FRACTION = 1.0 / 8.0
+
+
+def lookup_position(tf, v) -> np.ndarray:
+    """Where the knots are looked up (SPEC 4): the value, or log10 of it for ``scale="log10"`` (values <= 0: -inf)."""
+    if getattr(tf, "scale", "linear") == "log10":
+        with np.errstate(divide="ignore", invalid="ignore"):
+            return np.where(v > 0, np.log10(np.where(v > 0, v, 1.0)), -np.inf)
+    return v
+
+
+def gradient_opacity(tf, g_local: np.ndarray) -> np.ndarray:
+    """g(|grad v|) (SPEC 11.5) of local sample gradients (M, 3): linear between the knots, clamped outside
+    (always linear); ones without gradient-opacity knots."""
+    positions = getattr(tf, "gradient_opacity_positions", None)
+    if positions is None:
+        return np.ones(np.shape(g_local)[0])
+    norm = np.sqrt(np.sum(g_local * g_local, axis=-1))
+    return tf_eval(positions, tf.gradient_opacities, norm, "linear")
+
+
+def clip_plane_values(camera, p_world: np.ndarray) -> np.ndarray:
+    """(M, n): ``a x + b y + c z + d`` of each clipping plane at the camera-space points of world points p
+    (SPEC 11.6). Camera space is the camera's local space, ``inv(world_from_camera) @ [p, 1]``."""
+    planes = np.asarray(getattr(camera, "clipping_planes", ()), dtype=np.float64).reshape(-1, 4)
+    cam_from_world = np.linalg.inv(np.asarray(camera.world_from_camera, dtype=np.float64))
+    q = np.asarray(p_world, dtype=np.float64).reshape(-1, 3) @ cam_from_world[:3, :3].T + cam_from_world[:3, 3]
+    return q @ planes[:, :3].T + planes[:, 3]
+
+
+def crop_box_distance(crop_box, p_local: np.ndarray) -> np.ndarray:
+    """Box distance of local points (M, 3) to the crop box: <= 0 inside the closed box (SPEC 11.6)."""
+    lo = np.asarray(crop_box[0], dtype=np.float64)
+    hi = np.asarray(crop_box[1], dtype=np.float64)
+    return np.max(np.maximum(lo - p_local, p_local - hi), axis=-1)
+
+
+def cut_off(scene, p_world: np.ndarray, p_local: np.ndarray) -> np.ndarray:
+    """(M,) bool: the samples a clipping plane or the crop box cuts off (SPEC 11.6)."""
+    cut = np.zeros(np.shape(p_local)[0], dtype=bool)
+    if getattr(scene.camera, "clipping_planes", ()):
+        cut |= np.any(clip_plane_values(scene.camera, p_world) < 0.0, axis=-1)
+    if getattr(scene, "crop_box", None) is not None:
+        cut |= crop_box_distance(scene.crop_box, p_local) > 0.0
+    return cut
+
+
+def _exit_distance(p_local, d_local, lo, hi) -> np.ndarray:
+    """World length along the ray ``p + t d`` (d: local displacement per world length) to the box's boundary
+    (p inside the closed box; 0 where it is on a face it leaves by)."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t_lo = (lo - p_local) / d_local
+        t_hi = (hi - p_local) / d_local
+    t_axis = np.where(d_local != 0.0, np.maximum(t_lo, t_hi), np.inf)
+    return np.maximum(np.min(t_axis, axis=-1), 0.0)
+
+
+def shadow_transmittance(values, axes, world_from_grid, tf, l_ref: float, light, p_world, *, recon=None,
+                         step_fraction: float | None = None) -> np.ndarray:
+    """(M,) ``exp(-integral of tau)`` from world points p toward ``light`` (SPEC 11.4), by brute force.
+
+    ``tau(v) = -ln(1 - a(v)) / (s L_ref)`` per world length, ``a`` the transfer function's own opacity of
+    the reconstructed value: the shadow ray carries no gradient opacity (it would need a gradient at every
+    step of every shadow ray, and a shadow that depends on the lit point's viewing transfer function
+    only; gradient opacity is a way to *see* boundaries, not matter that absorbs differently). The segment
+    ends at the domain's boundary (directional: against the light's direction) or, for point and spot
+    lights, at the light if that comes first; nothing outside the domain absorbs. A fixed step of
+    ``step_fraction`` (default :data:`SHADOW_STEP_FRACTION`) of the smallest node spacing, midpoint rule.
+    """
+    recon = trilinear if recon is None else recon
+    step_fraction = SHADOW_STEP_FRACTION if step_fraction is None else step_fraction
+    p = np.asarray(p_world, dtype=np.float64).reshape(-1, 3)
+    m = np.asarray(world_from_grid, dtype=np.float64)
+    lin_inv = np.linalg.inv(m[:3, :3])
+    s = world_scale(m)
+    lo, hi = np.array([a[0] for a in axes]), np.array([a[-1] for a in axes])
+    if light_kind(light) == "directional":
+        d = np.asarray(light.direction, dtype=np.float64)
+        to_light = np.broadcast_to(-d / np.linalg.norm(d), p.shape)
+        reach = np.full(p.shape[0], np.inf)
+    else:
+        delta = np.asarray(light.position, dtype=np.float64) - p
+        reach = np.sqrt(np.sum(delta * delta, axis=-1))
+        to_light = np.where((reach > 0)[:, None], delta / np.where(reach > 0, reach, 1.0)[:, None], 0.0)
+    p_local = (p - m[:3, 3]) @ lin_inv.T
+    d_local = to_light @ lin_inv.T
+    length = np.minimum(_exit_distance(p_local, d_local, lo, hi), reach)
+    h = step_fraction * float(min(np.min(np.diff(a)) for a in axes)) * s
+    n = np.ceil(length / h).astype(np.int64)
+    step = np.where(n > 0, length / np.maximum(n, 1), 0.0)
+    optical = np.zeros(p.shape[0])
+    for j in range(int(n.max()) if n.size else 0):
+        on = j < n
+        t = (j + 0.5) * step[on]
+        v = recon(values, *axes, p_local[on] + t[:, None] * d_local[on])
+        a = tf_eval(tf.opacity_positions, tf.opacities, lookup_position(tf, v), tf.interpolation)
+        with np.errstate(divide="ignore"):
+            tau = -np.log1p(-np.minimum(a, 1.0)) / (s * l_ref)
+        optical[on] += tau * step[on]
+    return np.exp(-optical)
+
+
 # ----------------------------------------------------------------------------- the renderer
 
 
@@ -528,8 +646,315 @@ def _setting(settings, name, default):
     return getattr(settings, name, default) if settings is not None else default
 
 
+MARGINS = ("face", "nearest", "tf_knot", "cone", "n_dot_l", "termination", "clip", "blend")
+
+
+class _Frame:
+    """What one reference frame derives from the scene's raw fields before its sweep (SPEC 1-6, 11)."""
+
+    def __init__(self, scene, settings):
+        self.scene, self.settings = scene, settings
+        self.width, self.height = int(settings.width), int(settings.height)
+        vol, tf, cam = scene.volume, scene.transfer, scene.camera
+        self.values = np.asarray(vol.values, dtype=np.float64)
+        self.axes = grid_axes(vol.grid, self.values.shape)
+        self.m_wg = np.asarray(vol.world_from_grid, dtype=np.float64)
+        self.lin_inv = np.linalg.inv(self.m_wg[:3, :3])
+        self.s = world_scale(self.m_wg)
+        self.l_ref = unit_distance(tf, self.axes)
+        self.lo = np.array([a[0] for a in self.axes])
+        self.hi = np.array([a[-1] for a in self.axes])
+        self.extent = float(np.max(self.hi - self.lo))
+        if settings.interpolation not in ("trilinear", "nearest"):
+            raise ValueError(f"unknown interpolation {settings.interpolation!r}")
+        self.recon = trilinear if settings.interpolation == "trilinear" else nearest
+        color_volume = getattr(scene, "color_volume", None)
+        self.color_values = None if color_volume is None else np.asarray(color_volume.values, dtype=np.float64)
+        self.clipping = bool(getattr(cam, "clipping_planes", ())) or getattr(scene, "crop_box", None) is not None
+        self._rays(cam)
+        self._slabs(cam)
+
+    def _rays(self, cam):
+        self.eye, _, _, self.fwd = camera_frame(cam)
+        orig, dirs = camera_rays(cam, self.width, self.height)
+        self.P = self.width * self.height
+        self.orig = orig.reshape(self.P, 3)
+        self.dirs = dirs.reshape(self.P, 3)
+        self.cos_df = self.dirs @ self.fwd  # dot(d, f) > 0
+        self.base = (self.orig - self.eye) @ self.fwd  # dot(o - eye, f): 0 (orthographic: to rounding)
+        jitter = _setting(self.settings, "jitter", False)
+        self.jitter = jitter_offsets(self.width, self.height) if jitter else np.zeros(self.P)
+
+    def _slabs(self, cam):
+        sd = self.settings.sampling_distance if self.settings.sampling_distance is not None else self.l_ref
+        self.slabs = slab_planes(domain_corners(self.axes, self.m_wg), self.eye, self.fwd, cam.clipping_range,
+                                 dt_world=float(sd) * self.s, samples_per_ray=self.settings.samples_per_ray)
+        self.info = {"s": self.s, "l_ref": self.l_ref, "t_near": None, "t_far": None, "dt": None, "n_planes": 0}
+        if self.slabs is not None:
+            t_near, t_far, dt, n_planes = self.slabs
+            self.info.update(t_near=t_near, t_far=t_far, dt=dt, n_planes=n_planes)
+            self.seg_len = dt / self.cos_df if cam.projection == "perspective" else np.full(self.P, dt)
+
+    def plane_points(self, k):
+        """Plane k's samples: world and local points, box distance, in the domain, and present (in the
+        domain and not cut off, SPEC 11.6)."""
+        t_near, _, dt, _ = self.slabs
+        tk = t_near + (k + 0.5 + self.jitter) * dt  # per ray: jitter moves its planes (rendering model §12)
+        ray_s = (tk - self.base) / self.cos_df
+        pw = self.orig + ray_s[:, None] * self.dirs
+        pl = (pw - self.m_wg[:3, 3]) @ self.lin_inv.T
+        box = np.max(np.maximum(self.lo - pl, pl - self.hi), axis=-1)  # <= 0 inside the closed box
+        inside = box <= 0.0
+        present = inside & ~cut_off(self.scene, pw, pl) if self.clipping else inside
+        return pw, pl, box, inside, present
+
+    def colour_lookup(self, q, v):
+        """Where the TF colour is looked up at local points q: the value, or the colour field's (SPEC 11.7)."""
+        w = v if self.color_values is None else self.recon(self.color_values, *self.axes, q)
+        return lookup_position(self.scene.transfer, w)
+
+    def clip_margin(self, pw, pl):
+        """Relative distance of samples to the clipping planes and crop-box faces."""
+        out = np.full(pl.shape[0], np.inf)
+        planes = np.asarray(getattr(self.scene.camera, "clipping_planes", ()), dtype=np.float64).reshape(-1, 4)
+        if planes.size:
+            dist = np.abs(clip_plane_values(self.scene.camera, pw)) / np.linalg.norm(planes[:, :3], axis=-1)
+            out = np.minimum(out, np.min(dist, axis=-1) / (self.s * self.extent))
+        if getattr(self.scene, "crop_box", None) is not None:
+            out = np.minimum(out, np.abs(crop_box_distance(self.scene.crop_box, pl)) / self.extent)
+        return out
+
+    def image(self, rgb, alpha):
+        return np.concatenate([rgb, alpha[:, None]], axis=1).reshape(self.height, self.width, 4)
+
+
+class _CompositeSweep:
+    """SPEC 6's front-to-back sweep (physical, paper or pre-integrated compositing) with the effects of
+    SPEC 11.4-11.7: one plane at a time over all rays, only the live samples processed."""
+
+    def __init__(self, fr: _Frame):
+        self.fr = fr
+        scene, P = fr.scene, fr.P
+        self.tf, self.mat, self.lights = scene.transfer, scene.material, scene.lights
+        self.mode = fr.settings.compositing
+        self.eps_t = float(fr.settings.early_termination)
+        self.shading = bool(self.mat.shading)
+        self.need_normals = self.shading and any(light_kind(l) != "ambient" for l in self.lights)
+        self.has_go = getattr(self.tf, "gradient_opacity_positions", None) is not None
+        if self.mode == "preintegrated" and (self.has_go or fr.color_values is not None):
+            raise ValueError("pre-integrated compositing has no gradient opacity or colour field (rendering model §13)")
+        need_grads = self.need_normals or self.has_go
+        self.grads = node_gradients(fr.values, *fr.axes) if need_grads else None
+        self.g_eps = 1e-6 * max_gradient_norm(self.grads) if self.need_normals else 0.0
+        self.shadowed = [self.shading and light_kind(l) != "ambient" and bool(getattr(l, "shadows", False))
+                         for l in self.lights]
+        self.knots = np.concatenate([np.asarray(self.tf.color_positions, float),
+                                     np.asarray(self.tf.opacity_positions, float)])
+        self.vrange = float(fr.values.max() - fr.values.min()) or 1.0
+        self.C, self.T = np.zeros((P, 3)), np.ones(P)
+        self.margins = {k: np.full(P, np.inf) for k in MARGINS}
+        self.paper_clamped = False
+        self.terminated = np.zeros(P, dtype=bool)  # present but dead by termination
+        # pre-integration: the lookup position, world point and gradient of each ray's sample on the last
+        # plane (planes with present samples are consecutive, so the sample before a live one is the last plane's)
+        self.prev_at = np.full(P, np.nan)
+        self.prev_present = np.zeros(P, dtype=bool)
+        self.prev_pw = np.zeros((P, 3))
+        self.prev_g = np.zeros((P, 3))
+
+    def run(self):
+        for k in range(self.fr.slabs[3]):
+            self.plane(k)
+        return self
+
+    def _min_margin(self, name, idx, value):
+        self.margins[name][idx] = np.minimum(self.margins[name][idx], value)
+
+    def plane(self, k):
+        fr, tf = self.fr, self.tf
+        pw, pl, box, _, present = fr.plane_points(k)
+        has_prev, self.prev_present = self.prev_present, present
+        if self.eps_t > 0:
+            tm = np.abs(self.T - self.eps_t) / self.eps_t
+            self._min_margin("termination", present, tm[present])
+        live = present & (self.T >= self.eps_t)
+        self.terminated |= present & ~live
+        idx = np.nonzero(live)[0]
+        if idx.size == 0:
+            return
+        q = pl[idx]
+        self._geometry_margins(idx, pw, pl, q, box)
+        v = fr.recon(fr.values, *fr.axes, q)
+        if tf.interpolation == "constant":
+            self._min_margin("tf_knot", idx, np.min(np.abs(v[:, None] - self.knots[None, :]), axis=1) / self.vrange)
+        at = lookup_position(tf, v)  # where the knots are looked up
+        col = tf_eval(tf.color_positions, tf.colors, fr.colour_lookup(q, v), tf.interpolation)
+        a = tf_eval(tf.opacity_positions, tf.opacities, at, tf.interpolation)
+        g = fr.recon(self.grads, *fr.axes, q) if self.grads is not None else None
+        if self.has_go:
+            a = a * gradient_opacity(tf, g)  # before the unit-distance correction (SPEC 11.5)
+        if self.mode == "preintegrated":
+            self._preintegrated(k, idx, pw, at, g, has_prev[idx])
+        else:
+            I = self._shade_point(idx, pw, col, g)
+            c2, t2, cl = composite_step(self.C[idx], self.T[idx], I, a, fr.seg_len[idx], fr.s, fr.l_ref, self.mode)
+            self.C[idx], self.T[idx] = c2, t2
+            self.paper_clamped |= bool(np.any(cl))
+        self.prev_at[:] = np.nan
+        self.prev_at[idx] = at
+        self.prev_pw = pw
+
+    def _geometry_margins(self, idx, pw, pl, q, box):
+        fr = self.fr
+        self._min_margin("face", idx, np.abs(box[idx]) / fr.extent)
+        if fr.settings.interpolation == "nearest":
+            self._min_margin("nearest", idx, np.min(np.stack([np.abs(nearest_index(c, q[:, a])[1])
+                                                              for a, c in enumerate(fr.axes)]), axis=0))
+        if fr.clipping:
+            self._min_margin("clip", idx, fr.clip_margin(pw[idx], pl[idx]))
+
+    def _light_scale(self, p):
+        """Per light: the shadow's transmittance at world points p (SPEC 11.4), or None (unshadowed)."""
+        if not any(self.shadowed):
+            return None
+        fr = self.fr
+        return [shadow_transmittance(fr.values, fr.axes, fr.m_wg, self.tf, fr.l_ref, light, p, recon=fr.recon)
+                if on else None for light, on in zip(self.lights, self.shadowed)]
+
+    def _normals(self, idx, g):
+        view = -self.fr.dirs[idx]
+        if self.need_normals:
+            nrm, has = normals(g, self.fr.m_wg, view, self.g_eps)
+        else:
+            nrm, has = np.zeros((idx.size, 3)), np.zeros(idx.size, dtype=bool)
+        return view, nrm, has
+
+    def _shade_point(self, idx, pw, col, g):
+        """I of point samples (SPEC 5, shadows 11.4), and the margins of the lighting's switches."""
+        if not self.shading:
+            return col
+        view, nrm, has = self._normals(idx, g)
+        p = pw[idx]
+        self._light_margins(idx, p, nrm, has)
+        return shade(col, nrm, has, view, p, self.lights, self.mat, self._light_scale(p))
+
+    def _light_margins(self, idx, p, nrm, has):
+        for light in self.lights:
+            if light_kind(light) == "spot":
+                self._min_margin("cone", idx, spot_cone_margin(light, p))
+            if light_kind(light) != "ambient" and float(self.mat.ks) > 0 and float(light.specular) > 0:
+                L, _, _ = light_terms(light, p)
+                self._min_margin("n_dot_l", idx, np.where(has, np.abs(np.sum(nrm * L, axis=-1)), np.inf))
+
+    def _preintegrated(self, k, idx, pw, at, g, has_front):
+        """Rendering model §12: the segment ending at each live sample, lit at its middle; a cut sample
+        ends a run of segments as the domain's boundary does (rendering model §13)."""
+        fr, tf = self.fr, self.tf
+        front = np.where(has_front, self.prev_at[idx], at)
+        mean_f, col = segment_integral(tf, front, at)
+        mean_b, col_b = segment_integral(tf, at, at)
+        n_planes = fr.slabs[3]
+        last = ~fr.plane_points(k + 1)[4][idx] if k + 1 < n_planes else np.ones(idx.size, dtype=bool)
+        length_f = np.where(has_front, 1.0, 0.5)
+        I, I_b = col, col_b
+        if self.shading:
+            view, nrm, has = self._normals(idx, g)
+            p_seg = np.where(has_front[:, None], 0.5 * (self.prev_pw[idx] + pw[idx]), pw[idx])
+            n_seg, has_seg = nrm, has
+            if self.need_normals:  # the segment lit with the mean of its ends' gradients
+                g_seg = np.where(has_front[:, None], 0.5 * (self.prev_g[idx] + g), g)
+                n_seg, has_seg = normals(g_seg, fr.m_wg, view, self.g_eps)
+                self.prev_g[idx] = g
+            I = shade(col, n_seg, has_seg, view, p_seg, self.lights, self.mat, self._light_scale(p_seg))
+            I_b = shade(col_b, nrm, has, view, pw[idx], self.lights, self.mat, self._light_scale(pw[idx]))
+            self._light_margins(idx, pw[idx], nrm, has)
+        self.C[idx], self.T[idx] = composite_segments(self.C[idx], self.T[idx], I, I_b, mean_f, mean_b,
+                                                      fr.seg_len[idx] / (fr.s * fr.l_ref), length_f, last)
+
+
+class _BlendSweep:
+    """SPEC 11.3: one value per ray from its present samples (mip: the largest, minip: the smallest,
+    average: their mean), shown with its raw TF colour and opacity, unshaded; no early termination.
+
+    The colour field's value and the gradient norm (for gradient opacity) are reduced with the value:
+    mip and minip take them at the sample where the value is first (front to back) the largest / smallest,
+    average takes their means over the same samples.
+    """
+
+    def __init__(self, fr: _Frame):
+        self.fr, self.tf = fr, fr.scene.transfer
+        self.mode = _setting(fr.settings, "blend", "composite")
+        self.has_go = getattr(self.tf, "gradient_opacity_positions", None) is not None
+        self.grads = node_gradients(fr.values, *fr.axes) if self.has_go else None
+        P = fr.P
+        self.count = np.zeros(P)
+        self.value = np.full(P, np.nan)  # the running best (mip, minip) or sum (average)
+        self.colour_value = np.zeros(P)
+        self.gradient_norm = np.zeros(P)
+        self.margins = {k: np.full(P, np.inf) for k in MARGINS}
+        self.vrange = float(fr.values.max() - fr.values.min()) or 1.0
+
+    def run(self):
+        for k in range(self.fr.slabs[3]):
+            self.plane(k)
+        return self
+
+    def plane(self, k):
+        fr = self.fr
+        pw, pl, box, _, present = fr.plane_points(k)
+        idx = np.nonzero(present)[0]
+        if idx.size == 0:
+            return
+        q = pl[idx]
+        self.margins["face"][idx] = np.minimum(self.margins["face"][idx], np.abs(box[idx]) / fr.extent)
+        if fr.clipping:
+            self.margins["clip"][idx] = np.minimum(self.margins["clip"][idx], fr.clip_margin(pw[idx], pl[idx]))
+        v = fr.recon(fr.values, *fr.axes, q)
+        w = v if fr.color_values is None else fr.recon(fr.color_values, *fr.axes, q)
+        gn = np.zeros(idx.size)
+        if self.has_go:
+            g = fr.recon(self.grads, *fr.axes, q)
+            gn = np.sqrt(np.sum(g * g, axis=-1))
+        self._reduce(idx, v, w, gn)
+
+    def _reduce(self, idx, v, w, gn):
+        first = self.count[idx] == 0
+        self.count[idx] += 1
+        if self.mode == "average":
+            self.value[idx] = np.where(first, v, self.value[idx] + v)
+            self.colour_value[idx] += w
+            self.gradient_norm[idx] += gn
+            return
+        best = self.value[idx]
+        if (self.fr.color_values is not None or self.has_go) and np.any(~first):
+            gap = np.where(first, np.inf, np.abs(v - best) / self.vrange)  # a near tie can switch the sample
+            self.margins["blend"][idx] = np.minimum(self.margins["blend"][idx], gap)
+        better = first | ((v > best) if self.mode == "mip" else (v < best))  # strict: the first one wins ties
+        sel = idx[better]
+        self.value[sel], self.colour_value[sel], self.gradient_norm[sel] = v[better], w[better], gn[better]
+
+    def result(self):
+        """(rgb, alpha) per ray: ``exposure (c(v*) a(v*) + (1 - a(v*)) background)``, alpha ``a(v*)``;
+        the background with alpha 0 where a ray has no present sample."""
+        fr, tf = self.fr, self.tf
+        found = self.count > 0
+        n = np.maximum(self.count, 1.0)
+        mean = self.mode == "average"
+        v = np.where(found, self.value / n if mean else self.value, 0.0)
+        w = self.colour_value / n if mean else self.colour_value
+        gn = self.gradient_norm / n if mean else self.gradient_norm
+        a = tf_eval(tf.opacity_positions, tf.opacities, lookup_position(tf, v), tf.interpolation)
+        if self.has_go:
+            a = a * tf_eval(tf.gradient_opacity_positions, tf.gradient_opacities, gn, "linear")
+        c = tf_eval(tf.color_positions, tf.colors, lookup_position(tf, w), tf.interpolation)
+        a = np.where(found, a, 0.0)
+        background = np.asarray(fr.settings.background, dtype=np.float64)
+        rgb = float(fr.scene.camera.exposure_scale) * (c * a[:, None] + (1.0 - a)[:, None] * background)
+        return rgb, a
+
+
 def render_reference(scene, settings, *, return_info: bool = False):
-    """Render ``scene`` with ``settings`` per SPEC 1-8 in float64: (H, W, 4) linear RGB + alpha.
+    """Render ``scene`` with ``settings`` per SPEC 1-8 and 11 in float64: (H, W, 4) linear RGB + alpha.
 
     With ``return_info=True`` returns ``(image, info)`` where info holds the slab
     set-up (``t_near, t_far, dt, n_planes``), ``s``, ``l_ref``, ``paper_clamped``
@@ -543,163 +968,37 @@ def render_reference(scene, settings, *, return_info: bool = False):
     * ``tf_knot``: |v - knot| / data value range for constant-TF knots (constant mode only);
     * ``cone``: |theta - theta_c| in radians for hard-edged spots;
     * ``n_dot_l``: |N.L| where the specular switch ``N.L > 0`` matters (ks > 0);
-    * ``termination``: |T - eps_T| / eps_T on in-domain planes (eps_T > 0 only).
+    * ``termination``: |T - eps_T| / eps_T on in-domain planes (eps_T > 0 only);
+    * ``clip``: distance to a clipping plane or a crop-box face / the box's extent (world or local);
+    * ``blend``: |v - best so far| / value range where mip / minip pick the sample of a second quantity
+      (a colour field, gradient opacity).
     """
-    width, height = int(settings.width), int(settings.height)
-    vol, tf, mat, cam = scene.volume, scene.transfer, scene.material, scene.camera
-    values = np.asarray(vol.values, dtype=np.float64)
-    axes = grid_axes(vol.grid, values.shape)
-    x, y, z = axes
-    m_wg = np.asarray(vol.world_from_grid, dtype=np.float64)
-    lin, trans = m_wg[:3, :3], m_wg[:3, 3]
-    lin_inv = np.linalg.inv(lin)
-    s = world_scale(m_wg)
-    l_ref = unit_distance(tf, axes)
-    lo = np.array([a[0] for a in axes])
-    hi = np.array([a[-1] for a in axes])
-    extent = float(np.max(hi - lo))
-    mode = settings.compositing
-    eps_t = float(settings.early_termination)
-    interp = settings.interpolation
+    fr = _Frame(scene, settings)
+    blend = _setting(settings, "blend", "composite")
     background = np.asarray(settings.background, dtype=np.float64)
-    exposure = float(cam.exposure_scale)
-
-    eye, _, _, fwd = camera_frame(cam)
-    orig, dirs = camera_rays(cam, width, height)
-    P = width * height
-    orig = orig.reshape(P, 3)
-    dirs = dirs.reshape(P, 3)
-    cos_df = dirs @ fwd  # dot(d, f) > 0
-    base = (orig - eye) @ fwd  # dot(o - eye, f): 0 (perspective: exactly; orthographic: to rounding)
-
-    sd = settings.sampling_distance if settings.sampling_distance is not None else l_ref
-    slabs = slab_planes(domain_corners(axes, m_wg), eye, fwd, cam.clipping_range,
-                        dt_world=float(sd) * s, samples_per_ray=settings.samples_per_ray)
-
-    C = np.zeros((P, 3))
-    T = np.ones(P)
-    inf = np.full(P, np.inf)
-    margins = {k: inf.copy() for k in ("face", "nearest", "tf_knot", "cone", "n_dot_l", "termination")}
-    paper_clamped = False
-    ever_inside_after = np.zeros(P, dtype=bool)  # inside but dead by termination
-    info = {"s": s, "l_ref": l_ref, "t_near": None, "t_far": None, "dt": None, "n_planes": 0}
-
-    if slabs is not None:
-        t_near, t_far, dt, n_planes = slabs
-        info.update(t_near=t_near, t_far=t_far, dt=dt, n_planes=n_planes)
-        seg_len = dt / cos_df if cam.projection == "perspective" else np.full(P, dt)
-
-        shading = bool(mat.shading)
-        need_normals = shading and any(light_kind(l) != "ambient" for l in scene.lights)
-        grads = node_gradients(values, x, y, z) if need_normals else None
-        g_eps = 1e-6 * max_gradient_norm(grads) if need_normals else 0.0
-        recon = trilinear if interp == "trilinear" else nearest
-        if interp not in ("trilinear", "nearest"):
-            raise ValueError(f"unknown interpolation {interp!r}")
-        knots = np.concatenate([np.asarray(tf.color_positions, float), np.asarray(tf.opacity_positions, float)])
-        vrange = float(values.max() - values.min()) or 1.0
-
-        jitter = jitter_offsets(width, height) if _setting(settings, "jitter", False) else np.zeros(P)
-
-        def plane_points(k):
-            tk = t_near + (k + 0.5 + jitter) * dt  # per ray: jitter moves its planes (rendering model §12)
-            ray_s = (tk - base) / cos_df
-            pw = orig + ray_s[:, None] * dirs
-            pl = (pw - trans) @ lin_inv.T
-            box = np.max(np.maximum(lo - pl, pl - hi), axis=-1)  # <= 0 inside the closed box
-            return pw, pl, box, box <= 0.0
-
-        def lookup_at(v):
-            if getattr(tf, "scale", "linear") == "log10":  # knots in decades; values <= 0 below every knot
-                with np.errstate(divide="ignore", invalid="ignore"):
-                    return np.where(v > 0, np.log10(np.where(v > 0, v, 1.0)), -np.inf)
-            return v
-
-        prev_at = np.full(P, np.nan)  # preintegrated: the lookup position of the ray's sample on the last plane
-        # (planes in the domain are consecutive, so the sample before a live one is the last plane's)
-        prev_inside = np.zeros(P, dtype=bool)
-        prev_pw = np.zeros((P, 3))  # and its world position and interpolated gradient
-        prev_g = np.zeros((P, 3))
-        for k in range(n_planes):
-            pw, pl, box, inside = plane_points(k)
-            has_prev, prev_inside = prev_inside, inside
-            if eps_t > 0:
-                tm = np.abs(T - eps_t) / eps_t
-                margins["termination"][inside] = np.minimum(margins["termination"][inside], tm[inside])
-            live = inside & (T >= eps_t)
-            ever_inside_after |= inside & ~live
-            idx = np.nonzero(live)[0]
-            if idx.size == 0:
-                continue
-            q = pl[idx]
-            margins["face"][idx] = np.minimum(margins["face"][idx], np.abs(box[idx]) / extent)
-            if interp == "nearest":
-                mm = np.min(np.stack([np.abs(nearest_index(c, q[:, a])[1]) for a, c in enumerate(axes)]), axis=0)
-                margins["nearest"][idx] = np.minimum(margins["nearest"][idx], mm)
-            v = recon(values, x, y, z, q)
-            if tf.interpolation == "constant":
-                km = np.min(np.abs(v[:, None] - knots[None, :]), axis=1) / vrange
-                margins["tf_knot"][idx] = np.minimum(margins["tf_knot"][idx], km)
-            at = lookup_at(v)  # where the knots are looked up
-            col = tf_eval(tf.color_positions, tf.colors, at, tf.interpolation)
-            a = tf_eval(tf.opacity_positions, tf.opacities, at, tf.interpolation)
-            if mode == "preintegrated":
-                has_front = has_prev[idx]
-                front = np.where(has_front, prev_at[idx], at)
-                mean_f, col = segment_integral(tf, front, at)
-                mean_b, col_b = segment_integral(tf, at, at)
-                last = ~plane_points(k + 1)[3][idx] if k + 1 < n_planes else np.ones(idx.size, dtype=bool)
-                length_f = np.where(has_front, 1.0, 0.5)
-            prev_at[:] = np.nan
-            prev_at[idx] = at
-            if mode == "preintegrated":
-                prev_pw_next = pw
-            if shading:
-                view = -dirs[idx]
-                if need_normals:
-                    g = recon(grads, x, y, z, q)
-                    nrm, has = normals(g, m_wg, view, g_eps)
-                else:
-                    nrm, has = np.zeros((idx.size, 3)), np.zeros(idx.size, dtype=bool)
-                if mode == "preintegrated":
-                    # the segment lit at its middle with the mean of its ends' gradients (rendering model §12)
-                    p_seg = np.where(has_front[:, None], 0.5 * (prev_pw[idx] + pw[idx]), pw[idx])
-                    n_seg, has_seg = nrm, has
-                    if need_normals:
-                        g_seg = np.where(has_front[:, None], 0.5 * (prev_g[idx] + g), g)
-                        n_seg, has_seg = normals(g_seg, m_wg, view, g_eps)
-                        prev_g[idx] = g
-                    I = shade(col, n_seg, has_seg, view, p_seg, scene.lights, mat)
-                    I_b = shade(col_b, nrm, has, view, pw[idx], scene.lights, mat)
-                else:
-                    I = shade(col, nrm, has, view, pw[idx], scene.lights, mat)
-                for light in scene.lights:
-                    if light_kind(light) == "spot":
-                        cm = spot_cone_margin(light, pw[idx])
-                        margins["cone"][idx] = np.minimum(margins["cone"][idx], cm)
-                    if light_kind(light) != "ambient" and float(mat.ks) > 0 and float(light.specular) > 0:
-                        L, _, _ = light_terms(light, pw[idx])
-                        nl = np.where(has, np.abs(np.sum(nrm * L, axis=-1)), np.inf)
-                        margins["n_dot_l"][idx] = np.minimum(margins["n_dot_l"][idx], nl)
-            else:
-                I = col
-                I_b = col_b if mode == "preintegrated" else None
-            if mode == "preintegrated":
-                prev_pw = prev_pw_next
-                C[idx], T[idx] = composite_segments(C[idx], T[idx], I, I_b, mean_f, mean_b, seg_len[idx] / (s * l_ref),
-                                                    length_f, last)
-                continue
-            c2, t2, cl = composite_step(C[idx], T[idx], I, a, seg_len[idx], s, l_ref, mode)
-            C[idx], T[idx] = c2, t2
-            paper_clamped |= bool(np.any(cl))
-
-    rgb = exposure * (C + T[:, None] * background)
-    img = np.concatenate([rgb, (1.0 - T)[:, None]], axis=1).reshape(height, width, 4)
+    exposure = float(scene.camera.exposure_scale)
+    if blend != "composite":
+        sweep = _BlendSweep(fr).run() if fr.slabs is not None else None
+        if sweep is not None:
+            rgb, alpha = sweep.result()
+        else:
+            rgb, alpha = np.broadcast_to(exposure * background, (fr.P, 3)), np.zeros(fr.P)
+        margins = sweep.margins if sweep is not None else {k: np.full(fr.P, np.inf) for k in MARGINS}
+        state = {"paper_clamped": False, "terminated": np.zeros(fr.P, dtype=bool), "margins": margins}
+    else:
+        sweep = _CompositeSweep(fr)
+        if fr.slabs is not None:
+            sweep.run()
+        rgb = exposure * (sweep.C + sweep.T[:, None] * background)
+        alpha = 1.0 - sweep.T
+        state = {"paper_clamped": sweep.paper_clamped, "terminated": sweep.terminated, "margins": sweep.margins}
+    img = fr.image(rgb, alpha)
     if not return_info:
         return img
-    info["paper_clamped"] = paper_clamped
-    info["terminated"] = ever_inside_after.reshape(height, width)
-    info["margins"] = {k: m.reshape(height, width) for k, m in margins.items()}
+    info = dict(fr.info)
+    info["paper_clamped"] = state["paper_clamped"]
+    info["terminated"] = state["terminated"].reshape(fr.height, fr.width)
+    info["margins"] = {k: m.reshape(fr.height, fr.width) for k, m in state["margins"].items()}
     return img, info
 
 

@@ -206,7 +206,21 @@ def lights_arg(active: dict, p: Precision, device):
     a.spot_cos_inner = _arr(np.cos(inner.astype(np.float64)), 1, dt, vec, device)
     a.spot_focus = _arr([l.focus for l in s], 1, dt, vec, device)
     a.spot_tint = _arr([l.focus_tint for l in s], 3, dt, vec, device)
+    # shadowed lights take the shadow volume's layers in this order: directional, point, spot
+    layer = 0
+    for kind, prefix in (("directional", "dir"), ("point", "point"), ("spot", "spot")):
+        index = []
+        for light in active[kind]:
+            index.append(layer if getattr(light, "shadows", False) else -1)
+            layer += 1 if getattr(light, "shadows", False) else 0
+        setattr(a, f"{prefix}_shadow", wp.array(np.asarray(index or [-1], dtype=np.int32), dtype=wp.int32,
+                                                device=device))
     return a
+
+
+def shadowed_lights(active: dict) -> list:
+    """The shadowed lights in the order of their shadow-volume layers (lights_arg's)."""
+    return [l for kind in ("directional", "point", "spot") for l in active[kind] if getattr(l, "shadows", False)]
 
 
 def shade_arg(material: Material, volume: Volume, g_eps: float, eps_t: float, p: Precision):

@@ -16,7 +16,8 @@ import warp as wp
 from ..scene import TransferFunction, Volume
 from . import args as A
 from .precision import Precision
-from .volume import DeviceVolume, add_node_gradients, build_device_volume, build_visibility, visibility_key
+from .volume import (DeviceVolume, add_node_gradients, build_device_volume, build_shadows, build_visibility,
+                     visibility_key)
 
 LIGHTS_ARGS_MAX = 32  # light sets kept (an animation moving its lights builds one a frame)
 
@@ -70,6 +71,22 @@ class DeviceCache:
                 dv.visible, dv.visible_boxes = build_visibility(dv, tf_arg, p, device)
                 dv.visible_key = key
             return dv.visible, dv.visible_boxes
+
+    def shadows(self, dv: DeviceVolume, volume: Volume, grid_arg, tf: TransferFunction, tf_arg, lights: list,
+                ref_length_world: float, p: Precision, device):
+        """The shadow volume of ``lights`` (rendering model §13), rebuilt only when the opacity knots, the
+        shadowed lights or L_ref change: a camera orbit pays for it once."""
+        key = (visibility_key(tf), tuple(lights), float(ref_length_world))
+        with self._lock:
+            if dv.shadow_key != key:
+                dv.shadow = build_shadows(dv, volume, grid_arg, tf_arg, lights, ref_length_world, p, device)
+                dv.shadow_key = key
+            return dv.shadow
+
+    def no_shadow(self, p: Precision, device) -> wp.array:
+        """A 1-layer, 1-node shadow volume for variants without shadows (never read)."""
+        return self._placeholder(("shadow", p.name, str(device)),
+                                 lambda: wp.ones((1, 1, 1, 1), dtype=p.T.dtype, device=device))
 
     def transfer(self, tf: TransferFunction, p: Precision, device):
         """The TF's struct, built once per TransferFunction object, precision and device."""

@@ -127,6 +127,8 @@ class DeviceVolume:
     visible_boxes: wp.array | None = None  # uint8 per bucket box (rectilinear), same key
     visible_key: tuple | None = None
     bucket_boxes: tuple | None = None  # rectilinear: (shifts, device arrays: per-axis first cells, then last cells)
+    shadow: wp.array | None = None  # per shadowed light, transmittance to it at every node (shadow_key's lights)
+    shadow_key: tuple | None = None
 
 
 
@@ -199,6 +201,32 @@ def add_node_gradients(dv: DeviceVolume, volume: Volume, p: Precision, device) -
 def visibility_key(tf) -> tuple:
     """What the per-cell visibility depends on: the opacity knots and how they are read."""
     return (tf.interpolation, tf.scale, tf.opacity_positions.tobytes(), tf.opacities.tobytes())
+
+
+SHADOW_STEP = 0.5  # the shadow march's step, in units of s * L_ref (world); an accuracy knob (docs/accuracy.md)
+
+
+def build_shadows(dv: DeviceVolume, volume: Volume, grid_arg, tf_arg, lights: list, ref_length_world: float,
+                  p: Precision, device) -> wp.array:
+    """(lights, nx, ny, nz): each shadowed light's transmittance from every node (kernels.shadows)."""
+    from ..kernels.keys import GRID_UNIFORM, GRID_RECTILINEAR_TABLE
+    from ..kernels.shadows import shadow_kernel
+
+    T = p.T
+    m = np.asarray(volume.world_from_grid, dtype=np.float64)
+    inv = np.linalg.inv(m)
+    kind = GRID_UNIFORM if volume.grid.kind.value == "uniform" else GRID_RECTILINEAR_TABLE
+    out = wp.empty((len(lights), *volume.values.shape), dtype=T.dtype, device=device)
+    for layer, light in enumerate(lights):
+        point = hasattr(light, "position")
+        to_light = np.zeros(3) if point else -np.asarray(light.direction, dtype=np.float64)
+        pos = np.asarray(light.position, dtype=np.float64) if point else np.zeros(3)
+        wp.launch(shadow_kernel(T.dtype, kind), dim=volume.values.shape,
+                  inputs=[grid_arg, dv.values, tf_arg, T.mat33(*m[:3, :3].reshape(-1)), T.vec3(*m[:3, 3]),
+                          T.mat33(*inv[:3, :3].reshape(-1)), T.vec3(*to_light), T.vec3(*pos), int(point),
+                          float(SHADOW_STEP * ref_length_world), float(1.0 / ref_length_world), layer],
+                  outputs=[out], device=device)
+    return out
 
 
 def build_visibility(dv: DeviceVolume, tf_arg, p: Precision, device) -> tuple:

@@ -25,7 +25,7 @@ import numpy as np
 import warp as wp
 
 from ..device import DeviceCache, ensure_warp, precision_of
-from ..device.args import shade_arg, view_arg
+from ..device.args import shade_arg, shadowed_lights, view_arg
 from ..device.precision import Precision
 from ..device.warp_init import get_device
 from ..effects import EffectSet, active_lights, effect_set, general_form
@@ -61,6 +61,7 @@ class Frame:
     one_worker: bool  # per-process kernels: one worker loop (CPU) or one worker per item (GPU)
     rgba: object = None
     cell_visible: object = None
+    shadow: object = None  # shadowed lights' transmittance at the nodes (rendering model §13) or a placeholder
     # what process 1 depends on: (camera, volume) weak references, image size, plan, device, precision
     ray_inputs: tuple | None = None
 
@@ -136,6 +137,11 @@ def prepare(scene: Scene, settings: RenderSettings, general: bool, levers: Lever
                 _warn_empty_transfer(scene)
         else:
             frame.cell_visible = cache.no_visibility(device)
+        frame.shadow = cache.no_shadow(p, device)
+        shadowed = shadowed_lights(lights) if effects.shadows else []
+        if shadowed:
+            frame.shadow = cache.shadows(dv, scene.volume, frame.grid, scene.transfer, frame.tf, shadowed,
+                                         plan.ref_length_world, p, device)
         for kernel in frame.kernels:  # every kernel loaded before any worker thread launches one
             wp.load_module(kernel.module, device=device)
     return Prepared(effects=effects, plan=plan, exposure=exposure, frame=frame, tiles=tiles, workers=workers)
@@ -319,7 +325,8 @@ def render_tile(frame: Frame, tile: Tile, b: TileBuffers) -> tuple[int, bool]:
         b.rays_of = None  # until the launch has written them
         wp.launch(frame.kernels[0], dim=1,
                   inputs=[frame.view, tile_vec, n_pix, frame.plan.plane_count, frame.grid, frame.cell_visible,
-                          frame.values, frame.nodes, frame.color_values, frame.tf, frame.lights, frame.shade,
+                          frame.values, frame.nodes, frame.color_values, frame.shadow, frame.tf, frame.lights,
+                          frame.shade,
                           frame.dtype(frame.exposure),
                           frame.background, b.cursor, int(ready)],
                   outputs=[b.lists, b.rays, frame.rgba])
@@ -355,8 +362,8 @@ def _launch_tile_processes(frame: Frame, tile_vec, n_pix: int, b: TileBuffers) -
         advance = wp.launch(advance_k, dim=workers, inputs=[0, workers, frame.grid, b.rays, frame.cell_visible],
                             outputs=[b.lists], record_cmd=True)
         shade = wp.launch(shade_k, dim=workers, inputs=[0, workers, frame.grid, frame.values, frame.nodes,
-                                                        frame.color_values, frame.tf, frame.lights, frame.shade,
-                                                        b.lists],
+                                                        frame.color_values, frame.shadow, frame.tf, frame.lights,
+                                                        frame.shade, b.lists],
                           outputs=[b.rays], record_cmd=True)
         for k in range(frame.plan.plane_count):
             for launch in (advance, shade):

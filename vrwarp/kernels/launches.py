@@ -118,6 +118,7 @@ def shade_composite_kernel(effects: EffectSet):
         values: wp.array3d(dtype=dtype),
         nodes: wp.array3d(dtype=T.vec4),  # (node gradient, value); read only by variants that need it
         color_values: wp.array3d(dtype=dtype),  # the colour field; read only by variants that need it
+        shadow: wp.array4d(dtype=dtype),  # shadowed lights' transmittance at the nodes; likewise
         tf: T.TransferArg,
         lights: T.LightsArg,
         shade: T.ShadeArg,
@@ -125,7 +126,8 @@ def shade_composite_kernel(effects: EffectSet):
         # outputs
         rays: T.RayArg,  # C and T
     ):
-        shade_plane(plane, wp.tid(), stride, grid, values, nodes, tf, lights, shade, rays, lists, color_values)
+        shade_plane(plane, wp.tid(), stride, grid, values, nodes, tf, lights, shade, rays, lists, color_values,
+                    shadow)
 
     return shade_composite_samples
 

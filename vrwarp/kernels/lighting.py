@@ -15,14 +15,33 @@ from .types import DTYPES, types_for
 
 
 @functools.cache
-def light_funcs(dtype, diffuse: bool, specular: bool):
-    """Phong terms per light kind (rendering model §5); diffuse/specular parts exist only if called for."""
+def light_funcs(dtype, diffuse: bool, specular: bool, shadows: bool = False):
+    """Phong terms per light kind (rendering model §5); diffuse/specular parts exist only if called for.
+    ``shadows``: a shadowed light's E is multiplied by its shadow volume at the sample (rendering model §13)."""
     T = types_for(dtype)
     vec3 = T.vec3
     big = dtype(3.4028234663852886e38 if dtype is wp.float32 else 1.7976931348623157e308)
     zero = dtype(0.0)
     one = dtype(1.0)
     two = dtype(2.0)
+
+    @wp.func
+    def shadow_at(shadow: wp.array4d(dtype=dtype), layer: int, cell: wp.vec3i, u: vec3):
+        """The light's transmittance at the sample: trilinear in its cell of the node values (a 1 outside
+        the variants with shadows, and for a light without)."""
+        t = one
+        if wp.static(shadows):
+            if layer >= 0:
+                l = wp.max(layer, 0)
+                i = cell[0]
+                j = cell[1]
+                k = cell[2]
+                c00 = shadow[l, i, j, k] * (one - u[0]) + shadow[l, i + 1, j, k] * u[0]
+                c10 = shadow[l, i, j + 1, k] * (one - u[0]) + shadow[l, i + 1, j + 1, k] * u[0]
+                c01 = shadow[l, i, j, k + 1] * (one - u[0]) + shadow[l, i + 1, j, k + 1] * u[0]
+                c11 = shadow[l, i, j + 1, k + 1] * (one - u[0]) + shadow[l, i + 1, j + 1, k + 1] * u[0]
+                t = (c00 * (one - u[1]) + c10 * u[1]) * (one - u[2]) + (c01 * (one - u[1]) + c11 * u[1]) * u[2]
+        return t
 
     @wp.func
     def saturate(v: vec3):
@@ -72,16 +91,21 @@ def light_funcs(dtype, diffuse: bool, specular: bool):
         return t * t * (dtype(3.0) - two * t)
 
     @wp.func
-    def directional_lights(lights: T.LightsArg, n: vec3, view_dir: vec3, c: vec3, shade: T.ShadeArg):
+    def directional_lights(lights: T.LightsArg, n: vec3, view_dir: vec3, c: vec3, shade: T.ShadeArg,
+                           shadow: wp.array4d(dtype=dtype), cell: wp.vec3i, u: vec3):
         out = vec3(zero, zero, zero)
         for light in range(lights.dir_count):
             l = wp.max(light, 0)  # an index the compiler sees is >= 0: no negative-index wrapping
-            out = out + phong(n, lights.dir_to_light[l], view_dir, c, lights.dir_e[l], lights.dir_kd[l],
+            e = lights.dir_e[l]
+            if wp.static(shadows):
+                e = e * shadow_at(shadow, lights.dir_shadow[l], cell, u)
+            out = out + phong(n, lights.dir_to_light[l], view_dir, c, e, lights.dir_kd[l],
                               lights.dir_ks[l], shade)
         return out
 
     @wp.func
-    def point_lights(lights: T.LightsArg, p: vec3, n: vec3, view_dir: vec3, c: vec3, shade: T.ShadeArg):
+    def point_lights(lights: T.LightsArg, p: vec3, n: vec3, view_dir: vec3, c: vec3, shade: T.ShadeArg,
+                     shadow: wp.array4d(dtype=dtype), cell: wp.vec3i, u: vec3):
         out = vec3(zero, zero, zero)
         for light in range(lights.point_count):
             l = wp.max(light, 0)
@@ -92,6 +116,8 @@ def light_funcs(dtype, diffuse: bool, specular: bool):
                 to_light = d / r
             rr = wp.max(r, lights.point_rmin[l])
             e = saturate(lights.point_e[l] / (rr * rr))
+            if wp.static(shadows):
+                e = e * shadow_at(shadow, lights.point_shadow[l], cell, u)
             out = out + phong(n, to_light, view_dir, c, e, lights.point_kd[l], lights.point_ks[l], shade)
         return out
 
@@ -114,7 +140,8 @@ def light_funcs(dtype, diffuse: bool, specular: bool):
         return cone_f * (tint + (vec3(one, one, one) - tint) * f)
 
     @wp.func
-    def spot_lights(lights: T.LightsArg, p: vec3, n: vec3, view_dir: vec3, c: vec3, shade: T.ShadeArg):
+    def spot_lights(lights: T.LightsArg, p: vec3, n: vec3, view_dir: vec3, c: vec3, shade: T.ShadeArg,
+                    shadow: wp.array4d(dtype=dtype), cell: wp.vec3i, u: vec3):
         out = vec3(zero, zero, zero)
         for light in range(lights.spot_count):
             l = wp.max(light, 0)
@@ -128,6 +155,8 @@ def light_funcs(dtype, diffuse: bool, specular: bool):
                                     lights.spot_cos_inner[l])
                     rr = wp.max(r, lights.spot_rmin[l])
                     e = saturate(wp.cw_mul(lights.spot_e[l], s) / (rr * rr))
+                    if wp.static(shadows):
+                        e = e * shadow_at(shadow, lights.spot_shadow[l], cell, u)
                     out = out + phong(n, to_light, view_dir, c, e, lights.spot_kd[l], lights.spot_ks[l], shade)
         return out
 
@@ -143,10 +172,11 @@ def shade_funcs(effects: EffectSet):
     T = types_for(dtype)
     vec3 = T.vec3
     zero = dtype(0.0)
-    L = light_funcs(dtype, effects.diffuse, effects.specular)
+    L = light_funcs(dtype, effects.diffuse, effects.specular, getattr(effects, "shadows", False))
 
     @wp.func
-    def shade_sample(c: vec3, p_world: vec3, n: vec3, view_dir: vec3, lights: T.LightsArg, shade: T.ShadeArg):
+    def shade_sample(c: vec3, p_world: vec3, n: vec3, view_dir: vec3, lights: T.LightsArg, shade: T.ShadeArg,
+                     shadow: wp.array4d(dtype=dtype), cell: wp.vec3i, u: vec3):
         """n is a unit normal or zero (no normal: only the ambient term remains)."""
         if wp.static(not effects.shading):
             return c
@@ -154,11 +184,11 @@ def shade_funcs(effects: EffectSet):
         if wp.static(effects.ambient):
             out = shade.ka * wp.cw_mul(c, lights.ambient_e)
         if wp.static(effects.directional):
-            out = out + L.directional_lights(lights, n, view_dir, c, shade)
+            out = out + L.directional_lights(lights, n, view_dir, c, shade, shadow, cell, u)
         if wp.static(effects.point):
-            out = out + L.point_lights(lights, p_world, n, view_dir, c, shade)
+            out = out + L.point_lights(lights, p_world, n, view_dir, c, shade, shadow, cell, u)
         if wp.static(effects.spot):
-            out = out + L.spot_lights(lights, p_world, n, view_dir, c, shade)
+            out = out + L.spot_lights(lights, p_world, n, view_dir, c, shade, shadow, cell, u)
         return L.saturate(out)
 
     return shade_sample

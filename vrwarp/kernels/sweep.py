@@ -484,7 +484,7 @@ def shade_func(effects: EffectSet):
                        tf: T.TransferArg, lights: T.LightsArg, shade: T.ShadeArg, rays: T.RayArg, lists: T.ListArg,
                        pixel: int, value: dtype, color_value: dtype, cell: wp.vec3i, u: vec3, q: T.vec4,
                        node: wp.vec3i, view_same: vec3, ratio_same: dtype, step_world_same: vec3,
-                       step_grid_same: vec3):
+                       step_grid_same: vec3, shadow: wp.array4d(dtype=dtype)):
         """Pre-integrated compositing (rendering model §12) at the sample of ``plane``: the segment from the
         ray's previous sample to this one, lit at its middle (the mean of its ends' gradients), then a
         half segment of constant value before the ray's first sample and after its last, lit here;
@@ -549,7 +549,7 @@ def shade_func(effects: EffectSet):
                 if wp.static(normals):
                     n = shading_normal(g_seg, view_dir, shade)
                 p_seg = rays.origin_world[pixel] + t_seg * step_world
-                t_new = composite_segment(rays, pixel, alpha, shade_sample(c, p_seg, n, view_dir, lights, shade))
+                t_new = composite_segment(rays, pixel, alpha, shade_sample(c, p_seg, n, view_dir, lights, shade, shadow, cell, u))
             if alpha_last > wp.float64(0.0):
                 c = vec3(dtype(c_last[0]), dtype(c_last[1]), dtype(c_last[2]))
                 n = vec3(zero, zero, zero)
@@ -557,7 +557,7 @@ def shade_func(effects: EffectSet):
                     n = shading_normal(g_back, view_dir, shade)
                 p_world = rays.origin_world[pixel] + t_plane * step_world
                 t_new = composite_segment(rays, pixel, alpha_last, shade_sample(c, p_world, n, view_dir, lights,
-                                                                                shade))
+                                                                                shade, shadow, cell, u))
             if t_new < wp.float64(shade.eps_t):
                 end_ray(rays, pixel, plane)
 
@@ -588,7 +588,8 @@ def shade_func(effects: EffectSet):
     @wp.func
     def shade_plane(plane: int, worker: int, stride: int, grid: T.GridArg, values: wp.array3d(dtype=dtype),
                     nodes: wp.array3d(dtype=T.vec4), tf: T.TransferArg, lights: T.LightsArg, shade: T.ShadeArg,
-                    rays: T.RayArg, lists: T.ListArg, color_values: wp.array3d(dtype=dtype)):
+                    rays: T.RayArg, lists: T.ListArg, color_values: wp.array3d(dtype=dtype),
+                    shadow: wp.array4d(dtype=dtype)):
         t_plane = lists.plane_depth[plane]
         eps_t = wp.float64(shade.eps_t)
         # orthographic: every ray has pixel 0's direction, step and segment ratio, read once
@@ -627,7 +628,7 @@ def shade_func(effects: EffectSet):
                 continue
             if wp.static(preint):
                 shade_segments(plane, grid, values, nodes, tf, lights, shade, rays, lists, pixel, value, color_value,
-                               cell, u, q, node, view_same, ratio_same, step_world_same, step_grid_same)
+                               cell, u, q, node, view_same, ratio_same, step_world_same, step_grid_same, shadow)
                 continue
 
             # one knot search for opacity, 1 - opacity and colour (the merged knots)
@@ -665,7 +666,7 @@ def shade_func(effects: EffectSet):
                 if wp.static(not ortho):
                     step_world = rays.step_world[pixel]
                 p_world = rays.origin_world[pixel] + t_plane * step_world
-                intensity = shade_sample(c, p_world, n, view_dir, lights, shade)
+                intensity = shade_sample(c, p_world, n, view_dir, lights, shade, shadow, cell, u)
                 i64 = wp.vec3d(wp.float64(intensity[0]), wp.float64(intensity[1]), wp.float64(intensity[2]))
                 if wp.static(paper):
                     rays.color[pixel] = rays.color[pixel] + i64 * (wp.float64(a) * t_old)
@@ -827,6 +828,7 @@ def tile_kernel(effects: EffectSet, skip_empty: bool):
         values: wp.array3d(dtype=dtype),
         nodes: wp.array3d(dtype=T.vec4),
         color_values: wp.array3d(dtype=dtype),  # the colour field (rendering model §13), else a placeholder
+        shadow: wp.array4d(dtype=dtype),  # per shadowed light, its transmittance at the nodes (§13)
         tf: T.TransferArg,
         lights: T.LightsArg,
         shade: T.ShadeArg,
@@ -853,7 +855,7 @@ def tile_kernel(effects: EffectSet, skip_empty: bool):
         # processes 2-4, plane by plane (process 2 stores each plane's counts, so none are zeroed here)
         for plane in range(plane_count):
             advance_plane(plane, 0, 1, grid, rays, cell_visible, lists)
-            shade_plane(plane, 0, 1, grid, values, nodes, tf, lights, shade, rays, lists, color_values)
+            shade_plane(plane, 0, 1, grid, values, nodes, tf, lights, shade, rays, lists, color_values, shadow)
         # the tile's final pixels
         resolve_pixels(tile, exposure, background, tf, rays.color, rays.transmittance, pixel_count, 0, 1, rgba_out)
 

@@ -161,6 +161,10 @@ def _lighting_structs(dtype, vec3, mat33):
         spot_cos_inner: wp.array(dtype=dtype)
         spot_focus: wp.array(dtype=dtype)
         spot_tint: wp.array(dtype=vec3)
+        # shadows (rendering model §13): each light's layer of the shadow volume, -1 where unshadowed
+        dir_shadow: wp.array(dtype=wp.int32)
+        point_shadow: wp.array(dtype=wp.int32)
+        spot_shadow: wp.array(dtype=wp.int32)
 
     @wp.struct
     class ShadeArg:
