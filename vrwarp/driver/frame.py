@@ -28,7 +28,8 @@ from ..device import DeviceCache, ensure_warp, precision_of
 from ..device.args import shade_arg, shadowed_lights, view_arg
 from ..device.precision import Precision
 from ..device.warp_init import get_device
-from ..effects import EffectSet, active_lights, effect_set, general_form
+from ..effects import EffectSet, active_lights, blend_warnings, effect_set, general_form
+from ..errors import BlendLightsWarning
 from ..scene import Scene, check_precision
 from ..settings import RenderSettings
 from ..kernels.launches import advance_kernel, entrant_kernels, ray_setup_kernel, resolve_kernel, shade_composite_kernel
@@ -88,6 +89,8 @@ def prepare(scene: Scene, settings: RenderSettings, general: bool, levers: Lever
         scene, effects, lights = general_form(scene, settings)
     else:
         effects, lights = effect_set(scene, settings), active_lights(scene)
+    for text in blend_warnings(scene, settings):  # once per prepared frame: an animation says it once
+        warnings.warn(text, BlendLightsWarning, stacklevel=5)
     check_values = not cache.values_checked(scene.volume)
     check_precision(scene, settings.precision, check_values=check_values)
     if check_values and settings.precision == "float32":

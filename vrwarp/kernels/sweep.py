@@ -482,7 +482,8 @@ def shade_func(effects: EffectSet):
     @wp.func
     def shade_segments(plane: int, grid: T.GridArg, values: wp.array3d(dtype=dtype), nodes: wp.array3d(dtype=T.vec4),
                        tf: T.TransferArg, lights: T.LightsArg, shade: T.ShadeArg, rays: T.RayArg, lists: T.ListArg,
-                       pixel: int, value: dtype, color_value: dtype, cell: wp.vec3i, u: vec3, q: T.vec4,
+                       pixel: int, value: dtype, color_values: wp.array3d(dtype=dtype), cell: wp.vec3i, u: vec3,
+                       q: T.vec4,
                        node: wp.vec3i, view_same: vec3, ratio_same: dtype, step_world_same: vec3,
                        step_grid_same: vec3, shadow: wp.array4d(dtype=dtype)):
         """Pre-integrated compositing (rendering model §12) at the sample of ``plane``: the segment from the
@@ -528,7 +529,7 @@ def shade_func(effects: EffectSet):
             mean_last, c_last = point(tf, x_back)
             alpha_last = wp.float64(1.0) - transparency(mean_last, ratio * wp.float64(0.5))
         if wp.static(color_field):  # the colour at the back sample's colour-field value (rendering model §13)
-            c_knot, c_w = TF.merged_interval(tf, color_value)
+            c_knot, c_w = TF.merged_interval(tf, S.trilinear(color_values, cell, u))
             c_here = TF.at_knots(tf.merged_rgb, c_knot, c_w)
             c_seg = wp.vec3d(wp.float64(c_here[0]), wp.float64(c_here[1]), wp.float64(c_here[2]))
             c_last = c_seg
@@ -549,7 +550,8 @@ def shade_func(effects: EffectSet):
                 if wp.static(normals):
                     n = shading_normal(g_seg, view_dir, shade)
                 p_seg = rays.origin_world[pixel] + t_seg * step_world
-                t_new = composite_segment(rays, pixel, alpha, shade_sample(c, p_seg, n, view_dir, lights, shade, shadow, cell, u))
+                intensity = shade_sample(c, p_seg, n, view_dir, lights, shade, shadow, cell, u)
+                t_new = composite_segment(rays, pixel, alpha, intensity)
             if alpha_last > wp.float64(0.0):
                 c = vec3(dtype(c_last[0]), dtype(c_last[1]), dtype(c_last[2]))
                 n = vec3(zero, zero, zero)
@@ -613,10 +615,10 @@ def shade_func(effects: EffectSet):
                 value = q[3]
             else:
                 value = S.trilinear(values, cell, u)
-            color_value = value
-            if wp.static(color_field):  # colour from the second field, at the same sample
-                color_value = S.trilinear(color_values, cell, u)
             if wp.static(blend != "composite"):
+                color_value = value
+                if wp.static(color_field):  # colour from the second field, at the same sample
+                    color_value = S.trilinear(color_values, cell, u)
                 factor = dtype(1.0)
                 if wp.static(gop):
                     step_grid = step_grid_same
@@ -627,7 +629,7 @@ def shade_func(effects: EffectSet):
                 blend_sample(rays, pixel, value, color_value, factor)
                 continue
             if wp.static(preint):
-                shade_segments(plane, grid, values, nodes, tf, lights, shade, rays, lists, pixel, value, color_value,
+                shade_segments(plane, grid, values, nodes, tf, lights, shade, rays, lists, pixel, value, color_values,
                                cell, u, q, node, view_same, ratio_same, step_world_same, step_grid_same, shadow)
                 continue
 
@@ -654,8 +656,8 @@ def shade_func(effects: EffectSet):
             ratio = wp.float64(segment_ratio)
             if a > zero:
                 c = TF.at_knots(tf.merged_rgb, knot, w)
-                if wp.static(color_field):
-                    c_knot, c_w = TF.merged_interval(tf, color_value)
+                if wp.static(color_field):  # colour from the second field, at the same sample (§13)
+                    c_knot, c_w = TF.merged_interval(tf, S.trilinear(color_values, cell, u))
                     c = TF.at_knots(tf.merged_rgb, c_knot, c_w)
                 view_dir = view_same
                 if wp.static(not ortho):
