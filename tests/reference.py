@@ -43,7 +43,7 @@ Interpretations of points where the SPEC leaves room (also noted inline):
   of segments like the domain's boundary. Gradient opacity multiplies ``a`` by ``g(|g_local|)`` of the
   same interpolated node gradient as the normals. Shadows: :func:`shadow_transmittance` (a fixed-step
   march of the transfer function's own opacity; no gradient opacity on shadow rays). Blend modes:
-  :class:`_BlendSweep` (the colour field's value and the gradient norm are reduced with the value).
+  :class:`_BlendSweep` (the colour field's value and the factor g are reduced with the value).
 
 Besides the image, :func:`render_reference` can return diagnostics
 (``return_info=True``): per-pixel *margins* to every discontinuity of the
@@ -535,9 +535,18 @@ def composite_segments(C, T, I_front, I_back, mean_front, mean_back, ratio, leng
 
 
 # The shadow marcher's fixed step: this fraction of the smallest node spacing (local units), times s in
-# world units (rendering model §4). A midpoint rule, so its error falls as the step squared; the tests
-# measure it by halving the step (tests/test_beyond_host.py, tests/test_beyond_render.py).
-SHADOW_STEP_FRACTION = 1.0 / 8.0
+# world units (rendering model §4). A midpoint rule, so its error falls as the step squared: on the
+# shadowed test scenes of tests/beyond_scenes.py, halving the step changes the image by 2.6e-5 at 1/8,
+# 4.9e-7 at 1/64 and 1.3e-7 at 1/128, so at 1/128 the marcher's own error is ~2e-7, five times below the
+# float64 tolerance of tests/test_beyond_render.py (tests/test_beyond_host.py holds it there).
+SHADOW_STEP_FRACTION = 1.0 / 128.0
+# How a sample's shadow is computed: "nodes" as vrwarp does (the transmittance to the light at every grid
+# node, by the brute force above, then trilinear in the sample's cell: rendering model §13), or "rays"
+# (a brute-force shadow ray from every sample: the exact SPEC 11.4 integral, for the accuracy study).
+SHADOW_METHOD = "nodes"
+# the node march's step in units of s * L_ref, as vrwarp's (device.volume.SHADOW_STEP): the same midpoints,
+# so the two agree to rounding; its error against the fine march is what the accuracy study measures
+NODE_SHADOW_STEP = 0.5
 
 
 def lookup_position(tf, v) -> np.ndarray:
@@ -595,7 +604,7 @@ def _exit_distance(p_local, d_local, lo, hi) -> np.ndarray:
 
 
 def shadow_transmittance(values, axes, world_from_grid, tf, l_ref: float, light, p_world, *, recon=None,
-                         step_fraction: float | None = None) -> np.ndarray:
+                         step_fraction: float | None = None, step_world: float | None = None) -> np.ndarray:
     """(M,) ``exp(-integral of tau)`` from world points p toward ``light`` (SPEC 11.4), by brute force.
 
     ``tau(v) = -ln(1 - a(v)) / (s L_ref)`` per world length, ``a`` the transfer function's own opacity of
@@ -624,18 +633,20 @@ def shadow_transmittance(values, axes, world_from_grid, tf, l_ref: float, light,
     p_local = (p - m[:3, 3]) @ lin_inv.T
     d_local = to_light @ lin_inv.T
     length = np.minimum(_exit_distance(p_local, d_local, lo, hi), reach)
-    h = step_fraction * float(min(np.min(np.diff(a)) for a in axes)) * s
+    h = step_fraction * float(min(np.min(np.diff(a)) for a in axes)) * s if step_world is None else step_world
     n = np.ceil(length / h).astype(np.int64)
     step = np.where(n > 0, length / np.maximum(n, 1), 0.0)
-    optical = np.zeros(p.shape[0])
-    for j in range(int(n.max()) if n.size else 0):
-        on = j < n
-        t = (j + 0.5) * step[on]
-        v = recon(values, *axes, p_local[on] + t[:, None] * d_local[on])
-        a = tf_eval(tf.opacity_positions, tf.opacities, lookup_position(tf, v), tf.interpolation)
-        with np.errstate(divide="ignore"):
-            tau = -np.log1p(-np.minimum(a, 1.0)) / (s * l_ref)
-        optical[on] += tau * step[on]
+    j = np.arange(int(n.max()) if n.size else 0)
+    on = j[None, :] < n[:, None]  # (M, steps): the midpoints of each point's segment, all in one lookup
+    t = (j[None, :] + 0.5) * step[:, None]
+    q = p_local[:, None, :] + t[..., None] * d_local[:, None, :]
+    v = recon(values, *axes, q[on])
+    a = tf_eval(tf.opacity_positions, tf.opacities, lookup_position(tf, v), tf.interpolation)
+    with np.errstate(divide="ignore"):
+        tau = np.zeros(on.shape)
+        tau[on] = -np.log1p(-np.minimum(a, 1.0)) / (s * l_ref)
+    with np.errstate(invalid="ignore"):  # an opaque midpoint (tau = inf) with step 0 cannot happen: n > 0 there
+        optical = np.sum(tau, axis=1) * step
     return np.exp(-optical)
 
 
@@ -818,8 +829,22 @@ class _CompositeSweep:
         if not any(self.shadowed):
             return None
         fr = self.fr
-        return [shadow_transmittance(fr.values, fr.axes, fr.m_wg, self.tf, fr.l_ref, light, p, recon=fr.recon)
-                if on else None for light, on in zip(self.lights, self.shadowed)]
+        if SHADOW_METHOD == "rays":
+            return [shadow_transmittance(fr.values, fr.axes, fr.m_wg, self.tf, fr.l_ref, light, p, recon=fr.recon)
+                    if on else None for light, on in zip(self.lights, self.shadowed)]
+        # "nodes" (rendering model §13, vrwarp's method): the brute force at every grid node, then trilinear
+        # in the sample's cell
+        if not hasattr(self, "_node_shadows"):
+            x, y, z = fr.axes
+            nodes_local = np.stack(np.meshgrid(x, y, z, indexing="ij"), axis=-1).reshape(-1, 3)
+            nodes_world = nodes_local @ fr.m_wg[:3, :3].T + fr.m_wg[:3, 3]
+            self._node_shadows = [
+                shadow_transmittance(fr.values, fr.axes, fr.m_wg, self.tf, fr.l_ref, light, nodes_world,
+                                     recon=trilinear, step_world=NODE_SHADOW_STEP * fr.s * fr.l_ref
+                                     ).reshape(fr.values.shape) if on else None
+                for light, on in zip(self.lights, self.shadowed)]
+        p_local = (np.asarray(p, dtype=np.float64).reshape(-1, 3) - fr.m_wg[:3, 3]) @ fr.lin_inv.T
+        return [trilinear(t, *fr.axes, p_local) if t is not None else None for t in self._node_shadows]
 
     def _normals(self, idx, g):
         view = -self.fr.dirs[idx]
@@ -876,8 +901,8 @@ class _BlendSweep:
     """SPEC 11.3: one value per ray from its present samples (mip: the largest, minip: the smallest,
     average: their mean), shown with its raw TF colour and opacity, unshaded; no early termination.
 
-    The colour field's value and the gradient norm (for gradient opacity) are reduced with the value:
-    mip and minip take them at the sample where the value is first (front to back) the largest / smallest,
+    The colour field's value and the gradient-opacity factor g(|grad v|) are reduced with the value: mip
+    and minip take them at the sample where the value is first (front to back) the largest / smallest,
     average takes their means over the same samples.
     """
 
@@ -890,7 +915,7 @@ class _BlendSweep:
         self.count = np.zeros(P)
         self.value = np.full(P, np.nan)  # the running best (mip, minip) or sum (average)
         self.colour_value = np.zeros(P)
-        self.gradient_norm = np.zeros(P)
+        self.factor = np.ones(P)  # gradient opacity's g(|grad v|)
         self.margins = {k: np.full(P, np.inf) for k in MARGINS}
         self.vrange = float(fr.values.max() - fr.values.min()) or 1.0
 
@@ -911,19 +936,16 @@ class _BlendSweep:
             self.margins["clip"][idx] = np.minimum(self.margins["clip"][idx], fr.clip_margin(pw[idx], pl[idx]))
         v = fr.recon(fr.values, *fr.axes, q)
         w = v if fr.color_values is None else fr.recon(fr.color_values, *fr.axes, q)
-        gn = np.zeros(idx.size)
-        if self.has_go:
-            g = fr.recon(self.grads, *fr.axes, q)
-            gn = np.sqrt(np.sum(g * g, axis=-1))
-        self._reduce(idx, v, w, gn)
+        g = gradient_opacity(self.tf, fr.recon(self.grads, *fr.axes, q)) if self.has_go else np.ones(idx.size)
+        self._reduce(idx, v, w, g)
 
-    def _reduce(self, idx, v, w, gn):
+    def _reduce(self, idx, v, w, g):
         first = self.count[idx] == 0
         self.count[idx] += 1
         if self.mode == "average":
             self.value[idx] = np.where(first, v, self.value[idx] + v)
             self.colour_value[idx] += w
-            self.gradient_norm[idx] += gn
+            self.factor[idx] = np.where(first, g, self.factor[idx] + g)
             return
         best = self.value[idx]
         if (self.fr.color_values is not None or self.has_go) and np.any(~first):
@@ -931,7 +953,7 @@ class _BlendSweep:
             self.margins["blend"][idx] = np.minimum(self.margins["blend"][idx], gap)
         better = first | ((v > best) if self.mode == "mip" else (v < best))  # strict: the first one wins ties
         sel = idx[better]
-        self.value[sel], self.colour_value[sel], self.gradient_norm[sel] = v[better], w[better], gn[better]
+        self.value[sel], self.colour_value[sel], self.factor[sel] = v[better], w[better], g[better]
 
     def result(self):
         """(rgb, alpha) per ray: ``exposure (c(v*) a(v*) + (1 - a(v*)) background)``, alpha ``a(v*)``;
@@ -942,10 +964,9 @@ class _BlendSweep:
         mean = self.mode == "average"
         v = np.where(found, self.value / n if mean else self.value, 0.0)
         w = self.colour_value / n if mean else self.colour_value
-        gn = self.gradient_norm / n if mean else self.gradient_norm
         a = tf_eval(tf.opacity_positions, tf.opacities, lookup_position(tf, v), tf.interpolation)
         if self.has_go:
-            a = a * tf_eval(tf.gradient_opacity_positions, tf.gradient_opacities, gn, "linear")
+            a = a * (self.factor / n if mean else self.factor)
         c = tf_eval(tf.color_positions, tf.colors, lookup_position(tf, w), tf.interpolation)
         a = np.where(found, a, 0.0)
         background = np.asarray(fr.settings.background, dtype=np.float64)

@@ -553,14 +553,16 @@ def test_ignored_things_warn_once(b):
     UsdLux.LightAPI(sun.GetPrim()).CreateFiltersRel().AddTarget(filt.GetPath())
     sh = UsdLux.ShadowAPI.Apply(sun.GetPrim())
     sh.CreateShadowEnableAttr(True)
+    sh.CreateShadowFalloffAttr(2.0)
     with pytest.warns(UsdSceneWarning) as rec:
         sc = b.scene()
         sc.frame(1)
         sc.frame(2)
     msgs = [str(w.message) for w in rec]
     for needle in ("RectLight lights are not supported", "dome textures are ignored", "inputs:diffuse: ambient",
-                   "light filters are ignored", "shadows are not rendered"):
+                   "light filters are ignored", "inputs:shadow:falloff is ignored"):
         assert sum(needle in m for m in msgs) == 1, (needle, msgs)
+    assert not any("shadow:enable" in m for m in msgs)  # shadows are rendered (rendering model §13)
     assert len(sc.frame(3)[0].lights) == 2  # dome + sun; the rect light is skipped
 
 

@@ -1042,7 +1042,7 @@ def _crop_box(box) -> tuple[tuple[float, float, float], tuple[float, float, floa
                          f"{a.shape}", field=name)
     if not np.all(np.isfinite(a)):
         raise InputError(f"{name}: values must be finite, got {a.tolist()}", field=name)
-    for axis, (lo, hi) in zip("xyz", a.T):
+    for axis, (lo, hi) in zip("xyz", a.T.tolist()):
         if not lo < hi:
             raise InputError(f"{name}: expected {axis}0 < {axis}1, got {axis}0 = {lo!r}, {axis}1 = {hi!r}",
                              field=name)
