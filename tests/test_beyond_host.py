@@ -573,10 +573,11 @@ def test_reference_shadows_darken_only_the_shadowed_lights():
 
 
 def test_reference_shadow_step_error_is_below_the_render_tolerance(monkeypatch):
-    """The float64 tolerance of tests/test_beyond_render.py rests on this: halving the marcher's step
-    changes a shadowed image by a fraction of it."""
+    """The brute-force shadow rays (the accuracy measure of the transmittance volume, tests/test_beyond_render.py)
+    are converged: halving the marcher's step changes a shadowed image by a fraction of the float64 tolerance."""
     from test_beyond_render import TOL_F64
 
+    monkeypatch.setattr(reference, "SHADOW_METHOD", "rays")
     scene = bs.scene("uniform", "perspective", shadows=True, gradient_opacity=True, clip=True, color_field=True)
     settings = bs.settings()
     coarse = render_reference(scene, settings)

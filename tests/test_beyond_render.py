@@ -10,6 +10,7 @@ docs/accuracy.md. The host side and the reference are tested in tests/test_beyon
 
 import dataclasses
 import itertools
+import os
 import warnings
 
 import numpy as np
@@ -33,7 +34,12 @@ BLENDS = ("composite", "mip")
 PROJECTIONS = ("orthographic", "perspective")
 GRIDS = ("uniform", "rectilinear")
 ON_OFF = (False, True)
-COMBOS = list(itertools.product(BLENDS, ON_OFF, ON_OFF, ON_OFF, ON_OFF, PROJECTIONS, GRIDS))
+FULL_MATRIX = os.environ.get("VRWARP_FULL_COMBINATIONS") == "1"
+# Every combination of the effects, each with one (projection, grid) pair in turn, so the four pairs
+# each meet every effect; VRWARP_FULL_COMBINATIONS=1 runs the whole product (128 variants to compile)
+COMBOS = (list(itertools.product(BLENDS, ON_OFF, ON_OFF, ON_OFF, ON_OFF, PROJECTIONS, GRIDS)) if FULL_MATRIX else
+          [(*fx, *list(itertools.product(PROJECTIONS, GRIDS))[i % 4])
+           for i, fx in enumerate(itertools.product(BLENDS, ON_OFF, ON_OFF, ON_OFF, ON_OFF))])
 
 
 def _id(combo) -> str:
