@@ -59,12 +59,12 @@ def _render(scene, settings, **kw):
         return vr.render(scene, settings, **kw)
 
 
-def _compare(scene, settings, tol, rel):
+def _compare(scene, settings, tol, rel, shows=0.3):
     got = _render(scene, settings)
     want, info = render_reference(scene, settings, return_info=True)
     fragile = fragile_pixels(info, rel)
     assert fragile.mean() <= MAX_FRAGILE, f"{fragile.mean():.0%} of the pixels are fragile"
-    assert want[..., 3].max() > 0.3, "the scene shows the blob"
+    assert want[..., 3].max() > shows, "the scene shows the blob"
     np.testing.assert_allclose(got[~fragile], want[~fragile], atol=tol)
     return got
 
@@ -97,7 +97,8 @@ def test_matches_reference_float32(combo):
 def test_blend_mode_matches_reference(blend, effects, precision):
     scene = bs.scene(gradient_opacity=effects, clip=effects, color_field=effects)
     tol, rel = (TOL_F64, FRAGILE_F64) if precision == "float64" else (TOL_F32, FRAGILE_F32)
-    _compare(scene, bs.settings(precision, blend=blend), tol, rel)
+    # a ray's minimum is mostly the thin rim of the blob: less opacity than its maximum
+    _compare(scene, bs.settings(precision, blend=blend), tol, rel, shows=0.2 if blend == "minip" else 0.3)
 
 
 def _inert(scene, effect):

@@ -223,7 +223,8 @@ def shadowed_lights(active: dict) -> list:
     return [l for kind in ("directional", "point", "spot") for l in active[kind] if getattr(l, "shadows", False)]
 
 
-def shade_arg(material: Material, volume: Volume, g_eps: float, eps_t: float, p: Precision):
+def shade_arg(material: Material, volume: Volume, g_eps: float, eps_t: float, p: Precision,
+              value_range: tuple = (0.0, 0.0)):
     T = p.T
     s = T.ShadeArg()
     s.ka, s.kd, s.ks, s.shininess = (T.dtype(v) for v in (material.ka, material.kd, material.ks, material.shininess))
@@ -236,6 +237,7 @@ def shade_arg(material: Material, volume: Volume, g_eps: float, eps_t: float, p:
     s.g_eps = T.dtype(g_eps)
     s.g_eps_sq = T.dtype(g_eps * g_eps)
     s.eps_t = T.dtype(eps_t)
+    s.value_min, s.value_max = T.dtype(value_range[0]), T.dtype(value_range[1])
     return s
 
 

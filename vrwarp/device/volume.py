@@ -127,6 +127,7 @@ class DeviceVolume:
     visible_boxes: wp.array | None = None  # uint8 per bucket box (rectilinear), same key
     visible_key: tuple | None = None
     bucket_boxes: tuple | None = None  # rectilinear: (shifts, device arrays: per-axis first cells, then last cells)
+    value_range: tuple | None = None  # (min, max) of the values, found when a blend mode asks
     shadow: wp.array | None = None  # per shadowed light, transmittance to it at every node (shadow_key's lights)
     shadow_key: tuple | None = None
 

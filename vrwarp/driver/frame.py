@@ -63,6 +63,7 @@ class Frame:
     rgba: object = None
     cell_visible: object = None
     shadow: object = None  # shadowed lights' transmittance at the nodes (rendering model §13) or a placeholder
+    cell_bound: object = None  # mip/minip: the cells' maxima/minima, else a placeholder
     # what process 1 depends on: (camera, volume) weak references, image size, plan, device, precision
     ray_inputs: tuple | None = None
 
@@ -115,7 +116,8 @@ def prepare(scene: Scene, settings: RenderSettings, general: bool, levers: Lever
         view=_view(scene, settings, plan, p, device),
         tf=cache.transfer(scene.transfer, p, device),
         lights=cache.lights(lights, p, device),
-        shade=_shade(scene, dv.g_eps, settings.early_termination, p),
+        shade=_shade(scene, dv.g_eps, settings.early_termination, p, _value_range(dv) if effects.blend in ("mip", "minip")
+                     else (0.0, 0.0)),
         values=dv.values,
         nodes=dv.nodes if effects.node_gradients else cache.no_nodes(p, device),
         color_values=_color_values(scene, effects, p, device, cache),
@@ -141,6 +143,8 @@ def prepare(scene: Scene, settings: RenderSettings, general: bool, levers: Lever
         else:
             frame.cell_visible = cache.no_visibility(device)
         frame.shadow = cache.no_shadow(p, device)
+        bounds = {"mip": dv.cell_max, "minip": dv.cell_min}
+        frame.cell_bound = bounds[effects.blend] if effects.blend in bounds else cache.no_values(p, device)
         shadowed = shadowed_lights(lights) if effects.shadows else []
         if shadowed:
             frame.shadow = cache.shadows(dv, scene.volume, frame.grid, scene.transfer, frame.tf, shadowed,
@@ -177,8 +181,16 @@ def _view(scene: Scene, settings: RenderSettings, plan: SlabPlan, p: Precision, 
                     device)
 
 
-def _shade(scene: Scene, g_eps: float, early_termination: float, p: Precision):
-    return shade_arg(scene.material, scene.volume, g_eps, early_termination, p)
+def _shade(scene: Scene, g_eps: float, early_termination: float, p: Precision, value_range: tuple):
+    return shade_arg(scene.material, scene.volume, g_eps, early_termination, p, value_range)
+
+
+def _value_range(dv) -> tuple:
+    """The device volume's (min, max), found once per version (a MIP ray that meets the max is done)."""
+    if dv.value_range is None:
+        cells_min, cells_max = dv.cell_min.numpy(), dv.cell_max.numpy()
+        dv.value_range = (float(cells_min.min()), float(cells_max.max()))
+    return dv.value_range
 
 
 def _kernels(effects: EffectSet, p: Precision, skip_empty: bool, fused: bool) -> tuple:
@@ -189,7 +201,7 @@ def _kernels(effects: EffectSet, p: Precision, skip_empty: bool, fused: bool) ->
     ortho = effects.projection == "orthographic"
     segments = effects.compositing == "preintegrated"
     return (ray_setup_kernel(p.dtype, effects.clipping), *entrant_kernels(p.dtype),
-            advance_kernel(p.dtype, effects.grid, skip_empty, ortho, segments),
+            advance_kernel(p.dtype, effects.grid, skip_empty, ortho, segments, effects.blend),
             shade_composite_kernel(effects), resolve_kernel(p.dtype, effects.blend, effects.gradient_opacity))
 
 
@@ -328,7 +340,7 @@ def render_tile(frame: Frame, tile: Tile, b: TileBuffers) -> tuple[int, bool]:
         b.rays_of = None  # until the launch has written them
         wp.launch(frame.kernels[0], dim=1,
                   inputs=[frame.view, tile_vec, n_pix, frame.plan.plane_count, frame.grid, frame.cell_visible,
-                          frame.values, frame.nodes, frame.color_values, frame.shadow, frame.tf, frame.lights,
+                          frame.cell_bound, frame.values, frame.nodes, frame.color_values, frame.shadow, frame.tf, frame.lights,
                           frame.shade,
                           frame.dtype(frame.exposure),
                           frame.background, b.cursor, int(ready)],
@@ -362,7 +374,8 @@ def _launch_tile_processes(frame: Frame, tile_vec, n_pix: int, b: TileBuffers) -
     # processes 2-4, plane by plane (the counts of each plane's lists stay on the device)
     b.counts.zero_()
     if starts[-1] > 0:  # else no ray meets the volume: background only
-        advance = wp.launch(advance_k, dim=workers, inputs=[0, workers, frame.grid, b.rays, frame.cell_visible],
+        advance = wp.launch(advance_k, dim=workers, inputs=[0, workers, frame.grid, b.rays, frame.cell_visible,
+                                                            frame.cell_bound],
                             outputs=[b.lists], record_cmd=True)
         shade = wp.launch(shade_k, dim=workers, inputs=[0, workers, frame.grid, frame.values, frame.nodes,
                                                         frame.color_values, frame.shadow, frame.tf, frame.lights,

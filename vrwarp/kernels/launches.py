@@ -83,10 +83,10 @@ def entrant_kernels(dtype):
 
 @functools.cache
 def advance_kernel(dtype, grid_kind: str = GRID_UNIFORM, skip_empty: bool = True, orthographic: bool = False,
-                   segments: bool = False):
+                   segments: bool = False, blend: str = "composite"):
     """One plane of process 2 as its own launch (GPUs; the CPU runs the whole sweep in one, see sweep.py)."""
     T = types_for(dtype)
-    advance_plane = advance_func(dtype, grid_kind, skip_empty, orthographic, segments=segments)
+    advance_plane = advance_func(dtype, grid_kind, skip_empty, orthographic, segments=segments, blend=blend)
 
     @wp.kernel(enable_backward=False, module="unique")
     def advance_samples(
@@ -95,10 +95,11 @@ def advance_kernel(dtype, grid_kind: str = GRID_UNIFORM, skip_empty: bool = True
         grid: T.GridArg,
         rays: T.RayArg,
         cell_visible: wp.array3d(dtype=wp.uint8),  # read only with skip_empty
+        cell_bound: wp.array3d(dtype=dtype),  # read only by mip/minip
         # outputs
         lists: T.ListArg,
     ):
-        advance_plane(plane, wp.tid(), stride, grid, rays, cell_visible, lists)
+        advance_plane(plane, wp.tid(), stride, grid, rays, cell_visible, lists, cell_bound)
 
     return advance_samples
 

@@ -266,7 +266,7 @@ def sort_entrants(plane_range: wp.array(dtype=wp.vec2i), pixel_count: int, plane
 
 @functools.cache
 def advance_func(dtype, grid_kind: str = GRID_UNIFORM, skip_empty: bool = True, orthographic: bool = False,
-                 serial: bool = False, segments: bool = False):
+                 serial: bool = False, segments: bool = False, blend: str = "composite"):
     """Process 2 for plane k: keep the active pixels, list the live samples (atomic slots) and their cells.
 
     Candidates are last plane's active pixels plus the entrants whose plane range starts
@@ -288,6 +288,8 @@ def advance_func(dtype, grid_kind: str = GRID_UNIFORM, skip_empty: bool = True, 
     segment that ends at it may not be empty: unless it is the ray's first sample or the one before
     it lay in an empty cell sharing a node with this one (then every value between the two maps to
     opacity 0: adjacent cells' value ranges overlap). Empty cells are found by the cell's own test.
+    ``blend`` mip (minip): a sample whose cell's largest (smallest) value cannot beat the ray's v* so far
+    is not listed (``cell_bound``: the cells' maxima, or minima); v* and what goes with it stay the same.
     """
     T = types_for(dtype)
     f = sample_funcs(dtype, grid_kind)
@@ -308,7 +310,8 @@ def advance_func(dtype, grid_kind: str = GRID_UNIFORM, skip_empty: bool = True, 
 
     @wp.func
     def advance_plane(plane: int, worker: int, stride: int, grid: T.GridArg, rays: T.RayArg,
-                      cell_visible: wp.array3d(dtype=wp.uint8), lists: T.ListArg):
+                      cell_visible: wp.array3d(dtype=wp.uint8), lists: T.ListArg,
+                      cell_bound: wp.array3d(dtype=dtype)):
         half = lists.live.shape[0]  # the active list's two halves: even planes read the first
         active_in = (plane % 2) * half
         active_out = half - active_in
@@ -361,6 +364,15 @@ def advance_func(dtype, grid_kind: str = GRID_UNIFORM, skip_empty: bool = True, 
                     continue
             else:
                 cell = f.cell_of(p, grid)
+                if wp.static(blend == "mip" or blend == "minip"):
+                    if rays.transmittance[pixel] > wp.float64(1.0):  # it has a v* already
+                        bound = wp.float64(cell_bound[cell[0], cell[1], cell[2]])
+                        if wp.static(blend == "mip"):
+                            if bound <= rays.color[pixel][0]:
+                                continue
+                        else:
+                            if bound >= rays.color[pixel][0]:
+                                continue
                 if wp.static(skip_empty and segments):
                     if segment_empty(rays, pixel, plane, cell, cell_visible[cell[0], cell[1], cell[2]] == wp.uint8(0)):
                         continue
@@ -564,7 +576,8 @@ def shade_func(effects: EffectSet):
                 end_ray(rays, pixel, plane)
 
     @wp.func
-    def blend_sample(rays: T.RayArg, pixel: int, value: dtype, color_value: dtype, factor: dtype):
+    def blend_sample(rays: T.RayArg, pixel: int, plane: int, shade: T.ShadeArg, value: dtype, color_value: dtype,
+                     factor: dtype):
         """Blend modes (rendering model §13): the ray keeps (v*, its colour-field value, its gradient-opacity
         factor) in C and its count of samples in T - 1 (T starts at 1); mip/minip keep the first extreme."""
         n = rays.transmittance[pixel] - wp.float64(1.0)
@@ -575,9 +588,13 @@ def shade_func(effects: EffectSet):
         elif wp.static(blend == "mip"):
             if n == wp.float64(0.0) or here[0] > acc[0]:
                 acc = here
+            if value >= shade.value_max:  # nothing further along can be larger: the ray is done
+                end_ray(rays, pixel, plane)
         else:
             if n == wp.float64(0.0) or here[0] < acc[0]:
                 acc = here
+            if value <= shade.value_min:
+                end_ray(rays, pixel, plane)
         rays.color[pixel] = acc
         rays.transmittance[pixel] = rays.transmittance[pixel] + wp.float64(1.0)
 
@@ -626,7 +643,7 @@ def shade_func(effects: EffectSet):
                         step_grid = rays.step_grid[pixel]
                     factor = gradient_factor(tf, gradient_at(grid, values, nodes, rays.origin_grid[pixel]
                                                              + t_plane * step_grid, cell, u, q, node))
-                blend_sample(rays, pixel, value, color_value, factor)
+                blend_sample(rays, pixel, plane, shade, value, color_value, factor)
                 continue
             if wp.static(preint):
                 shade_segments(plane, grid, values, nodes, tf, lights, shade, rays, lists, pixel, value, color_values,
@@ -813,7 +830,7 @@ def tile_kernel(effects: EffectSet, skip_empty: bool):
     setup_pixels = ray_setup_func(dtype, getattr(effects, "clipping", False))
     segments = effects.compositing == "preintegrated"
     advance_plane = advance_func(dtype, effects.grid, skip_empty, effects.projection == "orthographic", serial=True,
-                                 segments=segments)
+                                 segments=segments, blend=getattr(effects, "blend", "composite"))
     shade_plane = shade_func(effects)
     # and C = 0, T = 1 for the next frame that keeps the rays
     resolve_pixels = resolve_func(dtype, True, getattr(effects, "blend", "composite"),
@@ -827,6 +844,7 @@ def tile_kernel(effects: EffectSet, skip_empty: bool):
         plane_count: wp.int32,
         grid: T.GridArg,
         cell_visible: wp.array3d(dtype=wp.uint8),
+        cell_bound: wp.array3d(dtype=dtype),  # mip/minip: the cells' maxima/minima, else a placeholder
         values: wp.array3d(dtype=dtype),
         nodes: wp.array3d(dtype=T.vec4),
         color_values: wp.array3d(dtype=dtype),  # the colour field (rendering model §13), else a placeholder
@@ -856,7 +874,7 @@ def tile_kernel(effects: EffectSet, skip_empty: bool):
         lists.clamp_flag[0] = 0
         # processes 2-4, plane by plane (process 2 stores each plane's counts, so none are zeroed here)
         for plane in range(plane_count):
-            advance_plane(plane, 0, 1, grid, rays, cell_visible, lists)
+            advance_plane(plane, 0, 1, grid, rays, cell_visible, lists, cell_bound)
             shade_plane(plane, 0, 1, grid, values, nodes, tf, lights, shade, rays, lists, color_values, shadow)
         # the tile's final pixels
         resolve_pixels(tile, exposure, background, tf, rays.color, rays.transmittance, pixel_count, 0, 1, rgba_out)

@@ -178,6 +178,8 @@ def _lighting_structs(dtype, vec3, mat33):
         g_eps: dtype  # no normal when |grid-local gradient| <= g_eps
         g_eps_sq: dtype  # g_eps^2: the test |g| <= g_eps without a square root (the same up to rounding)
         eps_t: dtype  # early ray termination threshold
+        value_min: dtype  # the volume's smallest and largest value: a MIP (MinIP) ray that meets one is done
+        value_max: dtype
 
     return LightsArg, ShadeArg
 
