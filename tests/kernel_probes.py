@@ -101,10 +101,12 @@ def light_terms_kernel(effects: EffectSet):
         position_in: wp.array(dtype=vec3),
         normal_in: wp.array(dtype=vec3),
         view_dir_in: wp.array(dtype=vec3),
+        shadow: wp.array4d(dtype=dtype),  # unread: these variants have no shadows
         # outputs
         intensity_out: wp.array(dtype=vec3),
     ):
         s = wp.tid()
-        intensity_out[s] = shade_sample(color_in[s], position_in[s], normal_in[s], view_dir_in[s], lights, shade)
+        intensity_out[s] = shade_sample(color_in[s], position_in[s], normal_in[s], view_dir_in[s], lights, shade,
+                                        shadow, wp.vec3i(0, 0, 0), vec3(dtype(0.0), dtype(0.0), dtype(0.0)))
 
     return shade_points

@@ -227,7 +227,8 @@ def test_compaction_lists_exactly_the_live_pixels():
         # a worker loop: one worker (the CPU's launch) on even planes, one per pixel (a GPU's) on odd ones
         stride = 1 if k % 2 == 0 else n_pix
         wp.launch(advance_kernel(wp.float64, "uniform", skip_empty=False), dim=stride,
-                  inputs=[k, stride, grid, rays, dev.dummy_visibility("cpu")], outputs=[lists], device="cpu")
+                  inputs=[k, stride, grid, rays, dev.dummy_visibility("cpu"),
+                          wp.zeros((1, 1, 1), dtype=wp.float64, device="cpu")], outputs=[lists], device="cpu")
         if k < plan.plane_count - 1:  # process 4's early ends, set after the pixels entered
             entered = prange[:, 0] <= k
             lp = rays.last_plane.numpy()
@@ -430,7 +431,8 @@ def test_each_light_kind_matches_phong(kind, precision):
     sa = dev.shade_arg(material, volume, 0.0, 1e-4, precision)
     out = wp.empty(n, dtype=T.vec3)
     wp.launch(light_terms_kernel(effects), dim=n,
-              inputs=[la, sa] + [wp.array(a, dtype=T.vec3) for a in (c, p, normal, v)], outputs=[out], device="cpu")
+              inputs=[la, sa] + [wp.array(a, dtype=T.vec3) for a in (c, p, normal, v)]
+              + [wp.ones((1, 1, 1, 1), dtype=T.dtype)], outputs=[out], device="cpu")
     got = out.numpy().astype(np.float64)
     expected = np.array([_phong_numpy(c[i], p[i], normal[i], v[i], material, lights) for i in range(n)])
     assert np.all(np.isfinite(got))
@@ -452,7 +454,8 @@ def test_unshaded_variant_returns_the_transfer_colour():
     c = np.random.default_rng(0).random((8, 3))
     out = wp.empty(8, dtype=T.vec3)
     z = np.zeros((8, 3))
-    wp.launch(light_terms_kernel(effects), dim=8, inputs=[la, sa] + [wp.array(a, dtype=T.vec3) for a in (c, z, z, z)],
+    wp.launch(light_terms_kernel(effects), dim=8, inputs=[la, sa] + [wp.array(a, dtype=T.vec3) for a in (c, z, z, z)]
+              + [wp.ones((1, 1, 1, 1), dtype=T.dtype)],
               outputs=[out], device="cpu")
     np.testing.assert_array_equal(out.numpy(), c)
 
