@@ -33,13 +33,13 @@ def ct_variants(scene: vr.Scene) -> dict:
     # the crop box keeps the back half of the scan (grid-local: its y runs face -> back of the head)
     crop = ((lo[0], 0.5 * (lo[1] + hi[1]), lo[2]), tuple(hi))
     return {
-        "mip": (scene.replace(transfer=mip_tf, lights=()), {"blend": "mip"}),
+        "mip": (scene.replace(transfer=mip_tf, lights=()), {"blend": "mip", "jitter": True}),  # jitter: no moire
         "shadows": (scene.replace(lights=lights), {}),
         "cutaway": (scene.replace(crop_box=crop), {}),
     }
 
 
-def smoke_with_temperature(steps: int = 48, size: int = 48) -> vr.Scene:
+def smoke_with_temperature(steps: int = 120, size: int = 48) -> vr.Scene:
     """The plume after ``steps`` steps: opacity from the density, colour from the temperature."""
     sys.path.insert(0, str(ROOT / "examples"))
     import insitu_smoke as smoke
@@ -61,7 +61,9 @@ def smoke_with_temperature(steps: int = 48, size: int = 48) -> vr.Scene:
         unit_distance=1.0 / 63.0)
     lights = (vr.AmbientLight(color=(0.75, 0.8, 1.0), intensity=0.6),
               vr.DirectionalLight(direction=(-0.4, -1.0, -0.5), intensity=1.0))
-    return vr.Scene(volume=density, color_volume=temperature, transfer=tf, camera=smoke.camera_at(30.0),
+    camera = vr.Camera.look_at((1.1, 0.7, 1.1), (0.0, 0.45, 0.0), focal_length=50, horizontal_aperture=24,
+                               vertical_aperture=24, clipping_range=(0.1, 100.0))
+    return vr.Scene(volume=density, color_volume=temperature, transfer=tf, camera=camera,
                     material=vr.Material(ka=0.6, kd=0.8, ks=0.1, shininess=10.0), lights=lights)
 
 
