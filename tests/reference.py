@@ -544,7 +544,7 @@ SHADOW_STEP_FRACTION = 1.0 / 128.0
 # node, by the brute force above, then trilinear in the sample's cell: rendering model §13), or "rays"
 # (a brute-force shadow ray from every sample: the exact SPEC 11.4 integral, for the accuracy study).
 SHADOW_METHOD = "nodes"
-# the node march's step in units of s * L_ref, as vrwarp's (device.volume.SHADOW_STEP): the same midpoints,
+# the node march's step in units of s * L_ref, as vrwarp's (RenderSettings.shadow_step): the same midpoints,
 # so the two agree to rounding; its error against the fine march is what the accuracy study measures
 NODE_SHADOW_STEP = 0.5
 
@@ -835,16 +835,22 @@ class _CompositeSweep:
         # "nodes" (rendering model §13, vrwarp's method): the brute force at every grid node, then trilinear
         # in the sample's cell
         if not hasattr(self, "_node_shadows"):
-            x, y, z = fr.axes
+            # RenderSettings.shadow_resolution: each cell cut into m equal parts per axis
+            m = int(getattr(fr.settings, "shadow_resolution", 1))
+            self._shadow_axes = tuple(
+                np.append((a[:-1, None] + np.diff(a)[:, None] * (np.arange(m) / m)[None, :]).reshape(-1), a[-1])
+                if m > 1 and a.size > 1 else a for a in (np.asarray(c, dtype=np.float64) for c in fr.axes))
+            x, y, z = self._shadow_axes
             nodes_local = np.stack(np.meshgrid(x, y, z, indexing="ij"), axis=-1).reshape(-1, 3)
             nodes_world = nodes_local @ fr.m_wg[:3, :3].T + fr.m_wg[:3, 3]
             self._node_shadows = [
                 shadow_transmittance(fr.values, fr.axes, fr.m_wg, self.tf, fr.l_ref, light, nodes_world,
-                                     recon=trilinear, step_world=NODE_SHADOW_STEP * fr.s * fr.l_ref
-                                     ).reshape(fr.values.shape) if on else None
+                                     recon=trilinear,
+                                     step_world=getattr(fr.settings, "shadow_step", NODE_SHADOW_STEP) * fr.s * fr.l_ref
+                                     ).reshape(x.size, y.size, z.size) if on else None
                 for light, on in zip(self.lights, self.shadowed)]
         p_local = (np.asarray(p, dtype=np.float64).reshape(-1, 3) - fr.m_wg[:3, 3]) @ fr.lin_inv.T
-        return [trilinear(t, *fr.axes, p_local) if t is not None else None for t in self._node_shadows]
+        return [trilinear(t, *self._shadow_axes, p_local) if t is not None else None for t in self._node_shadows]
 
     def _normals(self, idx, g):
         view = -self.fr.dirs[idx]

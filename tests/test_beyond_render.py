@@ -167,3 +167,11 @@ def test_shadow_volume_error(monkeypatch):
     err = float(np.max(np.abs(got - exact)))
     assert err < SHADOW_VOLUME_ERROR
     assert err < float(np.max(np.abs(plain - exact))), "closer to the shadowed image than to the unshadowed one"
+
+
+@pytest.mark.parametrize("resolution", [2, 3])
+def test_finer_shadow_volume_matches_reference(resolution):
+    """RenderSettings.shadow_resolution: each data cell cut into equal parts, the same in the reference."""
+    combo = ("composite", True, False, True, False, "perspective", "rectilinear")
+    settings = dataclasses.replace(bs.settings("float64", blend="composite"), shadow_resolution=resolution)
+    _compare(_scene(combo), settings, TOL_F64, FRAGILE_F64)

@@ -62,6 +62,8 @@ class RenderSettings:
     cell_lookup: str = "table"
     gradient: str = "paper"
     jitter: bool = False
+    shadow_step: float = 0.5
+    shadow_resolution: int = 1
     threads: int | None = None
     tile_size: tuple[int, int] | None = None
     max_memory: int | str | None = None
@@ -93,6 +95,12 @@ class RenderSettings:
             raise InputError(f"RenderSettings.jitter: expected True or False, got {self.jitter!r}",
                              field="RenderSettings.jitter")
         object.__setattr__(self, "jitter", bool(self.jitter))
+        object.__setattr__(self, "shadow_step", scalar(self.shadow_step, "RenderSettings.shadow_step", positive=True))
+        object.__setattr__(self, "shadow_resolution", positive_int(self.shadow_resolution,
+                                                                   "RenderSettings.shadow_resolution"))
+        if self.shadow_resolution > 16:
+            raise InputError(f"RenderSettings.shadow_resolution: at most 16 shadow nodes a cell per axis, got "
+                             f"{self.shadow_resolution}", field="RenderSettings.shadow_resolution")
         object.__setattr__(self, "background", vec(self.background, 3, "RenderSettings.background", nonnegative=True))
         object.__setattr__(self, "threads", positive_int(self.threads, "RenderSettings.threads", optional=True))
         if self.tile_size is not None:

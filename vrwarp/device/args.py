@@ -224,7 +224,7 @@ def shadowed_lights(active: dict) -> list:
 
 
 def shade_arg(material: Material, volume: Volume, g_eps: float, eps_t: float, p: Precision,
-              value_range: tuple = (0.0, 0.0)):
+              value_range: tuple = (0.0, 0.0), shadow_multiple: int = 1):
     T = p.T
     s = T.ShadeArg()
     s.ka, s.kd, s.ks, s.shininess = (T.dtype(v) for v in (material.ka, material.kd, material.ks, material.shininess))
@@ -238,6 +238,7 @@ def shade_arg(material: Material, volume: Volume, g_eps: float, eps_t: float, p:
     s.g_eps_sq = T.dtype(g_eps * g_eps)
     s.eps_t = T.dtype(eps_t)
     s.value_min, s.value_max = T.dtype(value_range[0]), T.dtype(value_range[1])
+    s.shadow_multiple = int(shadow_multiple)
     return s
 
 

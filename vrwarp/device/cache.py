@@ -73,13 +73,14 @@ class DeviceCache:
             return dv.visible, dv.visible_boxes
 
     def shadows(self, dv: DeviceVolume, volume: Volume, grid_arg, tf: TransferFunction, tf_arg, lights: list,
-                ref_length_world: float, p: Precision, device):
+                ref_length_world: float, step: float, multiple: int, p: Precision, device):
         """The shadow volume of ``lights`` (rendering model §13), rebuilt only when the opacity knots, the
         shadowed lights or L_ref change: a camera orbit pays for it once."""
-        key = (visibility_key(tf), tuple(lights), float(ref_length_world))
+        key = (visibility_key(tf), tuple(lights), float(ref_length_world), float(step), int(multiple))
         with self._lock:
             if dv.shadow_key != key:
-                dv.shadow = build_shadows(dv, volume, grid_arg, tf_arg, lights, ref_length_world, p, device)
+                dv.shadow = build_shadows(dv, volume, grid_arg, tf_arg, lights, ref_length_world, step, multiple, p,
+                                          device)
                 dv.shadow_key = key
             return dv.shadow
 

@@ -204,12 +204,24 @@ def visibility_key(tf) -> tuple:
     return (tf.interpolation, tf.scale, tf.opacity_positions.tobytes(), tf.opacities.tobytes())
 
 
-SHADOW_STEP = 0.5  # the shadow march's step, in units of s * L_ref (world); an accuracy knob (docs/accuracy.md)
+def shadow_axes(volume: Volume, multiple: int) -> tuple:
+    """The shadow volume's node coordinates per axis: every data cell cut into ``multiple`` equal parts."""
+    out = []
+    for x in volume.axes():
+        x = np.asarray(x, dtype=np.float64)
+        if multiple == 1 or x.size == 1:
+            out.append(x)
+            continue
+        t = np.arange(multiple) / multiple
+        fine = (x[:-1, None] + (x[1:] - x[:-1])[:, None] * t[None, :]).reshape(-1)
+        out.append(np.append(fine, x[-1]))
+    return tuple(out)
 
 
 def build_shadows(dv: DeviceVolume, volume: Volume, grid_arg, tf_arg, lights: list, ref_length_world: float,
-                  p: Precision, device) -> wp.array:
-    """(lights, nx, ny, nz): each shadowed light's transmittance from every node (kernels.shadows)."""
+                  step: float, multiple: int, p: Precision, device) -> wp.array:
+    """(lights, nx, ny, nz): each shadowed light's transmittance from every node (kernels.shadows), marched
+    in steps of at most ``step * ref_length_world`` (RenderSettings.shadow_step)."""
     from ..kernels.keys import GRID_UNIFORM, GRID_RECTILINEAR_TABLE
     from ..kernels.shadows import shadow_kernel
 
@@ -217,15 +229,17 @@ def build_shadows(dv: DeviceVolume, volume: Volume, grid_arg, tf_arg, lights: li
     m = np.asarray(volume.world_from_grid, dtype=np.float64)
     inv = np.linalg.inv(m)
     kind = GRID_UNIFORM if volume.grid.kind.value == "uniform" else GRID_RECTILINEAR_TABLE
-    out = wp.empty((len(lights), *volume.values.shape), dtype=T.dtype, device=device)
+    axes = [wp.array(a.astype(p.np), dtype=T.dtype, device=device) for a in shadow_axes(volume, multiple)]
+    shape = tuple(a.shape[0] for a in axes)
+    out = wp.empty((len(lights), *shape), dtype=T.dtype, device=device)
     for layer, light in enumerate(lights):
         point = hasattr(light, "position")
         to_light = np.zeros(3) if point else -np.asarray(light.direction, dtype=np.float64)
         pos = np.asarray(light.position, dtype=np.float64) if point else np.zeros(3)
-        wp.launch(shadow_kernel(T.dtype, kind), dim=volume.values.shape,
-                  inputs=[grid_arg, dv.values, tf_arg, T.mat33(*m[:3, :3].reshape(-1)), T.vec3(*m[:3, 3]),
+        wp.launch(shadow_kernel(T.dtype, kind), dim=shape,
+                  inputs=[grid_arg, dv.values, tf_arg, *axes, T.mat33(*m[:3, :3].reshape(-1)), T.vec3(*m[:3, 3]),
                           T.mat33(*inv[:3, :3].reshape(-1)), T.vec3(*to_light), T.vec3(*pos), int(point),
-                          float(SHADOW_STEP * ref_length_world), float(1.0 / ref_length_world), layer],
+                          float(step * ref_length_world), float(1.0 / ref_length_world), layer],
                   outputs=[out], device=device)
     return out
 

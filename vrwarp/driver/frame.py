@@ -116,7 +116,7 @@ def prepare(scene: Scene, settings: RenderSettings, general: bool, levers: Lever
         view=_view(scene, settings, plan, p, device),
         tf=cache.transfer(scene.transfer, p, device),
         lights=cache.lights(lights, p, device),
-        shade=_shade(scene, dv.g_eps, settings.early_termination, p, _value_range(dv) if effects.blend in ("mip", "minip")
+        shade=_shade(scene, dv.g_eps, settings, p, _value_range(dv) if effects.blend in ("mip", "minip")
                      else (0.0, 0.0)),
         values=dv.values,
         nodes=dv.nodes if effects.node_gradients else cache.no_nodes(p, device),
@@ -148,7 +148,8 @@ def prepare(scene: Scene, settings: RenderSettings, general: bool, levers: Lever
         shadowed = shadowed_lights(lights) if effects.shadows else []
         if shadowed:
             frame.shadow = cache.shadows(dv, scene.volume, frame.grid, scene.transfer, frame.tf, shadowed,
-                                         plan.ref_length_world, p, device)
+                                         plan.ref_length_world, settings.shadow_step, settings.shadow_resolution,
+                                         p, device)
         for kernel in frame.kernels:  # every kernel loaded before any worker thread launches one
             wp.load_module(kernel.module, device=device)
     return Prepared(effects=effects, plan=plan, exposure=exposure, frame=frame, tiles=tiles, workers=workers)
@@ -181,8 +182,9 @@ def _view(scene: Scene, settings: RenderSettings, plan: SlabPlan, p: Precision, 
                     device)
 
 
-def _shade(scene: Scene, g_eps: float, early_termination: float, p: Precision, value_range: tuple):
-    return shade_arg(scene.material, scene.volume, g_eps, early_termination, p, value_range)
+def _shade(scene: Scene, g_eps: float, settings: RenderSettings, p: Precision, value_range: tuple):
+    return shade_arg(scene.material, scene.volume, g_eps, settings.early_termination, p, value_range,
+                     settings.shadow_resolution)
 
 
 def _value_range(dv) -> tuple:

@@ -26,16 +26,22 @@ def light_funcs(dtype, diffuse: bool, specular: bool, shadows: bool = False):
     two = dtype(2.0)
 
     @wp.func
-    def shadow_at(shadow: wp.array4d(dtype=dtype), layer: int, cell: wp.vec3i, u: vec3):
+    def shadow_at(shadow: wp.array4d(dtype=dtype), layer: int, cell: wp.vec3i, u: vec3, m: int):
         """The light's transmittance at the sample: trilinear in its cell of the node values (a 1 outside
         the variants with shadows, and for a light without)."""
         t = one
         if wp.static(shadows):
             if layer >= 0:
                 l = wp.max(layer, 0)
-                i = cell[0]
-                j = cell[1]
-                k = cell[2]
+                # the shadow volume cuts each data cell into m equal parts per axis: the part and its fractions
+                fm = dtype(m)
+                a0 = wp.min(int(u[0] * fm), m - 1)
+                a1 = wp.min(int(u[1] * fm), m - 1)
+                a2 = wp.min(int(u[2] * fm), m - 1)
+                u = vec3(u[0] * fm - dtype(a0), u[1] * fm - dtype(a1), u[2] * fm - dtype(a2))
+                i = cell[0] * m + a0
+                j = cell[1] * m + a1
+                k = cell[2] * m + a2
                 c00 = shadow[l, i, j, k] * (one - u[0]) + shadow[l, i + 1, j, k] * u[0]
                 c10 = shadow[l, i, j + 1, k] * (one - u[0]) + shadow[l, i + 1, j + 1, k] * u[0]
                 c01 = shadow[l, i, j, k + 1] * (one - u[0]) + shadow[l, i + 1, j, k + 1] * u[0]
@@ -98,7 +104,7 @@ def light_funcs(dtype, diffuse: bool, specular: bool, shadows: bool = False):
             l = wp.max(light, 0)  # an index the compiler sees is >= 0: no negative-index wrapping
             e = lights.dir_e[l]
             if wp.static(shadows):
-                e = e * shadow_at(shadow, lights.dir_shadow[l], cell, u)
+                e = e * shadow_at(shadow, lights.dir_shadow[l], cell, u, shade.shadow_multiple)
             out = out + phong(n, lights.dir_to_light[l], view_dir, c, e, lights.dir_kd[l],
                               lights.dir_ks[l], shade)
         return out
@@ -117,7 +123,7 @@ def light_funcs(dtype, diffuse: bool, specular: bool, shadows: bool = False):
             rr = wp.max(r, lights.point_rmin[l])
             e = saturate(lights.point_e[l] / (rr * rr))
             if wp.static(shadows):
-                e = e * shadow_at(shadow, lights.point_shadow[l], cell, u)
+                e = e * shadow_at(shadow, lights.point_shadow[l], cell, u, shade.shadow_multiple)
             out = out + phong(n, to_light, view_dir, c, e, lights.point_kd[l], lights.point_ks[l], shade)
         return out
 
@@ -156,7 +162,7 @@ def light_funcs(dtype, diffuse: bool, specular: bool, shadows: bool = False):
                     rr = wp.max(r, lights.spot_rmin[l])
                     e = saturate(wp.cw_mul(lights.spot_e[l], s) / (rr * rr))
                     if wp.static(shadows):
-                        e = e * shadow_at(shadow, lights.spot_shadow[l], cell, u)
+                        e = e * shadow_at(shadow, lights.spot_shadow[l], cell, u, shade.shadow_multiple)
                     out = out + phong(n, to_light, view_dir, c, e, lights.spot_kd[l], lights.spot_ks[l], shade)
         return out
 

@@ -1,6 +1,7 @@
 """Shadows (rendering model §13): per shadowed light, the transmittance from every grid node to the light.
 
-One thread a node marches from the node toward the light (against a directional light's direction
+One thread a node (the data's nodes, or each cell cut into ``shadow_resolution`` equal parts per axis)
+marches from the node toward the light (against a directional light's direction
 to the domain's boundary; to a point or spot light, or the boundary, whichever comes first) in equal
 steps of at most ``step_world``, midpoint samples, accumulating ln(1 - a(v)) of the trilinear value
 and the transfer function's opacity. A sample's shadow factor is then the trilinear interpolation of
@@ -27,11 +28,12 @@ def shadow_kernel(dtype, grid_kind: str):
 
     @wp.kernel(enable_backward=False, module="unique")
     def transmittance_to_light(grid: T.GridArg, values: wp.array3d(dtype=dtype), tf: T.TransferArg,
+                               xs: wp.array(dtype=dtype), ys: wp.array(dtype=dtype), zs: wp.array(dtype=dtype),
                                world_from_grid: T.mat33, world_t: vec3, grid_from_world: T.mat33,
                                to_light: vec3, light_pos: vec3, is_point: int, step_world: wp.float64,
                                inv_ref_length: wp.float64, layer: int, out: wp.array4d(dtype=dtype)):
         i, j, k = wp.tid()
-        p_local = vec3(grid.x[i], grid.y[j], grid.z[k])
+        p_local = vec3(xs[i], ys[j], zs[k])  # the shadow volume's node: data nodes, each cell cut in equal parts
         direction = to_light
         reach = big  # world length to the light
         if is_point != 0:

@@ -180,6 +180,7 @@ def _lighting_structs(dtype, vec3, mat33):
         eps_t: dtype  # early ray termination threshold
         value_min: dtype  # the volume's smallest and largest value: a MIP (MinIP) ray that meets one is done
         value_max: dtype
+        shadow_multiple: wp.int32  # the shadow volume's parts per data cell and axis (RenderSettings.shadow_resolution)
 
     return LightsArg, ShadeArg
 
