@@ -20,7 +20,7 @@ demo: $(STAMP)
 	$(PY) -m vrwarp render scenes/silicon.usda -o out/
 
 test: $(STAMP)
-	$(PY) -m pytest -q
+	$(PY) -m pytest -q -n auto
 
 bench: $(STAMP)
 	$(PY) benchmarks/bench.py
