@@ -248,3 +248,20 @@ def test_register_and_bad_arguments(capsys):
     assert "either SCENE.usda or --builtin" in capsys.readouterr().err
     assert accuracy_cli.main(["--builtin", "marschner-lobb", "--variants", "nope", "--quick"]) == 2
     assert accuracy_cli.main(["--builtin", "marschner-lobb", "--samples", "0,4"]) == 2  # argparse usage error
+
+
+def test_a_shadowed_scene_studies_the_shadow_volume():
+    """Shadows (rendering model §13): the study varies the shadow volume's resolution, against a reference
+    whose volume is finer than any variant's (same planes here, so the shadow volume is what differs)."""
+    import beyond_scenes as bs
+
+    plain = bs.scene()
+    assert acc.shadow_variants(plain, vr.RenderSettings()) == []
+    lit = bs.scene(shadows=True)
+    names = [v.name for v in acc.shadow_variants(lit, vr.RenderSettings())]
+    assert names == ["shadow_resolution=2", "shadow_resolution=3"]
+    baseline = vr.RenderSettings(width=12, height=10, precision="float64", early_termination=0.0)
+    study = acc.run_study(lit, baseline, samples=(24,), frames=1, reference_factor=1,
+                          variants=[acc.Variant("baseline", "baseline"), *acc.shadow_variants(lit, baseline)])
+    errors = {r["variant"]: r["rmse"] for r in study.rows}
+    assert errors["shadow_resolution=3"] < errors["shadow_resolution=2"] < errors["baseline"], errors

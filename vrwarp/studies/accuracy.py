@@ -325,11 +325,29 @@ def _quiet_render(render, scene, settings, stats: dict) -> tuple[np.ndarray, boo
     return image, any(issubclass(w.category, PaperClampWarning) for w in caught)
 
 
+REFERENCE_SHADOW_RESOLUTION = 4  # the reference's shadow volume: each cell cut into 4 parts per axis (64x nodes)
+SHADOW_RESOLUTIONS = (2, 3)  # the study's shadow-volume knob (rendering model §13), besides the baseline's
+
+
+def _shadowed(scene: vs.Scene) -> bool:
+    return any(getattr(light, "shadows", False) for light in scene.lights)
+
+
+def shadow_variants(scene: vs.Scene, baseline: RenderSettings) -> list[Variant]:
+    """For a scene with shadowed lights: finer shadow volumes (``shadow_resolution``), one knob."""
+    if not _shadowed(scene):
+        return []
+    return [Variant(f"shadow_resolution={m}", "shadow_resolution", {"shadow_resolution": m})
+            for m in SHADOW_RESOLUTIONS if m != baseline.shadow_resolution]
+
+
 def reference_image(scene: vs.Scene, baseline: RenderSettings, planes: int, *, analytic=None) -> np.ndarray:
     """The study's reference: ``analytic(scene, settings, planes)`` when given (e.g. Marschner–Lobb),
     else the renderer at float64, ``planes`` samples per ray, no early termination, physical."""
     settings = dataclasses.replace(baseline, precision="float64", samples_per_ray=int(planes),
                                    early_termination=0.0, compositing="physical")
+    if _shadowed(scene):  # shadows: a transmittance volume far finer than any the study varies (§13)
+        settings = dataclasses.replace(settings, shadow_resolution=REFERENCE_SHADOW_RESOLUTION, shadow_step=0.125)
     if analytic is not None:
         return np.asarray(analytic(scene, settings, int(planes)), dtype=np.float64)
     from ..renderer import render
@@ -354,7 +372,8 @@ def run_study(scene: vs.Scene, baseline: RenderSettings, *, name: str = "scene",
         raise InputError(f"accuracy: --reference-factor must be >= 1, got {reference_factor}")
     if frames < 1:
         raise InputError(f"accuracy: --frames must be >= 1, got {frames}")
-    variants = list(variants) if variants is not None else default_variants(baseline)
+    variants = list(variants) if variants is not None else default_variants(baseline) + shadow_variants(scene,
+                                                                                                      baseline)
     planes = reference_factor * samples[-1]
     say = progress or (lambda text: None)
     load_before = _loadavg()
