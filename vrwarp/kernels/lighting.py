@@ -10,6 +10,7 @@ from types import SimpleNamespace
 
 import warp as wp
 
+from .interp import sample_funcs
 from .keys import EffectSet
 from .types import DTYPES, types_for
 
@@ -19,6 +20,7 @@ def light_funcs(dtype, diffuse: bool, specular: bool, shadows: bool = False):
     """Phong terms per light kind (rendering model §5); diffuse/specular parts exist only if called for.
     ``shadows``: a shadowed light's E is multiplied by its shadow volume at the sample (rendering model §13)."""
     T = types_for(dtype)
+    S = sample_funcs(dtype)
     vec3 = T.vec3
     big = dtype(3.4028234663852886e38 if dtype is wp.float32 else 1.7976931348623157e308)
     zero = dtype(0.0)
@@ -38,15 +40,8 @@ def light_funcs(dtype, diffuse: bool, specular: bool, shadows: bool = False):
                 a0 = wp.min(int(u[0] * fm), m - 1)
                 a1 = wp.min(int(u[1] * fm), m - 1)
                 a2 = wp.min(int(u[2] * fm), m - 1)
-                u = vec3(u[0] * fm - dtype(a0), u[1] * fm - dtype(a1), u[2] * fm - dtype(a2))
-                i = cell[0] * m + a0
-                j = cell[1] * m + a1
-                k = cell[2] * m + a2
-                c00 = shadow[l, i, j, k] * (one - u[0]) + shadow[l, i + 1, j, k] * u[0]
-                c10 = shadow[l, i, j + 1, k] * (one - u[0]) + shadow[l, i + 1, j + 1, k] * u[0]
-                c01 = shadow[l, i, j, k + 1] * (one - u[0]) + shadow[l, i + 1, j, k + 1] * u[0]
-                c11 = shadow[l, i, j + 1, k + 1] * (one - u[0]) + shadow[l, i + 1, j + 1, k + 1] * u[0]
-                t = (c00 * (one - u[1]) + c10 * u[1]) * (one - u[2]) + (c01 * (one - u[1]) + c11 * u[1]) * u[2]
+                part = vec3(u[0] * fm - dtype(a0), u[1] * fm - dtype(a1), u[2] * fm - dtype(a2))
+                t = S.trilinear(shadow[l], wp.vec3i(cell[0] * m + a0, cell[1] * m + a1, cell[2] * m + a2), part)
         return t
 
     @wp.func

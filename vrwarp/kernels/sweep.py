@@ -50,20 +50,28 @@ def ray_setup_func(dtype, clipping: bool = False):
     @wp.func
     def plane_range(origin_grid: vec3, step_grid: vec3, grid: T.GridArg, view: T.ViewArg):
         """Planes [k_first, k_last] whose sample may lie in the domain; one plane of margin for rounding."""
-        t_lo = view.t_near - view.dt * dtype(2.0)
-        t_hi = view.t_near + view.dt * dtype(view.plane_count + 2)
-        t_in = t_lo
-        t_out = t_hi
+        t_in, t_out = box_interval(origin_grid, step_grid, grid.lo, grid.hi, view.t_near - view.dt * dtype(2.0),
+                                   view.t_near + view.dt * dtype(view.plane_count + 2))
+        return planes_between(t_in, t_out, view)
+
+    @wp.func
+    def box_interval(origin: vec3, step: vec3, lo: vec3, hi: vec3, t_in: dtype, t_out: dtype):
+        """[t_in, t_out] narrowed to where origin + t * step lies in the box [lo, hi] (t_out = -big: never)."""
         for a in range(3):
-            if step_grid[a] != zero:
-                inv_step = one / step_grid[a]
-                t1 = (grid.lo[a] - origin_grid[a]) * inv_step
-                t2 = (grid.hi[a] - origin_grid[a]) * inv_step
+            if step[a] != zero:
+                inv_step = one / step[a]
+                t1 = (lo[a] - origin[a]) * inv_step
+                t2 = (hi[a] - origin[a]) * inv_step
                 t_in = wp.max(t_in, wp.min(t1, t2))
                 t_out = wp.min(t_out, wp.max(t1, t2))
-            elif origin_grid[a] < grid.lo[a] or origin_grid[a] > grid.hi[a]:
-                t_out = t_lo - view.dt  # never inside: empty range
-        return planes_between(t_in, t_out, view)
+            elif origin[a] < lo[a] or origin[a] > hi[a]:
+                t_out = -big
+        return t_in, t_out
+
+    @wp.func
+    def camera_space(view: T.ViewArg, d: vec3):
+        """A world displacement in camera space: x right, y up, z = -depth."""
+        return vec3(wp.dot(d, view.right), wp.dot(d, view.up), -wp.dot(d, view.forward))
 
     @wp.func
     def planes_between(t_in: dtype, t_out: dtype, view: T.ViewArg):
@@ -83,8 +91,7 @@ def ray_setup_func(dtype, clipping: bool = False):
         for a in range(3):
             if p_grid[a] < view.crop_lo[a] or p_grid[a] > view.crop_hi[a]:
                 return False
-        d = p_world - view.eye
-        p_cam = vec3(wp.dot(d, view.right), wp.dot(d, view.up), -wp.dot(d, view.forward))
+        p_cam = camera_space(view, p_world - view.eye)
         for i in range(view.clip_count):
             c = view.clip_planes[wp.max(i, 0)]
             if c[0] * p_cam[0] + c[1] * p_cam[1] + c[2] * p_cam[2] + c[3] < zero:
@@ -96,20 +103,9 @@ def ray_setup_func(dtype, clipping: bool = False):
                    view: T.ViewArg, plane_depth: wp.array(dtype=dtype)):
         """The plane range r cut to the crop box and the clipping planes: bounded from their t-intervals,
         then narrowed from both ends by the per-sample test."""
-        t_in = -big
-        t_out = big
-        for a in range(3):
-            if step_grid[a] != zero:
-                inv_step = one / step_grid[a]
-                t1 = (view.crop_lo[a] - origin_grid[a]) * inv_step
-                t2 = (view.crop_hi[a] - origin_grid[a]) * inv_step
-                t_in = wp.max(t_in, wp.min(t1, t2))
-                t_out = wp.min(t_out, wp.max(t1, t2))
-            elif origin_grid[a] < view.crop_lo[a] or origin_grid[a] > view.crop_hi[a]:
-                t_out = -big
-        d = origin_world - view.eye
-        o_cam = vec3(wp.dot(d, view.right), wp.dot(d, view.up), -wp.dot(d, view.forward))
-        s_cam = vec3(wp.dot(step_world, view.right), wp.dot(step_world, view.up), -wp.dot(step_world, view.forward))
+        t_in, t_out = box_interval(origin_grid, step_grid, view.crop_lo, view.crop_hi, -big, big)
+        o_cam = camera_space(view, origin_world - view.eye)
+        s_cam = camera_space(view, step_world)
         for i in range(view.clip_count):
             c = view.clip_planes[wp.max(i, 0)]
             alpha = c[0] * o_cam[0] + c[1] * o_cam[1] + c[2] * o_cam[2] + c[3]  # kept where alpha + beta t >= 0
@@ -454,14 +450,22 @@ def shade_func(effects: EffectSet):
         """The sample's shading normal (rendering model §3; zero when the variant needs none)."""
         n = vec3(zero, zero, zero)
         if wp.static(normals):
-            p_grid = vec3(zero, zero, zero)
-            if wp.static(not fused_nodes and not nearest):
-                step_grid = step_grid_same
-                if wp.static(not ortho):
-                    step_grid = rays.step_grid[pixel]
-                p_grid = rays.origin_grid[pixel] + t_plane * step_grid
-            n = shading_normal(gradient_at(grid, values, nodes, p_grid, cell, u, q, node), view_dir, shade)
+            n = shading_normal(live_gradient(grid, values, nodes, rays, pixel, t_plane, step_grid_same, cell, u, q,
+                                             node), view_dir, shade)
         return n
+
+    @wp.func
+    def live_gradient(grid: T.GridArg, values: wp.array3d(dtype=dtype), nodes: wp.array3d(dtype=T.vec4),
+                      rays: T.RayArg, pixel: int, t_plane: dtype, step_grid_same: vec3, cell: wp.vec3i, u: vec3,
+                      q: T.vec4, node: wp.vec3i):
+        """gradient_at for a listed sample: its point is formed only where the gradient mode reads it."""
+        p_grid = vec3(zero, zero, zero)
+        if wp.static(not fused_nodes and not nearest):
+            step_grid = step_grid_same
+            if wp.static(not ortho):
+                step_grid = rays.step_grid[pixel]
+            p_grid = rays.origin_grid[pixel] + t_plane * step_grid
+        return gradient_at(grid, values, nodes, p_grid, cell, u, q, node)
 
     @wp.func
     def sample_at(grid: T.GridArg, values: wp.array3d(dtype=dtype), nodes: wp.array3d(dtype=T.vec4), p: vec3):
@@ -638,11 +642,8 @@ def shade_func(effects: EffectSet):
                     color_value = S.trilinear(color_values, cell, u)
                 factor = dtype(1.0)
                 if wp.static(gop):
-                    step_grid = step_grid_same
-                    if wp.static(not ortho):
-                        step_grid = rays.step_grid[pixel]
-                    factor = gradient_factor(tf, gradient_at(grid, values, nodes, rays.origin_grid[pixel]
-                                                             + t_plane * step_grid, cell, u, q, node))
+                    factor = gradient_factor(tf, live_gradient(grid, values, nodes, rays, pixel, t_plane,
+                                                               step_grid_same, cell, u, q, node))
                 blend_sample(rays, pixel, plane, shade, value, color_value, factor)
                 continue
             if wp.static(preint):
@@ -656,13 +657,11 @@ def shade_func(effects: EffectSet):
             tr = wp.float64(1.0) - wp.float64(a)  # 1 - a
             if a > dtype(0.5):
                 tr = wp.float64(TF.at_knots(tf.merged_t, knot, w))
+            g = vec3(zero, zero, zero)  # gradient opacity's gradient, the normal's too
             if wp.static(gop):
                 if a > zero:
-                    step_grid = step_grid_same
-                    if wp.static(not ortho):
-                        step_grid = rays.step_grid[pixel]
-                    factor = gradient_factor(tf, gradient_at(grid, values, nodes, rays.origin_grid[pixel]
-                                                             + t_plane * step_grid, cell, u, q, node))
+                    g = live_gradient(grid, values, nodes, rays, pixel, t_plane, step_grid_same, cell, u, q, node)
+                    factor = gradient_factor(tf, g)
                     if factor < dtype(1.0):
                         a = a * factor
                         tr = wp.float64(1.0) - wp.float64(a)
@@ -672,15 +671,21 @@ def shade_func(effects: EffectSet):
                 segment_ratio = rays.segment_ratio[pixel]
             ratio = wp.float64(segment_ratio)
             if a > zero:
-                c = TF.at_knots(tf.merged_rgb, knot, w)
+                c = vec3(zero, zero, zero)
                 if wp.static(color_field):  # colour from the second field, at the same sample (§13)
                     c_knot, c_w = TF.merged_interval(tf, S.trilinear(color_values, cell, u))
                     c = TF.at_knots(tf.merged_rgb, c_knot, c_w)
+                else:
+                    c = TF.at_knots(tf.merged_rgb, knot, w)
                 view_dir = view_same
                 if wp.static(not ortho):
                     view_dir = rays.view_dir[pixel]
-                n = sample_normal(grid, values, nodes, shade, rays, pixel, t_plane, step_grid_same, cell, u, q, node,
-                                  view_dir)
+                n = vec3(zero, zero, zero)
+                if wp.static(gop and normals):
+                    n = shading_normal(g, view_dir, shade)
+                else:
+                    n = sample_normal(grid, values, nodes, shade, rays, pixel, t_plane, step_grid_same, cell, u, q,
+                                      node, view_dir)
                 step_world = step_world_same
                 if wp.static(not ortho):
                     step_world = rays.step_world[pixel]
@@ -752,9 +757,13 @@ def resolve_func(dtype, reset: bool = False, blend: str = "composite", gop: bool
     def resolved(exposure: dtype, bg: wp.vec3d, color_in: wp.array(dtype=wp.vec3d),
                  transmittance_in: wp.array(dtype=wp.float64), pixel: int):
         """One pixel's RGBA; radiance saturates at the float32 maximum instead of becoming inf."""
-        big = wp.float64(3.4028234663852886e38)
         t = transmittance_in[pixel]
-        c = color_in[pixel] + t * bg  # float64; to dtype saturating (a float32 C may exceed FLT_MAX here)
+        return rgba(exposure, color_in[pixel] + t * bg, t)
+
+    @wp.func
+    def rgba(exposure: dtype, c: wp.vec3d, t: wp.float64):
+        """exposure * c and alpha 1 - T as float32; c goes to dtype saturating (a float32 C may exceed FLT_MAX)."""
+        big = wp.float64(3.4028234663852886e38)
         rgb = scaled(exposure, vec3(dtype(wp.min(c[0], big)), dtype(wp.min(c[1], big)), dtype(wp.min(c[2], big))))
         return wp.vec4f(wp.float32(wp.min(rgb[0], f32_max)), wp.float32(wp.min(rgb[1], f32_max)),
                         wp.float32(wp.min(rgb[2], f32_max)), wp.float32(dtype(wp.float64(1.0) - t)))
@@ -780,12 +789,8 @@ def resolve_func(dtype, reset: bool = False, blend: str = "composite", gop: bool
     @wp.func
     def resolved_blend(exposure: dtype, bg: wp.vec3d, tf: T.TransferArg, color_in: wp.array(dtype=wp.vec3d),
                        transmittance_in: wp.array(dtype=wp.float64), pixel: int):
-        big = wp.float64(3.4028234663852886e38)
         cc, t = blended(tf, color_in, transmittance_in, pixel)
-        c = cc + t * bg
-        rgb = scaled(exposure, vec3(dtype(wp.min(c[0], big)), dtype(wp.min(c[1], big)), dtype(wp.min(c[2], big))))
-        return wp.vec4f(wp.float32(wp.min(rgb[0], f32_max)), wp.float32(wp.min(rgb[1], f32_max)),
-                        wp.float32(wp.min(rgb[2], f32_max)), wp.float32(dtype(wp.float64(1.0) - t)))
+        return rgba(exposure, cc + t * bg, t)
 
     @wp.func
     def pixel_rgba(exposure: dtype, bg: wp.vec3d, tf: T.TransferArg, color_in: wp.array(dtype=wp.vec3d),
