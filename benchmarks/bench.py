@@ -147,6 +147,106 @@ def suite_levers(frames: int) -> list[dict]:
              "vs_all_levers": statistics.median(t) / base} for name, t in times.items()]
 
 
+def _orbit(camera: vs.Camera, centre, degrees: float) -> vs.Camera:
+    """The camera turned about the vertical axis through ``centre`` (world space)."""
+    import dataclasses
+
+    c, s = np.cos(np.radians(degrees)), np.sin(np.radians(degrees))
+    turn = np.eye(4)
+    turn[[0, 0, 2, 2], [0, 2, 0, 2]] = (c, s, -s, c)
+    to_centre, back = np.eye(4), np.eye(4)
+    to_centre[:3, 3], back[:3, 3] = -np.asarray(centre), centre
+    return dataclasses.replace(camera, world_from_camera=back @ turn @ to_centre @ camera.world_from_camera)
+
+
+def beyond_variants(scene: vs.Scene) -> dict:
+    """The scene with each effect beyond the paper (rendering model §13) switched on by itself."""
+    import dataclasses
+
+    values = np.asarray(scene.volume.values, dtype=np.float64)
+    lo_v, hi_v = float(values.min()), float(values.max())
+    grad = np.linalg.norm(np.gradient(values), axis=0)  # |grad v| per node, value units per node step
+    g50, g95 = (float(np.quantile(grad[grad > 0], q)) for q in (0.5, 0.95))
+    tf = scene.transfer
+    gop_tf = dataclasses.replace(tf, gradient_opacity_positions=[0.0, g50, g95], gradient_opacities=[0.2, 1.0, 1.0])
+    mip_tf = vs.TransferFunction.from_colormap("gray", value_range=(lo_v, hi_v), opacity=[0.0, 1.0])
+    lo, hi = scene.volume.bounds()
+    crop = (tuple(lo), (hi[0], 0.5 * (lo[1] + hi[1]), hi[2]))  # the lower half in y
+    clip_cam = dataclasses.replace(scene.camera, clipping_planes=((1.0, 0.0, 0.0, 0.0),))  # x >= 0 in camera space
+    shadowed = tuple(dataclasses.replace(l, shadows=True) if isinstance(l, vs.DirectionalLight) else l
+                     for l in scene.lights)
+    second = vs.Volume(values[::-1].copy(), scene.volume.grid, scene.volume.world_from_grid)  # a second field
+    return {
+        "composite (no effect)": (scene, {}),
+        "mip": (scene.replace(transfer=mip_tf, lights=()), {"blend": "mip"}),
+        "minip": (scene.replace(transfer=mip_tf, lights=()), {"blend": "minip"}),
+        "average": (scene.replace(transfer=mip_tf, lights=()), {"blend": "average"}),
+        "shadows, directional (volume cached)": (scene.replace(lights=shadowed), {}),
+        "gradient opacity": (scene.replace(transfer=gop_tf), {}),
+        "crop box (half)": (scene.replace(crop_box=crop), {}),
+        "clipping plane (half)": (scene.replace(camera=clip_cam), {}),
+        "colour field": (scene.replace(color_volume=second), {}),
+    }
+
+
+def _beyond_scenes() -> dict:
+    """The silicon work unit, and the gallery's CT head where its data is present (one thread each)."""
+    import warnings
+
+    scenes = {"silicon": (effect_scenes()["+ directional"],
+                          RenderSettings(width=250, height=250, samples_per_ray=72, threads=1))}
+    ct = Path(__file__).resolve().parent.parent / "scenes" / "gallery" / "ct_head.usda"
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            scene, settings = vr.load_usd(ct, 1)
+        import dataclasses
+
+        scenes["CT head"] = (scene, dataclasses.replace(settings, width=256, height=256, threads=1))
+    except vr.InputError as e:
+        print(f"CT head skipped: {e}")
+    return scenes
+
+
+def suite_beyond(frames: int) -> list[dict]:
+    """Each effect beyond the paper vs the shaded composite frame of the same scene, interleaved, one
+    thread, the camera orbiting 2 degrees a frame (so shadows pay only their cached volume); the
+    shadow volume's first-frame cost is timed apart, on a light it has not seen."""
+    import dataclasses
+    import warnings
+
+    rows = []
+    for scene_name, (scene, settings) in _beyond_scenes().items():
+        lo, hi = scene.volume.bounds()
+        centre = 0.5 * (np.asarray(lo) + np.asarray(hi))
+        cameras = [_orbit(scene.camera, centre, 2.0 * k) for k in range(4)]
+        configs = {}
+        for name, (sc, kw) in beyond_variants(scene).items():
+            st = dataclasses.replace(settings, **kw)
+            frame = iter(range(10**9))
+            configs[name] = (lambda sc=sc, st=st, frame=frame: render(
+                sc.replace(camera=dataclasses.replace(cameras[next(frame) % 4],
+                                                      clipping_planes=sc.camera.clipping_planes)), st))
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # blend modes' "lights ignored", saturation notes
+            times = _interleaved(configs, frames)
+            shadow_scene = beyond_variants(scene)["shadows, directional (volume cached)"][0]
+            firsts = []
+            for k in range(3):  # a new light direction: the transmittance volume is computed again
+                lights = tuple(dataclasses.replace(l, direction=tuple(np.asarray(l.direction) + 0.01 * (k + 1)))
+                               if isinstance(l, vs.DirectionalLight) else l for l in shadow_scene.lights)
+                t0 = time.perf_counter()
+                render(shadow_scene.replace(lights=lights), settings)
+                firsts.append(time.perf_counter() - t0)
+        base = statistics.median(times["composite (no effect)"])
+        for name, t in times.items():
+            rows.append({"scene": scene_name, "effect": name, "median_ms": 1e3 * statistics.median(t),
+                         "vs_composite": statistics.median(t) / base})
+        rows.append({"scene": scene_name, "effect": "shadows: first frame (volume computed)",
+                     "median_ms": 1e3 * statistics.median(firsts), "vs_composite": statistics.median(firsts) / base})
+    return rows
+
+
 def _print_rows(rows: list[dict]) -> None:
     keys = list(rows[0])
     print(" | ".join(keys))
@@ -171,14 +271,16 @@ def main(argv=None) -> int:
     p.add_argument("--precision", choices=("float32", "float64"), default="float32")
     p.add_argument("--cold", action="store_true", help="also time a first frame with an empty kernel cache")
     p.add_argument("--csv", type=Path, help="append the results to this CSV file")
-    p.add_argument("--suite", choices=("paper", "effects", "rectilinear", "levers"), default="paper",
+    p.add_argument("--suite", choices=("paper", "effects", "beyond", "rectilinear", "levers"), default="paper",
                    help="paper: the paper's work unit; effects: specialized vs general kernel per effect set; "
                         "rectilinear: non-uniform grid lookups vs the uniform grid; "
-                        "levers: each optimisation switched off in turn")
+                        "levers: each optimisation switched off in turn; "
+                        "beyond: each effect beyond the paper vs the composite frame (silicon, CT head)")
     args = p.parse_args(argv)
     if args.suite != "paper":
         print(f"machine: {machine()}")
-        rows = {"effects": suite_effects, "rectilinear": suite_rectilinear, "levers": suite_levers}[args.suite](
+        rows = {"effects": suite_effects, "beyond": suite_beyond, "rectilinear": suite_rectilinear,
+                "levers": suite_levers}[args.suite](
             args.frames)
         _print_rows(rows)
         if args.csv:

@@ -221,14 +221,15 @@ def test_compaction_lists_exactly_the_live_pixels():
     lo, hi = volume.bounds()
     x, y, z = volume.axes()
     checked = 0
+    placeholder = wp.zeros((1, 1, 1), dtype=wp.float64, device="cpu")  # cell bounds, values: not read here
     for k in range(plan.plane_count):
         t = plan.plane_depth(k)
         lists.live = wp.full(n_pix, -1, dtype=wp.int32)
         # a worker loop: one worker (the CPU's launch) on even planes, one per pixel (a GPU's) on odd ones
         stride = 1 if k % 2 == 0 else n_pix
         wp.launch(advance_kernel(wp.float64, "uniform", skip_empty=False), dim=stride,
-                  inputs=[k, stride, grid, rays, dev.dummy_visibility("cpu"),
-                          wp.zeros((1, 1, 1), dtype=wp.float64, device="cpu")], outputs=[lists], device="cpu")
+                  inputs=[k, stride, grid, rays, dev.dummy_visibility("cpu"), placeholder, placeholder, placeholder,
+                          types_for(wp.float64).ShadeArg()], outputs=[lists], device="cpu")
         if k < plan.plane_count - 1:  # process 4's early ends, set after the pixels entered
             entered = prange[:, 0] <= k
             lp = rays.last_plane.numpy()

@@ -112,12 +112,14 @@ class Renderer:
         return estimate_psnr(lambda sc, st: self._render(sc, st, None, general), scene, settings, planes)
 
     def _render(self, scene: Scene, settings: RenderSettings | None, stats: dict | None,
-                general: bool) -> np.ndarray:
+                general: bool, slab_plan=None) -> np.ndarray:
+        """``slab_plan`` (internal): render on these planes instead of the scene's own (a sort-last brick
+        on the whole volume's planes, vrwarp/studies/sortlast.py, docs/scale.md)."""
         settings = _checked(scene, settings, "render")
         start = time.perf_counter()
         if settings.threads != 1:
             self._wake_workers()  # while this thread prepares the frame: a CPU idle since the last frame is slow
-        prep = self._prepare(scene, settings, general)
+        prep = self._prepare(scene, settings, general, slab_plan)
         plan = prep.plan
         if plan is None:
             _warn(f"the volume's box is not in the camera's view (behind it, or outside its clipping range "
@@ -136,20 +138,24 @@ class Renderer:
                     start, prep.effects)
         return image
 
-    def _prepare(self, scene: Scene, settings: RenderSettings, general: bool):
+    def _prepare(self, scene: Scene, settings: RenderSettings, general: bool, slab_plan=None):
         """The prepared frame of (scene, settings), reused while the volume's version is the same."""
         from .driver.frame import prepare
 
-        key = (settings, general, scene.volume.version)
+        def prepared():
+            prep = prepare(scene, settings, general, self.levers, self.device_cache)
+            return prep if slab_plan is None else _on_planes(prep, scene, settings, slab_plan)
+
+        key = (settings, general, scene.volume.version, slab_plan)
         try:
             hash(key)
         except TypeError:  # settings holding an unhashable value: prepared afresh
-            return prepare(scene, settings, general, self.levers, self.device_cache)
+            return prepared()
         with self._lock:
             per_scene = self._prepared.get(scene)
             prep = per_scene.get(key) if per_scene is not None else None
         if prep is None:
-            prep = prepare(scene, settings, general, self.levers, self.device_cache)
+            prep = prepared()
             with self._lock:
                 per_scene = self._prepared.setdefault(scene, {})
                 if len(per_scene) >= PREPARED_PER_SCENE:
@@ -247,6 +253,23 @@ class Renderer:
                 executor.submit(time.sleep, 0)
 
 
+def _on_planes(prep, scene: Scene, settings: RenderSettings, plan):
+    """``prep`` moved onto the planes of ``plan`` (a SlabPlan; Renderer._render's ``slab_plan``): the view,
+    the tiles and process 1's cache key follow it. A scene whose own box is out of view stays background."""
+    from .driver.frame import _view
+    from .driver.plan import bytes_per_pixel, resolve_threads, split_tiles
+
+    if prep.frame is None:
+        return prep
+    f = prep.frame
+    frame = dataclasses.replace(f, plan=plan, view=_view(scene, settings, plan, f.precision, f.device),
+                                ray_inputs=f.ray_inputs[:4] + (plan,) + f.ray_inputs[5:])
+    pixel_bytes = bytes_per_pixel(f.precision.name)
+    tiles = split_tiles(settings.width, settings.height, settings, pixel_bytes, plan.plane_count)
+    workers = min(resolve_threads(settings, pixel_bytes), len(tiles)) if f.device.is_cpu else 1
+    return dataclasses.replace(prep, plan=plan, frame=frame, tiles=tiles, workers=workers)
+
+
 SATURATED_SHARE = 0.5  # of the covered pixels with a channel at 1 or more: "mostly saturated"
 EXPOSURE_PIXELS = 16384  # pixels the saturation share is estimated from (a regular subsample)
 
@@ -277,7 +300,9 @@ def _check_exposure(image: np.ndarray, scene: Scene, settings: RenderSettings) -
     sample = image[::step, ::step]  # a share, not a count: a regular subsample of the pixels will do
     covered = sample[..., 3] > 1e-3
     n = int(np.count_nonzero(covered))
-    saturated = int(np.count_nonzero(covered & (sample[..., :3].max(axis=-1) >= 1.0)))
+    # max over the colour axis by hand: numpy's reduction along a length-3 axis costs ms a frame
+    brightest = np.maximum(np.maximum(sample[..., 0], sample[..., 1]), sample[..., 2])
+    saturated = int(np.count_nonzero(covered & (brightest >= 1.0)))
     if n and saturated > SATURATED_SHARE * n:
         strengths = ", ".join(f"{type(l).__name__} E {tuple(round(float(x), 4) for x in l.strength)}"
                               for l in scene.lights) or "no lights (emission only)"

@@ -72,9 +72,10 @@ def transfer_arg(tf: TransferFunction, p: Precision, device):
     a.merged_t = wp.array(transparency, dtype=T.dtype, device=device)
     a.merged_step = search_step(x.size)
     pre = preintegration_tables(x, rgb, transparency, tf.interpolation == "constant")
-    a.pre_x, a.pre_u, a.pre_k0, a.pre_opaque = (wp.array(v, device=device) for v in
-                                                (pre["x"], pre["u"], pre["k0"], pre["opaque"]))
+    a.pre_x, a.pre_u, a.pre_lu, a.pre_k0, a.pre_opaque = (wp.array(v, device=device) for v in
+                                                          (pre["x"], pre["u"], pre["lu"], pre["k0"], pre["opaque"]))
     a.pre_rgb, a.pre_kc = (wp.array(pre[k], dtype=wp.vec3d, device=device) for k in ("rgb", "kc"))
+    a.pre_inv_w = wp.array(_inverse_widths(pre["x"], np.float64), dtype=wp.float64, device=device)
     gx = getattr(tf, "gradient_opacity_positions", None)
     gg = getattr(tf, "gradient_opacities", None)
     gx = np.zeros(1) if gx is None else np.asarray(gx, dtype=np.float64)
@@ -131,7 +132,9 @@ def preintegration_tables(x, rgb, transparency, constant: bool) -> dict:
         k0[1:] = np.cumsum(m0)
         kc[1:] = np.cumsum(mc, axis=0)
         opaque[1:] = np.cumsum(shut)
-    return {"x": x, "u": u, "rgb": c, "k0": k0, "kc": kc, "opaque": opaque}
+    with np.errstate(divide="ignore"):
+        lu = np.where(u > 0.0, np.log(np.where(u > 0.0, u, 1.0)), 0.0)
+    return {"x": x, "u": u, "lu": lu, "rgb": c, "k0": k0, "kc": kc, "opaque": opaque}
 
 
 def merged_knots(tf: TransferFunction, dt) -> tuple:

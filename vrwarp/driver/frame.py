@@ -203,7 +203,8 @@ def _kernels(effects: EffectSet, p: Precision, skip_empty: bool, fused: bool) ->
     ortho = effects.projection == "orthographic"
     segments = effects.compositing == "preintegrated"
     return (ray_setup_kernel(p.dtype, effects.clipping), *entrant_kernels(p.dtype),
-            advance_kernel(p.dtype, effects.grid, skip_empty, ortho, segments, effects.blend),
+            advance_kernel(p.dtype, effects.grid, skip_empty, ortho, segments,
+                           tuple(sorted(effects.advance_blend_keys().items()))),
             shade_composite_kernel(effects), resolve_kernel(p.dtype, effects.blend, effects.gradient_opacity))
 
 
@@ -228,7 +229,7 @@ class TileBuffers:
         self.last_plane = wp.empty(pixels, dtype=wp.int32, device=dev)
         self.color = wp.empty(pixels, dtype=wp.vec3d, device=dev)  # accumulators: float64 at both precisions
         self.transmittance = wp.empty(pixels, dtype=wp.float64, device=dev)
-        self.prev_value = wp.empty(pixels, dtype=frame.dtype, device=dev)  # pre-integrated segments' fronts
+        self.prev_end = wp.empty(pixels, dtype=wp.vec4d, device=dev)  # pre-integrated segments' fronts
         self.prev_gradient = wp.empty(pixels, dtype=T.vec3, device=dev)
         self.prev_plane = wp.empty(pixels, dtype=wp.int32, device=dev)
         self.prev_hidden = wp.empty(pixels, dtype=wp.vec3i, device=dev)
@@ -252,7 +253,7 @@ class TileBuffers:
         r.segment_ratio, r.plane_range, r.color, r.transmittance = (self.segment_ratio, self.plane_range, self.color,
                                                                     self.transmittance)
         r.last_plane = self.last_plane
-        r.prev_value, r.prev_gradient = self.prev_value, self.prev_gradient
+        r.prev_end, r.prev_gradient = self.prev_end, self.prev_gradient
         r.prev_plane, r.prev_hidden = self.prev_plane, self.prev_hidden
         self.lists = T.ListArg()
         lists = self.lists
@@ -377,14 +378,16 @@ def _launch_tile_processes(frame: Frame, tile_vec, n_pix: int, b: TileBuffers) -
     b.counts.zero_()
     if starts[-1] > 0:  # else no ray meets the volume: background only
         advance = wp.launch(advance_k, dim=workers, inputs=[0, workers, frame.grid, b.rays, frame.cell_visible,
-                                                            frame.cell_bound],
+                                                            frame.cell_bound, frame.values, frame.color_values,
+                                                            frame.shade],
                             outputs=[b.lists], record_cmd=True)
         shade = wp.launch(shade_k, dim=workers, inputs=[0, workers, frame.grid, frame.values, frame.nodes,
                                                         frame.color_values, frame.shadow, frame.tf, frame.lights,
                                                         frame.shade, b.lists],
                           outputs=[b.rays], record_cmd=True)
+        launches = (advance,) if frame.effects.fused_blend else (advance, shade)  # else process 2 took them
         for k in range(frame.plan.plane_count):
-            for launch in (advance, shade):
+            for launch in launches:
                 launch.set_param_at_index(0, k)
                 launch.launch()
 

@@ -74,9 +74,9 @@ def bytes_per_pixel(precision: str) -> int:
     """Per-pixel state of a tile: 5 vec3 and a scalar of ray data in ``precision``, the colour and
     transmittance accumulators in float64, a plane range and last plane, an entrant slot, three
     list slots and the live list's cell (3 int32) and fractions (a vec3), and the pre-integrated
-    segments' front value and gradient, its plane and the last empty cell (3 int32)."""
+    segments' front end (4 float64) and gradient, its plane and the last empty cell (3 int32)."""
     s = 4 if precision == "float32" else 8
-    return 16 * s + 24 + 8 + 8 + 4 + 4 + 3 * 4 + 12 + 3 * s + 4 * s + 4 + 12
+    return 16 * s + 24 + 8 + 8 + 4 + 4 + 3 * 4 + 12 + 3 * s + 32 + 3 * s + 4 + 12
 
 
 def resolve_threads(settings: RenderSettings, pixel_bytes: int | None = None) -> int:

@@ -62,6 +62,16 @@ class EffectSet:
         """The precomputed node-gradient volume is read (paper gradients, or nearest interpolation)."""
         return self.gradients and (self.gradient == "paper" or self.interpolation == "nearest")
 
+    @property
+    def fused_blend(self) -> bool:
+        """A blend mode whose samples process 2 takes at once (no list): every one but gradient opacity."""
+        return self.blend != "composite" and not self.gradient_opacity
+
+    def advance_blend_keys(self) -> dict:
+        """What process 2 needs to know of the blend mode (sweep.advance_func's keywords)."""
+        return dict(blend=self.blend, fused_blend=self.fused_blend, nearest=self.interpolation == "nearest",
+                    color_field=self.color_field and self.fused_blend)
+
     def describe(self) -> str:
         on = [f.name for f in fields(self) if isinstance(getattr(self, f.name), bool) and getattr(self, f.name)]
         if self.normals:

@@ -83,10 +83,10 @@ def entrant_kernels(dtype):
 
 @functools.cache
 def advance_kernel(dtype, grid_kind: str = GRID_UNIFORM, skip_empty: bool = True, orthographic: bool = False,
-                   segments: bool = False, blend: str = "composite"):
+                   segments: bool = False, blend_keys: tuple = ()):
     """One plane of process 2 as its own launch (GPUs; the CPU runs the whole sweep in one, see sweep.py)."""
     T = types_for(dtype)
-    advance_plane = advance_func(dtype, grid_kind, skip_empty, orthographic, segments=segments, blend=blend)
+    advance_plane = advance_func(dtype, grid_kind, skip_empty, orthographic, segments=segments, **dict(blend_keys))
 
     @wp.kernel(enable_backward=False, module="unique")
     def advance_samples(
@@ -96,10 +96,14 @@ def advance_kernel(dtype, grid_kind: str = GRID_UNIFORM, skip_empty: bool = True
         rays: T.RayArg,
         cell_visible: wp.array3d(dtype=wp.uint8),  # read only with skip_empty
         cell_bound: wp.array3d(dtype=dtype),  # read only by mip/minip
+        values: wp.array3d(dtype=dtype),  # read only by the blend modes that process 2 takes at once
+        color_values: wp.array3d(dtype=dtype),  # likewise, with a colour field
+        shade: T.ShadeArg,  # likewise: the value range
         # outputs
         lists: T.ListArg,
     ):
-        advance_plane(plane, wp.tid(), stride, grid, rays, cell_visible, lists, cell_bound)
+        advance_plane(plane, wp.tid(), stride, grid, rays, cell_visible, lists, cell_bound, values, color_values,
+                      shade)
 
     return advance_samples
 

@@ -261,8 +261,40 @@ def sort_entrants(plane_range: wp.array(dtype=wp.vec2i), pixel_count: int, plane
 
 
 @functools.cache
+def blend_sample_func(dtype, blend: str):
+    """One sample into a blend-mode ray (rendering model §13): the ray keeps (v*, its colour-field value, its
+    gradient-opacity factor) in C and its count of samples in T - 1 (T starts at 1); mip/minip keep the
+    first extreme and end the ray at the volume's extreme value."""
+    T = types_for(dtype)
+
+    @wp.func
+    def blend_sample(rays: T.RayArg, pixel: int, plane: int, shade: T.ShadeArg, value: dtype, color_value: dtype,
+                     factor: dtype):
+        n = rays.transmittance[pixel] - wp.float64(1.0)
+        acc = rays.color[pixel]
+        here = wp.vec3d(wp.float64(value), wp.float64(color_value), wp.float64(factor))
+        if wp.static(blend == "average"):
+            acc = acc + here
+        elif wp.static(blend == "mip"):
+            if n == wp.float64(0.0) or here[0] > acc[0]:
+                acc = here
+            if value >= shade.value_max:  # nothing further along can be larger: the ray is done
+                rays.last_plane[pixel] = plane
+        else:
+            if n == wp.float64(0.0) or here[0] < acc[0]:
+                acc = here
+            if value <= shade.value_min:
+                rays.last_plane[pixel] = plane
+        rays.color[pixel] = acc
+        rays.transmittance[pixel] = rays.transmittance[pixel] + wp.float64(1.0)
+
+    return blend_sample
+
+
+@functools.cache
 def advance_func(dtype, grid_kind: str = GRID_UNIFORM, skip_empty: bool = True, orthographic: bool = False,
-                 serial: bool = False, segments: bool = False, blend: str = "composite"):
+                 serial: bool = False, segments: bool = False, blend: str = "composite", fused_blend: bool = False,
+                 nearest: bool = False, color_field: bool = False):
     """Process 2 for plane k: keep the active pixels, list the live samples (atomic slots) and their cells.
 
     Candidates are last plane's active pixels plus the entrants whose plane range starts
@@ -286,10 +318,14 @@ def advance_func(dtype, grid_kind: str = GRID_UNIFORM, skip_empty: bool = True, 
     opacity 0: adjacent cells' value ranges overlap). Empty cells are found by the cell's own test.
     ``blend`` mip (minip): a sample whose cell's largest (smallest) value cannot beat the ray's v* so far
     is not listed (``cell_bound``: the cells' maxima, or minima); v* and what goes with it stay the same.
+    ``fused_blend`` (a blend mode without gradient opacity): a live sample is not listed but taken at once,
+    its value (``nearest`` node, or trilinear) and its ``color_field`` value into the ray's v*; the list
+    pass then has nothing to do. The count of live samples is kept as the list's would be.
     """
     T = types_for(dtype)
     f = sample_funcs(dtype, grid_kind)
     bucket_test = skip_empty and grid_kind != GRID_UNIFORM and not segments
+    blend_sample = blend_sample_func(dtype, blend)
 
     @wp.func
     def segment_empty(rays: T.RayArg, pixel: int, plane: int, cell: wp.vec3i, hidden: bool):
@@ -307,7 +343,8 @@ def advance_func(dtype, grid_kind: str = GRID_UNIFORM, skip_empty: bool = True, 
     @wp.func
     def advance_plane(plane: int, worker: int, stride: int, grid: T.GridArg, rays: T.RayArg,
                       cell_visible: wp.array3d(dtype=wp.uint8), lists: T.ListArg,
-                      cell_bound: wp.array3d(dtype=dtype)):
+                      cell_bound: wp.array3d(dtype=dtype), values: wp.array3d(dtype=dtype),
+                      color_values: wp.array3d(dtype=dtype), shade: T.ShadeArg):
         half = lists.live.shape[0]  # the active list's two halves: even planes read the first
         active_in = (plane % 2) * half
         active_out = half - active_in
@@ -375,6 +412,23 @@ def advance_func(dtype, grid_kind: str = GRID_UNIFORM, skip_empty: bool = True, 
                 elif wp.static(skip_empty):
                     if cell_visible[cell[0], cell[1], cell[2]] == wp.uint8(0):
                         continue
+            if wp.static(fused_blend):
+                u = f.fraction_in(p, cell, grid)
+                value = dtype(0.0)
+                if wp.static(nearest):
+                    node = f.nearest_node(cell, u)
+                    value = values[node[0], node[1], node[2]]
+                else:
+                    value = f.trilinear(values, cell, u)
+                color_value = value
+                if wp.static(color_field):  # colour from the second field, at the same sample
+                    color_value = f.trilinear(color_values, cell, u)
+                blend_sample(rays, pixel, plane, shade, value, color_value, dtype(1.0))
+                if wp.static(serial):
+                    n_live = n_live + 1
+                else:
+                    wp.atomic_add(lists.counts, plane, 0, 1)
+                continue
             slot = int(0)
             if wp.static(serial):
                 slot = n_live
@@ -413,7 +467,7 @@ def shade_func(effects: EffectSet):
     nearest = effects.interpolation == "nearest"
     paper = effects.compositing == "paper"
     preint = effects.compositing == "preintegrated"
-    segment, point, transparency = preintegrate_funcs(dtype)
+    PI = preintegrate_funcs(dtype)
     normals = effects.normals
     blend = getattr(effects, "blend", "composite")
     gop = getattr(effects, "gradient_opacity", False)  # rendering model §13: a(v) * g(|grad v|)
@@ -422,6 +476,7 @@ def shade_func(effects: EffectSet):
     fused_nodes = gradients and not nearest and effects.gradient == "paper"
     ortho = effects.projection == "orthographic"
     single = dtype is wp.float32
+    blend_sample = blend_sample_func(dtype, blend)
 
     @wp.func
     def end_ray(rays: T.RayArg, pixel: int, plane: int):
@@ -514,22 +569,22 @@ def shade_func(effects: EffectSet):
         g_back = vec3(zero, zero, zero)
         if wp.static(gradients):
             g_back = gradient_at(grid, values, nodes, rays.origin_grid[pixel] + t_plane * step_grid, cell, u, q, node)
-        x_back = wp.float64(TF.lookup_position(tf, value))
-        x_front = x_back
+        back = PI.end_at(tf, wp.float64(TF.lookup_position(tf, value)))
+        front = back
         g_seg = g_back
         t_seg = t_plane
         length = wp.float64(0.5)  # of LEN
         if plane > r[0]:
             length = wp.float64(1.0)
             t_front = lists.plane_depth[plane - 1]
-            front = rays.prev_value[pixel]
+            front = rays.prev_end[pixel]
             g_front = rays.prev_gradient[pixel]
             if rays.prev_plane[pixel] != plane - 1:  # the sample before was empty space: not reconstructed
-                front, g_front = sample_at(grid, values, nodes, rays.origin_grid[pixel] + t_front * step_grid)
-            x_front = wp.float64(TF.lookup_position(tf, front))
+                v_front, g_front = sample_at(grid, values, nodes, rays.origin_grid[pixel] + t_front * step_grid)
+                front = PI.end_at(tf, wp.float64(TF.lookup_position(tf, v_front)))
             g_seg = dtype(0.5) * (g_front + g_back)
             t_seg = dtype(0.5) * (t_front + t_plane)
-        rays.prev_value[pixel] = value
+        rays.prev_end[pixel] = back
         rays.prev_plane[pixel] = plane
         if wp.static(gradients):
             rays.prev_gradient[pixel] = g_back
@@ -537,13 +592,13 @@ def shade_func(effects: EffectSet):
         if wp.static(not ortho):
             segment_ratio = rays.segment_ratio[pixel]
         ratio = wp.float64(segment_ratio)
-        mean, c_seg = segment(tf, x_front, x_back)
-        alpha = wp.float64(1.0) - transparency(mean, ratio * length)
+        mean, c_seg = PI.segment(tf, front, back)
+        alpha = wp.float64(1.0) - PI.transparency(mean, ratio * length)
         alpha_last = wp.float64(0.0)
         c_last = wp.vec3d(0.0, 0.0, 0.0)
         if plane == r[1]:
-            mean_last, c_last = point(tf, x_back)
-            alpha_last = wp.float64(1.0) - transparency(mean_last, ratio * wp.float64(0.5))
+            mean_last, c_last = PI.point(tf, back)
+            alpha_last = wp.float64(1.0) - PI.transparency(mean_last, ratio * wp.float64(0.5))
         if wp.static(color_field):  # the colour at the back sample's colour-field value (rendering model §13)
             c_knot, c_w = TF.merged_interval(tf, S.trilinear(color_values, cell, u))
             c_here = TF.at_knots(tf.merged_rgb, c_knot, c_w)
@@ -578,29 +633,6 @@ def shade_func(effects: EffectSet):
                                                                                 shade, shadow, cell, u))
             if t_new < wp.float64(shade.eps_t):
                 end_ray(rays, pixel, plane)
-
-    @wp.func
-    def blend_sample(rays: T.RayArg, pixel: int, plane: int, shade: T.ShadeArg, value: dtype, color_value: dtype,
-                     factor: dtype):
-        """Blend modes (rendering model §13): the ray keeps (v*, its colour-field value, its gradient-opacity
-        factor) in C and its count of samples in T - 1 (T starts at 1); mip/minip keep the first extreme."""
-        n = rays.transmittance[pixel] - wp.float64(1.0)
-        acc = rays.color[pixel]
-        here = wp.vec3d(wp.float64(value), wp.float64(color_value), wp.float64(factor))
-        if wp.static(blend == "average"):
-            acc = acc + here
-        elif wp.static(blend == "mip"):
-            if n == wp.float64(0.0) or here[0] > acc[0]:
-                acc = here
-            if value >= shade.value_max:  # nothing further along can be larger: the ray is done
-                end_ray(rays, pixel, plane)
-        else:
-            if n == wp.float64(0.0) or here[0] < acc[0]:
-                acc = here
-            if value <= shade.value_min:
-                end_ray(rays, pixel, plane)
-        rays.color[pixel] = acc
-        rays.transmittance[pixel] = rays.transmittance[pixel] + wp.float64(1.0)
 
     @wp.func
     def gradient_factor(tf: T.TransferArg, g: vec3):
@@ -834,8 +866,9 @@ def tile_kernel(effects: EffectSet, skip_empty: bool):
     T = types_for(dtype)
     setup_pixels = ray_setup_func(dtype, getattr(effects, "clipping", False))
     segments = effects.compositing == "preintegrated"
+    fused_blend = effects.fused_blend
     advance_plane = advance_func(dtype, effects.grid, skip_empty, effects.projection == "orthographic", serial=True,
-                                 segments=segments, blend=getattr(effects, "blend", "composite"))
+                                 segments=segments, **effects.advance_blend_keys())
     shade_plane = shade_func(effects)
     # and C = 0, T = 1 for the next frame that keeps the rays
     resolve_pixels = resolve_func(dtype, True, getattr(effects, "blend", "composite"),
@@ -879,8 +912,9 @@ def tile_kernel(effects: EffectSet, skip_empty: bool):
         lists.clamp_flag[0] = 0
         # processes 2-4, plane by plane (process 2 stores each plane's counts, so none are zeroed here)
         for plane in range(plane_count):
-            advance_plane(plane, 0, 1, grid, rays, cell_visible, lists, cell_bound)
-            shade_plane(plane, 0, 1, grid, values, nodes, tf, lights, shade, rays, lists, color_values, shadow)
+            advance_plane(plane, 0, 1, grid, rays, cell_visible, lists, cell_bound, values, color_values, shade)
+            if wp.static(not fused_blend):  # else process 2 took the samples
+                shade_plane(plane, 0, 1, grid, values, nodes, tf, lights, shade, rays, lists, color_values, shadow)
         # the tile's final pixels
         resolve_pixels(tile, exposure, background, tf, rays.color, rays.transmittance, pixel_count, 0, 1, rgba_out)
 

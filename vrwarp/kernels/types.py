@@ -118,6 +118,8 @@ def _transfer_struct(dtype, vec3):
         # -ln(1 - a) and of c * -ln(1 - a), leaving out (and counting) the fully opaque ones
         pre_x: wp.array(dtype=wp.float64)
         pre_u: wp.array(dtype=wp.float64)
+        pre_lu: wp.array(dtype=wp.float64)  # ln pre_u (0 where pre_u = 0: never read there)
+        pre_inv_w: wp.array(dtype=wp.float64)  # 1 / the intervals' widths (0: not a finite normal number)
         pre_rgb: wp.array(dtype=wp.vec3d)
         pre_k0: wp.array(dtype=wp.float64)
         pre_kc: wp.array(dtype=wp.vec3d)
@@ -200,9 +202,10 @@ def _tile_structs(dtype, vec3):
         last_plane: wp.array(dtype=wp.int32)  # the range's end, moved up by early ray termination
         color: wp.array(dtype=wp.vec3d)  # float64 accumulators at both precisions
         transmittance: wp.array(dtype=wp.float64)
-        # pre-integrated compositing: the value of the ray's sample at plane prev_plane (-1: none yet),
-        # and the cell of its last sample when that cell is empty space ((-1, 0, 0): it was not)
-        prev_value: wp.array(dtype=dtype)
+        # pre-integrated compositing: the segment end (x, u, ln u, interval: preintegrate.end_at) of the
+        # ray's sample at plane prev_plane (-1: none yet), and the cell of its last sample when that cell
+        # is empty space ((-1, 0, 0): it was not)
+        prev_end: wp.array(dtype=wp.vec4d)
         prev_gradient: wp.array(dtype=vec3)  # its gradient (variants with normals)
         prev_plane: wp.array(dtype=wp.int32)
         prev_hidden: wp.array(dtype=wp.vec3i)
