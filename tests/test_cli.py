@@ -335,7 +335,9 @@ def test_info_describes_the_scene(scene, capsys):
                    "(nx, ny, nz) = (8, 9, 10)", "uniform: origin (-3.5, -4, -4.5)", "blob.npy",
                    "transfer    interpolation linear", "material    shading on", "/World/Ambient: ambient",
                    "/World/Key: directional", "animated    ", "/World/Rig.xformOp:rotateY",
-                   "effects     ", "32x24", "24 samples per ray"):
+                   "effects     ", "32x24", "24 samples per ray",
+                   # float32 value 4 + (gradient, value) 16 + value range 8 + visibility 1
+                   "memory      29 bytes a node on the device (0.0209 MB for 8 x 9 x 10 nodes"):
         assert needle in text, (needle, text)
 
 

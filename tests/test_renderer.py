@@ -68,3 +68,27 @@ def test_renders_from_several_threads_share_one_renderer(scene):
     assert not errors and len(got) == 4
     for image in got:
         np.testing.assert_array_equal(image, want)
+
+
+@pytest.mark.parametrize("precision", ["float32", "float64"])
+def test_stats_report_the_bytes_a_node_holds_and_each_threads_busy_time(scene, precision):
+    """bytes_per_node against the device arrays the Renderer actually holds for the volume (values, node
+    gradients, per-cell value range and visibility; per cell counted as per node: cells < nodes), and one
+    busy time per thread that together cover at most the frame's tile work (2 threads)."""
+    import device_helpers as dev  # tests/device_helpers.py
+
+    with vr.Renderer() as r:
+        stats = {}
+        settings = vr.RenderSettings(width=48, height=40, samples_per_ray=24, threads=2, precision=precision)
+        r.render(scene, settings, stats=stats)
+        dv = dev.device_volume(scene.volume, precision, need_gradients=True, renderer=r)
+        nodes = dv.values.size
+        held = sum(a.capacity for a in (dv.values, dv.nodes, dv.cell_min, dv.cell_max, dv.visible))
+        cells = dv.cell_min.size
+        s = 4 if precision == "float32" else 8
+        # the formula counts the per-cell arrays once a node: exact up to the (nodes - cells) surplus
+        assert stats["bytes_per_node"] * nodes - held == (nodes - cells) * (2 * s + 1)
+        assert stats["bytes_per_node"] == (5 + 2) * s + 1  # value, (gradient, value), range, visibility
+        busy = stats["thread_busy_s"]
+        assert len(busy) == 2 and all(b > 0 for b in busy)
+        assert sum(busy) <= 2 * stats["seconds"]

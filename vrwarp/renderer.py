@@ -130,12 +130,16 @@ class Renderer:
                                         float(np.finfo(np.float32).max))
             _fill_stats(stats, 0, 0, 0, start, prep.effects)
             return image
-        image, samples_taken, clamped = self._run_tiles(prep, settings)
+        image, samples_taken, clamped, thread_busy = self._run_tiles(prep, settings)
         if clamped:
             _warn_paper_clamp()
         _check_exposure(image, scene, settings)
         _fill_stats(stats, plan.plane_count, settings.width * settings.height * plan.plane_count, samples_taken,
                     start, prep.effects)
+        if stats is not None:
+            # how the tiles' work fell on the threads (their busy seconds; the calling thread first), and the
+            # device bytes a volume node holds
+            stats.update(thread_busy_s=thread_busy, bytes_per_node=_node_bytes(prep, settings))
         return image
 
     def _prepare(self, scene: Scene, settings: RenderSettings, general: bool, slab_plan=None):
@@ -182,6 +186,16 @@ class Renderer:
             per_tile = (len(tiles) > workers and settings.tile_size is None and settings.max_memory is None
                         and len(tiles) * max_pixels * bytes_per_pixel(settings.precision) <= pool.latest_max)
             held, lock = [], threading.Lock()
+            busy = {}  # per thread: seconds spent rendering tiles
+
+            def timed_tile(tile, buffers):
+                t0 = time.perf_counter()
+                result = render_tile(frame, tile, buffers)
+                seconds = time.perf_counter() - t0
+                with lock:
+                    me = threading.get_ident()
+                    busy[me] = busy.get(me, 0.0) + seconds
+                return result
 
             def buffers_for(tile, current):
                 if current is not None and not per_tile:
@@ -199,7 +213,7 @@ class Renderer:
                 buffers holding its rays), else tiles from the queue."""
                 with wp.ScopedDevice(device):
                     if own is not None:
-                        return [render_tile(frame, own, buffers_for(own, None))]
+                        return [timed_tile(own, buffers_for(own, None))]
                     done, buffers = [], None
                     while True:
                         with lock:
@@ -208,7 +222,7 @@ class Renderer:
                             tile = queue.pop()
                         keep = per_tile or len(tiles) == 1 or workers > 1
                         buffers = buffers_for(tile if keep else None, buffers)
-                        done.append(render_tile(frame, tile, buffers))
+                        done.append(timed_tile(tile, buffers))
 
             try:
                 if workers <= 1:
@@ -230,7 +244,9 @@ class Renderer:
             finally:
                 pool.give_back(frame, max_pixels, held)
             image = frame.rgba.numpy()
-        return image, sum(r[0] for r in results), any(r[1] for r in results)
+        me = threading.get_ident()  # the calling thread first
+        thread_busy = [busy.get(me, 0.0)] + [v for k, v in busy.items() if k != me]
+        return image, sum(r[0] for r in results), any(r[1] for r in results), thread_busy
 
     # ------------------------------------------------------------------ tile threads
 
@@ -316,6 +332,15 @@ def _warn_paper_clamp() -> None:
     warnings.warn_explicit("paper compositing: T * A * LEN / L_ref exceeded T for some samples; "
                            "transmittance was clamped so it never grows (docs/rendering-model.md, section 6)",
                            PaperClampWarning, __file__, 0, module="vrwarp.renderer", registry={})
+
+
+def _node_bytes(prep, settings: RenderSettings) -> int:
+    from .driver.plan import bytes_per_node
+
+    effects = prep.effects
+    shadow_layers = prep.frame.shadow.shape[0] if getattr(effects, "shadows", False) else 0
+    return bytes_per_node(settings.precision, effects.node_gradients, getattr(effects, "color_field", False),
+                          shadow_layers if settings.shadow_resolution == 1 else 0)
 
 
 def _fill_stats(stats, planes, nominal, taken, start, effects) -> None:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from ..driver.plan import bytes_per_node
 from ..effects import effect_set
 from ..scene import AmbientLight, DirectionalLight, SpotLight
 
@@ -129,5 +130,11 @@ def describe(usd, scene, settings, frame) -> str:
                 f"diffuse {light.diffuse:g}, specular {light.specular:g}{shadows}")
     animated = usd.animated_attributes()
     add("animated    " + (", ".join(animated) if animated else "nothing (a still)"))
-    add(f"effects     {effect_set(scene, settings).describe()}")
+    effects = effect_set(scene, settings)
+    add(f"effects     {effects.describe()}")
+    shadowed = sum(1 for l in scene.lights if getattr(l, "shadows", False)) if effects.shadows else 0
+    per_node = bytes_per_node(settings.precision, effects.node_gradients, effects.color_field,
+                              shadowed if settings.shadow_resolution == 1 else 0)
+    add(f"memory      {per_node} bytes a node on the device ({per_node * int(np.prod(scene.volume.shape)) / 1e6:.3g} MB "
+        f"for {' x '.join(str(n) for n in scene.volume.shape)} nodes; docs/scale.md)")
     return "\n".join(lines)

@@ -10,7 +10,7 @@ from ..errors import InputError
 from ..scene import Scene
 from ..settings import MAX_PLANES, RenderSettings
 
-__all__ = ["SlabPlan", "plan_slabs", "Tile", "split_tiles", "bytes_per_pixel", "resolve_threads"]
+__all__ = ["SlabPlan", "plan_slabs", "Tile", "split_tiles", "bytes_per_pixel", "bytes_per_node", "resolve_threads"]
 
 
 @dataclass(frozen=True)
@@ -77,6 +77,17 @@ def bytes_per_pixel(precision: str) -> int:
     segments' front end (4 float64) and gradient, its plane and the last empty cell (3 int32)."""
     s = 4 if precision == "float32" else 8
     return 16 * s + 24 + 8 + 8 + 4 + 4 + 3 * 4 + 12 + 3 * s + 32 + 3 * s + 4 + 12
+
+
+def bytes_per_node(precision: str, node_gradients: bool, color_field: bool = False,
+                   shadow_layers: int = 0) -> int:
+    """Device bytes a volume node holds while frames render (rendering model §1): its value in the
+    render precision, the (gradient, value) vec4 when the variant reads node gradients, the colour
+    field's value, a transmittance per shadowed light; and per cell (one per node, near enough) the
+    value range of empty-space skipping and its visibility byte. Shadow volumes finer than the grid
+    (``shadow_resolution`` > 1) add theirs on top."""
+    s = 4 if precision == "float32" else 8
+    return s + (4 * s if node_gradients else 0) + (s if color_field else 0) + s * shadow_layers + 2 * s + 1
 
 
 def resolve_threads(settings: RenderSettings, pixel_bytes: int | None = None) -> int:
