@@ -133,6 +133,7 @@ def suite_levers(frames: int) -> list[dict]:
         "both cores (2 threads)": (dataclasses.replace(full, threads=2), {}),
         "no early ray termination": (dataclasses.replace(full, early_termination=0.0), {}),
         "no empty-space skipping": (full, {"empty_space_skipping": False}),
+        "no brick leaping": (full, {"brick_leaping": False}),
         "rays set up every frame (none kept from the last)": (full, {"keep_rays": False}),
         "one launch per process and plane (no tile launch)": (full, {"fused_sweep": False}),
     }

@@ -259,9 +259,12 @@ def test_a_shadowed_scene_studies_the_shadow_volume():
     assert acc.shadow_variants(plain, vr.RenderSettings()) == []
     lit = bs.scene(shadows=True)
     names = [v.name for v in acc.shadow_variants(lit, vr.RenderSettings())]
-    assert names == ["shadow_resolution=2", "shadow_resolution=3"]
+    assert names == ["shadow_resolution=2", "shadow_resolution=3", "shadow_method=sweep",
+                     "shadow_method=sweep, shadow_resolution=2"]
     baseline = vr.RenderSettings(width=12, height=10, precision="float64", early_termination=0.0)
     study = acc.run_study(lit, baseline, samples=(24,), frames=1, reference_factor=1,
                           variants=[acc.Variant("baseline", "baseline"), *acc.shadow_variants(lit, baseline)])
     errors = {r["variant"]: r["rmse"] for r in study.rows}
     assert errors["shadow_resolution=3"] < errors["shadow_resolution=2"] < errors["baseline"], errors
+    # the sweep (directional light only; the point and spot lights march) refines with the volume as well
+    assert errors["shadow_method=sweep, shadow_resolution=2"] < errors["shadow_method=sweep"], errors

@@ -175,3 +175,130 @@ def test_finer_shadow_volume_matches_reference(resolution):
     combo = ("composite", True, False, True, False, "perspective", "rectilinear")
     settings = dataclasses.replace(bs.settings("float64", blend="composite"), shadow_resolution=resolution)
     _compare(_scene(combo), settings, TOL_F64, FRAGILE_F64)
+
+
+# ----------------------------------------------------------------------------- the shadow volume's node values
+
+
+def _shadow_volumes(monkeypatch, scene, settings, method):
+    """Render ``scene`` with directional shadows filled by ``method`` (RenderSettings.shadow_method);
+    the shadow volume it built, (lights, nx, ny, nz) as numpy."""
+    import vrwarp.device.cache as cache
+
+    built = []
+    build = cache.build_shadows
+
+    def capture(*args, **kwargs):
+        out = build(*args, **kwargs)
+        built.append(out.numpy().copy())
+        return out
+
+    monkeypatch.setattr(cache, "build_shadows", capture)
+    _render(scene, dataclasses.replace(settings, shadow_method=method))
+    assert len(built) == 1
+    return built[0]
+
+
+SLAB_A = 0.3  # the homogeneous slab's opacity per unit distance
+
+
+def _slab_scene(direction):
+    """A homogeneous 9 x 7 x 8 block (every value 0.5, opacity SLAB_A), placed with a rotation and a scale 2."""
+    m = np.eye(4)
+    m[:3, :3] = 2.0 * np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
+    m[:3, 3] = (1.0, -2.0, 3.0)
+    volume = vr.Volume(np.full((9, 7, 8), 0.5), vr.UniformGrid(origin=(0.0, 0.0, 0.0), spacing=(0.5, 0.25, 0.4)),
+                       world_from_grid=m)
+    tf = vr.TransferFunction([0.0], [(1, 1, 1)], [0.0, 1.0], [SLAB_A, SLAB_A])
+    light = vr.DirectionalLight(direction=tuple(m[:3, :3] @ np.asarray(direction, dtype=float)), shadows=True)
+    camera = vr.Camera.look_at((8.0, 6.0, 12.0), (0.0, 0.0, 4.0))
+    return vr.Scene(volume=volume, transfer=tf, camera=camera, lights=[vr.AmbientLight(intensity=0.2), light],
+                    material=vr.Material(ka=0.3, kd=0.7, ks=0.0)), volume
+
+
+@pytest.mark.parametrize("method", ["march", "sweep"])
+@pytest.mark.parametrize("axis", [0, 1, 2])
+@pytest.mark.parametrize("sign", [1.0, -1.0])
+def test_homogeneous_slab_lit_along_an_axis_is_analytic(monkeypatch, method, axis, sign):
+    """A homogeneous block lit along a grid axis: at every node T = exp(-tau * depth) = (1 - a)^(depth / L_ref),
+    depth the local distance to the face toward the light (L_ref the smallest spacing, 0.25), to rounding
+    (the sweep: a product over the layers)."""
+    direction = np.zeros(3)
+    direction[axis] = -sign  # the light travels toward -sign along the axis: it sits on the +sign side
+    scene, volume = _slab_scene(direction)
+    for m in (1, 2):
+        settings = vr.RenderSettings(width=8, height=6, samples_per_ray=16, precision="float64",
+                                     shadow_resolution=m)
+        got = _shadow_volumes(monkeypatch, scene.replace(volume=dataclasses.replace(volume)), settings, method)[0]
+        from vrwarp.device.volume import shadow_axes
+
+        x = shadow_axes(volume, m)[axis]
+        depth = (x[-1] - x) if sign > 0 else (x - x[0])
+        want = (1.0 - SLAB_A) ** (depth / 0.25)
+        shape = [1, 1, 1]
+        shape[axis] = x.size
+        np.testing.assert_allclose(got, np.broadcast_to(want.reshape(shape), got.shape), rtol=1e-10, atol=1e-15)
+
+
+def test_homogeneous_slab_lit_obliquely_march_is_analytic(monkeypatch):
+    """The march at a tilted light: T = (1 - a)^(chord / L_ref), the chord to the boundary toward the light."""
+    d = np.array([0.3, -0.5, -1.0])
+    scene, volume = _slab_scene(d)
+    got = _shadow_volumes(monkeypatch, scene, vr.RenderSettings(width=8, height=6, samples_per_ray=16,
+                                                                precision="float64"), "march")[0]
+    lo, hi = volume.bounds()
+    x, y, z = volume.axes()
+    p = np.stack(np.meshgrid(x, y, z, indexing="ij"), axis=-1)
+    u = -d / np.linalg.norm(d)  # toward the light, local per local length
+    with np.errstate(divide="ignore"):
+        chord = np.min(np.where(u > 0, (np.asarray(hi) - p) / u, np.where(u < 0, (np.asarray(lo) - p) / u, np.inf)),
+                       axis=-1)
+    np.testing.assert_allclose(got, (1.0 - SLAB_A) ** (chord / 0.25), rtol=1e-12, atol=1e-15)
+
+
+SWEEP_NODE_ERROR = {1: 0.13, 2: 0.075, 4: 0.04}  # max |T - T_rays| at the blob's shadow nodes (measured 0.11/0.06/0.03)
+
+
+def test_shadow_sweep_converges_to_shadow_rays(monkeypatch):
+    """The sheared sweep's node values against brute-force shadow rays from the same nodes (tests/reference.py):
+    the error (one bilinear resampling between the light's rays, largest next to a face the light grazes)
+    shrinks as shadow_resolution grows, while the march stays at its quadrature error."""
+    method = "sweep"
+    from reference import grid_axes, shadow_transmittance, unit_distance
+    from vrwarp.device.volume import shadow_axes
+
+    light = vr.DirectionalLight((-1.0, -0.6, -0.8), intensity=1.3, shadows=True)
+    errors = {}
+    for m in (1, 2, 4):
+        scene = bs.scene("uniform", "orthographic").replace(lights=[vr.AmbientLight(intensity=0.4), light])
+        settings = dataclasses.replace(bs.settings("float64"), shadow_resolution=m)
+        vol = scene.volume
+        got = _shadow_volumes(monkeypatch, scene, settings, method)[0]
+        x, y, z = shadow_axes(vol, m)
+        nodes = np.stack(np.meshgrid(x, y, z, indexing="ij"), axis=-1).reshape(-1, 3)
+        w = np.asarray(vol.world_from_grid, dtype=np.float64)
+        axes = grid_axes(vol.grid, vol.shape)
+        exact = shadow_transmittance(np.asarray(vol.values, dtype=np.float64), axes, w, scene.transfer,
+                                     unit_distance(scene.transfer, axes), light, nodes @ w[:3, :3].T + w[:3, 3],
+                                     step_fraction=1.0 / 32.0).reshape(got.shape)
+        errors[m] = float(np.max(np.abs(got - exact)))
+        assert errors[m] < SWEEP_NODE_ERROR[m], errors
+        if m == 1:
+            march = _shadow_volumes(monkeypatch, bs.scene("uniform", "orthographic").replace(
+                lights=[vr.AmbientLight(intensity=0.4), light]), settings, "march")[0]
+            assert float(np.max(np.abs(march - exact))) < 2e-3
+    assert errors[4] < errors[2] < errors[1], errors
+
+
+@pytest.mark.parametrize("grid", GRIDS)
+def test_shadow_sweep_is_only_for_directional_lights_and_precision_neutral(monkeypatch, grid):
+    """The sweep changes only the directional light's layer (point and spot lights march), and its float32
+    kernels agree with its float64 ones to float32 rounding."""
+    scene = bs.scene(grid, "perspective", shadows=True)
+    march = _shadow_volumes(monkeypatch, scene, bs.settings("float64"), "march")
+    sweep = _shadow_volumes(monkeypatch, bs.scene(grid, "perspective", shadows=True), bs.settings("float64"), "sweep")
+    np.testing.assert_array_equal(sweep[1:], march[1:])
+    assert 0.0 < float(np.max(np.abs(sweep[0] - march[0]))) < 0.15
+    single = _shadow_volumes(monkeypatch, bs.scene(grid, "perspective", shadows=True), bs.settings("float32"), "sweep")
+    np.testing.assert_allclose(single[0], sweep[0], atol=TOL_F32)  # (the march at float32 may cut a segment into one
+    # step more or fewer than at float64: a point light's layer differs by up to ~1e-4 there)

@@ -81,7 +81,8 @@ class Renderer:
         """Render to float32 ``(H, W, 4)``: linear RGB and alpha, row 0 at the top (docs/rendering-model.md).
 
         ``stats``, when given, is filled with ``planes``, ``samples_nominal`` (W*H*planes),
-        ``samples_taken`` (listed samples processed: live, and not in empty space), ``seconds`` and
+        ``samples_taken`` (listed samples processed: live, and not in empty space), ``candidates`` (the
+        (pixel, plane) pairs process 2 tested; brick leaping leaves empty bricks out), ``seconds`` and
         ``variant``. ``general=True`` runs the general kernel (every term, zero-valued inputs; see
         :func:`vrwarp.effects.general_form`) instead of the scene's specialized variant: same image.
         ``error_estimate=True`` (needs ``stats``) adds the frame's estimated PSNR against its converged
@@ -130,7 +131,7 @@ class Renderer:
                                         float(np.finfo(np.float32).max))
             _fill_stats(stats, 0, 0, 0, start, prep.effects)
             return image
-        image, samples_taken, clamped, thread_busy = self._run_tiles(prep, settings)
+        image, samples_taken, clamped, thread_busy, candidates = self._run_tiles(prep, settings)
         if clamped:
             _warn_paper_clamp()
         _check_exposure(image, scene, settings)
@@ -139,7 +140,8 @@ class Renderer:
         if stats is not None:
             # how the tiles' work fell on the threads (their busy seconds; the calling thread first), and the
             # device bytes a volume node holds
-            stats.update(thread_busy_s=thread_busy, bytes_per_node=_node_bytes(prep, settings))
+            stats.update(thread_busy_s=thread_busy, bytes_per_node=_node_bytes(prep, settings),
+                         candidates=candidates)
         return image
 
     def _prepare(self, scene: Scene, settings: RenderSettings, general: bool, slab_plan=None):
@@ -167,7 +169,7 @@ class Renderer:
                 per_scene[key] = prep
         return prep
 
-    def _run_tiles(self, prep, settings: RenderSettings) -> tuple[np.ndarray, int, bool]:
+    def _run_tiles(self, prep, settings: RenderSettings) -> tuple[np.ndarray, int, bool, list, int]:
         """Every tile of the frame on ``prep.workers`` threads (the calling one included)."""
         import warp as wp
 
@@ -246,7 +248,8 @@ class Renderer:
             image = frame.rgba.numpy()
         me = threading.get_ident()  # the calling thread first
         thread_busy = [busy.get(me, 0.0)] + [v for k, v in busy.items() if k != me]
-        return image, sum(r[0] for r in results), any(r[1] for r in results), thread_busy
+        return (image, sum(r[0] for r in results), any(r[1] for r in results), thread_busy,
+                sum(r[2] for r in results))
 
     # ------------------------------------------------------------------ tile threads
 

@@ -18,6 +18,7 @@ MAX_PIXELS = 2**31 - 1  # kernels index pixels with int32
 
 COMPOSITING_MODES = ("physical", "paper", "preintegrated")
 BLEND_MODES = ("composite", "mip", "minip", "average")  # SPEC 11.3; all but composite are unshaded
+SHADOW_METHODS = ("march", "sweep")  # how a directional light's shadow volume is filled (rendering model §13)
 PRECISIONS = ("float32", "float64")
 INTERPOLATIONS = ("trilinear", "nearest")
 CELL_LOOKUPS = ("table", "search")
@@ -47,6 +48,10 @@ class RenderSettings:
     reconstructed value of its in-domain samples), "minip" (the smallest), "average" (their mean), shown
     with the raw TF opacity, unshaded; blend modes ignore ``compositing`` and ``early_termination``
     (rendering model §13).
+    ``shadow_method``: how a shadowed directional light's transmittance volume is filled (rendering model
+    §13): "march" (from every node toward the light) or "sweep" (rays parallel to the light, swept layer
+    by layer: about 6x cheaper a first frame, a little less accurate; docs/accuracy.md). Point and spot
+    lights always march.
     """
 
     width: int = 250
@@ -68,6 +73,7 @@ class RenderSettings:
     tile_size: tuple[int, int] | None = None
     max_memory: int | str | None = None
     blend: str = "composite"
+    shadow_method: str = "march"
 
     def __post_init__(self):
         for name in ("width", "height"):
@@ -91,6 +97,7 @@ class RenderSettings:
         choice(self.cell_lookup, "RenderSettings.cell_lookup", CELL_LOOKUPS)
         choice(self.gradient, "RenderSettings.gradient", GRADIENTS)
         choice(self.blend, "RenderSettings.blend", BLEND_MODES)
+        choice(self.shadow_method, "RenderSettings.shadow_method", SHADOW_METHODS)
         if not isinstance(self.jitter, (bool, np.bool_)):
             raise InputError(f"RenderSettings.jitter: expected True or False, got {self.jitter!r}",
                              field="RenderSettings.jitter")

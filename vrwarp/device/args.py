@@ -38,6 +38,9 @@ def grid_arg(volume: Volume, dv: DeviceVolume, p: Precision, no_boxes):
     g.bucket_count = wp.vec3i(*(b[0].shape[0] for b in dv.buckets))
     g.bucket_shift = wp.vec3i(*(dv.bucket_boxes[0] if dv.bucket_boxes is not None else (0, 0, 0)))
     g.bucket_visible = no_boxes
+    g.brick_visible = no_boxes  # a frame that leaps empty bricks sets its own (driver/frame.py)
+    g.cell_visible = no_boxes
+    g.leap = 0
     g.search_step = wp.vec3i(*(search_step(n) for n in volume.shape))
     return g
 

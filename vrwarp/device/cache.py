@@ -15,6 +15,7 @@ import warp as wp
 
 from ..scene import TransferFunction, Volume
 from . import args as A
+from .bricks import build_bricks
 from .precision import Precision
 from .volume import (DeviceVolume, add_node_gradients, build_device_volume, build_shadows, build_visibility,
                      visibility_key)
@@ -32,6 +33,9 @@ class DeviceCache:
         self._lights: dict = {}  # (kinds and lights, precision, device) -> LightsArg; lights are frozen values
         self._placeholders: dict = {}
         self._checked: weakref.WeakKeyDictionary[Volume, int] = weakref.WeakKeyDictionary()
+        # per cell-visibility array (so keyed as the visibility is): its brick visibility
+        self._bricks: weakref.WeakKeyDictionary[wp.array, wp.array] = weakref.WeakKeyDictionary()
+        self._brick_share: weakref.WeakKeyDictionary[wp.array, float] = weakref.WeakKeyDictionary()
 
     def clear(self) -> None:
         """Drop everything (device memory is freed when no frame in flight holds it)."""
@@ -41,6 +45,8 @@ class DeviceCache:
             self._lights.clear()
             self._placeholders.clear()
             self._checked.clear()
+            self._bricks.clear()
+            self._brick_share.clear()
 
     def values_checked(self, volume: Volume) -> bool:
         """True when this volume's values at its current version passed the float32 scan."""
@@ -72,15 +78,33 @@ class DeviceCache:
                 dv.visible_key = key
             return dv.visible, dv.visible_boxes
 
+    def bricks(self, cell_visible: wp.array, device) -> wp.array:
+        """The brick visibility (device/bricks.py) of a cell visibility array from ``visibility``: built once
+        per such array, so rebuilt exactly when the cell visibility is (new opacity knots, new data)."""
+        with self._lock:
+            bricks = self._bricks.get(cell_visible)
+            if bricks is None:
+                bricks = self._bricks[cell_visible] = build_bricks(cell_visible, device)
+            return bricks
+
+    def visible_share(self, bricks: wp.array) -> float:
+        """The share of ``bricks`` (from ``bricks``) that is visible, found once per array."""
+        with self._lock:
+            share = self._brick_share.get(bricks)
+            if share is None:
+                share = self._brick_share[bricks] = float(bricks.numpy().mean())
+            return share
+
     def shadows(self, dv: DeviceVolume, volume: Volume, grid_arg, tf: TransferFunction, tf_arg, lights: list,
-                ref_length_world: float, step: float, multiple: int, p: Precision, device):
+                ref_length_world: float, step: float, multiple: int, p: Precision, device, method: str = "march"):
         """The shadow volume of ``lights`` (rendering model §13), rebuilt only when the opacity knots, the
-        shadowed lights or L_ref change: a camera orbit pays for it once."""
-        key = (visibility_key(tf), tuple(lights), float(ref_length_world), float(step), int(multiple))
+        shadowed lights, L_ref or how it is filled (``method``: RenderSettings.shadow_method) change: a
+        camera orbit pays for it once."""
+        key = (visibility_key(tf), tuple(lights), float(ref_length_world), float(step), int(multiple), method)
         with self._lock:
             if dv.shadow_key != key:
                 dv.shadow = build_shadows(dv, volume, grid_arg, tf_arg, lights, ref_length_world, step, multiple, p,
-                                          device)
+                                          device, directional=method)
                 dv.shadow_key = key
             return dv.shadow
 

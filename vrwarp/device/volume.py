@@ -219,27 +219,44 @@ def shadow_axes(volume: Volume, multiple: int) -> tuple:
 
 
 def build_shadows(dv: DeviceVolume, volume: Volume, grid_arg, tf_arg, lights: list, ref_length_world: float,
-                  step: float, multiple: int, p: Precision, device) -> wp.array:
+                  step: float, multiple: int, p: Precision, device, directional: str = "march") -> wp.array:
     """(lights, nx, ny, nz): each shadowed light's transmittance from every node (kernels.shadows), marched
-    in steps of at most ``step * ref_length_world`` (RenderSettings.shadow_step)."""
-    from ..kernels.keys import GRID_UNIFORM, GRID_RECTILINEAR_TABLE
-    from ..kernels.shadows import shadow_kernel
+    in steps of at most ``step * ref_length_world`` (RenderSettings.shadow_step).
 
+    ``directional``: how directional lights' layers are filled, "march" (from every node) or "sweep"
+    (the sheared sweep, device/shadow_sweep.py; RenderSettings.shadow_method)."""
+    from ..kernels.keys import GRID_UNIFORM, GRID_RECTILINEAR_TABLE
+    from ..kernels import shadows as K
+    from .shadow_sweep import sheared_sweep
+
+    if directional not in ("march", "sweep"):
+        raise ValueError(f"build_shadows: directional must be 'march' or 'sweep', got {directional!r}")
     T = p.T
     m = np.asarray(volume.world_from_grid, dtype=np.float64)
     inv = np.linalg.inv(m)
     kind = GRID_UNIFORM if volume.grid.kind.value == "uniform" else GRID_RECTILINEAR_TABLE
-    axes = [wp.array(a.astype(p.np), dtype=T.dtype, device=device) for a in shadow_axes(volume, multiple)]
+    host_axes = shadow_axes(volume, multiple)
+    axes = [wp.array(a.astype(p.np), dtype=T.dtype, device=device) for a in host_axes]
     shape = tuple(a.shape[0] for a in axes)
     out = wp.empty((len(lights), *shape), dtype=T.dtype, device=device)
+    step_world, inv_ref = float(step * ref_length_world), float(1.0 / ref_length_world)
+    # the samples of the march skip the cells the TF leaves empty (their factor is exactly 1)
+    if min(dv.cell_min.shape) > 0:
+        visible, _ = build_visibility(dv, tf_arg, p, device)
+    else:  # a single node on an axis: no cells there
+        visible = wp.ones(tuple(max(c, 1) for c in dv.cell_min.shape), dtype=wp.uint8, device=device)
     for layer, light in enumerate(lights):
         point = hasattr(light, "position")
         to_light = np.zeros(3) if point else -np.asarray(light.direction, dtype=np.float64)
+        if not point and directional == "sweep" and min(shape) > 1:
+            sheared_sweep(dv.values, visible, grid_arg, tf_arg, host_axes, axes, inv[:3, :3] @ to_light, step_world,
+                            inv_ref, kind, p.T, device, layer, out)
+            continue
         pos = np.asarray(light.position, dtype=np.float64) if point else np.zeros(3)
-        wp.launch(shadow_kernel(T.dtype, kind), dim=shape,
-                  inputs=[grid_arg, dv.values, tf_arg, *axes, T.mat33(*m[:3, :3].reshape(-1)), T.vec3(*m[:3, 3]),
-                          T.mat33(*inv[:3, :3].reshape(-1)), T.vec3(*to_light), T.vec3(*pos), int(point),
-                          float(step * ref_length_world), float(1.0 / ref_length_world), layer],
+        wp.launch(K.shadow_kernel(T.dtype, kind), dim=shape,
+                  inputs=[grid_arg, dv.values, visible, tf_arg, *axes, T.mat33(*m[:3, :3].reshape(-1)),
+                          T.vec3(*m[:3, 3]), T.mat33(*inv[:3, :3].reshape(-1)), T.vec3(*to_light), T.vec3(*pos), int(point),
+                          step_world, inv_ref, layer],
                   outputs=[out], device=device)
     return out
 

@@ -1,7 +1,8 @@
 """One frame on the device: prepare its arguments, then render its tiles (Takei's processes).
 
 Launch order per tile:
-  1. ``setup_rays``                     all pixels, once; ``count_entrants``, ``scatter_entrants``: the
+  1. ``setup_rays``                     all pixels, once (with brick leaping, each range cut to the ray's
+                                        visible bricks); ``count_entrants``, ``scatter_entrants``: the
                                         pixels listed by first plane
   2. per plane k, front to back:
      ``advance_samples``                the active pixels whose plane range holds k -> live list of samples
@@ -32,10 +33,14 @@ from ..effects import EffectSet, active_lights, blend_warnings, effect_set, gene
 from ..errors import BlendLightsWarning
 from ..scene import Scene, check_precision
 from ..settings import RenderSettings
+from ..kernels.keys import GRID_UNIFORM
 from ..kernels.launches import advance_kernel, entrant_kernels, ray_setup_kernel, resolve_kernel, shade_composite_kernel
 from ..kernels.sweep import tile_kernel
 from .levers import Levers
 from .plan import SlabPlan, Tile, bytes_per_pixel, plan_slabs, resolve_threads, split_tiles
+
+
+LEAP_VISIBLE_MAX = 0.8  # a frame leaps empty bricks only where at most this share of them is visible
 
 
 @dataclass
@@ -57,6 +62,7 @@ class Frame:
     exposure: float
     background: object
     skip_empty: bool
+    leap: bool  # process 1 cuts each ray's planes to its visible bricks (kernels/sweep.py, leap_funcs)
     kernels: tuple  # (tile_kernel,) on the CPU, else the six per-process kernels
     keep_rays: bool
     one_worker: bool  # per-process kernels: one worker loop (CPU) or one worker per item (GPU)
@@ -64,7 +70,8 @@ class Frame:
     cell_visible: object = None
     shadow: object = None  # shadowed lights' transmittance at the nodes (rendering model §13) or a placeholder
     cell_bound: object = None  # mip/minip: the cells' maxima/minima, else a placeholder
-    # what process 1 depends on: (camera, volume) weak references, image size, plan, device, precision
+    # what process 1 depends on: (camera, volume) weak references, image size, plan, device, precision,
+    # jitter, crop box and, when it leaps, the brick visibility (a weak reference: a TF edit makes a new one)
     ray_inputs: tuple | None = None
 
     @property
@@ -110,6 +117,10 @@ def prepare(scene: Scene, settings: RenderSettings, general: bool, levers: Lever
     # a blend mode's v* may lie in empty space (then the pixel is the background), so it sees every sample
     skip_empty = (settings.compositing in ("physical", "preintegrated") and effects.blend == "composite"
                   and levers.empty_space_skipping)
+    # brick leaping: process 1 drops the planes before the first and after the last visible brick; only
+    # where a sample in an empty cell changes nothing and is never listed (not pre-integrated segments)
+    leap = (skip_empty and settings.compositing == "physical" and effects.grid == GRID_UNIFORM
+            and levers.brick_leaping)
     frame = Frame(
         effects=effects, plan=plan, precision=p, device=device,
         grid=cache.grid(scene.volume, dv, p, device),
@@ -122,8 +133,8 @@ def prepare(scene: Scene, settings: RenderSettings, general: bool, levers: Lever
         nodes=dv.nodes if effects.node_gradients else cache.no_nodes(p, device),
         color_values=_color_values(scene, effects, p, device, cache),
         exposure=exposure, background=p.T.vec3(*settings.background),
-        skip_empty=skip_empty,
-        kernels=_kernels(effects, p, skip_empty, device.is_cpu and levers.fused_sweep),
+        skip_empty=skip_empty, leap=leap,
+        kernels=_kernels(effects, p, skip_empty, device.is_cpu and levers.fused_sweep, leap),
         keep_rays=levers.keep_rays,
         one_worker=device.is_cpu and not levers.gpu_style_launches,
         ray_inputs=(weakref.ref(scene.camera), weakref.ref(scene.volume), width, height, plan, str(device),
@@ -140,6 +151,14 @@ def prepare(scene: Scene, settings: RenderSettings, general: bool, levers: Lever
                 frame.grid.bucket_visible = boxes  # this frame's own GridArg
             if not frame.cell_visible.numpy().any():  # no cell can show: say why the image is empty
                 _warn_empty_transfer(scene)
+            if frame.leap:
+                bricks = cache.bricks(frame.cell_visible, device)
+                frame.grid.brick_visible, frame.grid.cell_visible = bricks, frame.cell_visible
+                # where nearly every brick shows, the walk costs process 1 what it spares process 2: no leap
+                leaping = cache.visible_share(bricks) <= LEAP_VISIBLE_MAX
+                frame.grid.leap = int(leaping)
+                # a new TF or new data: new ranges
+                frame.ray_inputs = frame.ray_inputs + (weakref.ref(bricks) if leaping else None,)
         else:
             frame.cell_visible = cache.no_visibility(device)
         frame.shadow = cache.no_shadow(p, device)
@@ -149,7 +168,7 @@ def prepare(scene: Scene, settings: RenderSettings, general: bool, levers: Lever
         if shadowed:
             frame.shadow = cache.shadows(dv, scene.volume, frame.grid, scene.transfer, frame.tf, shadowed,
                                          plan.ref_length_world, settings.shadow_step, settings.shadow_resolution,
-                                         p, device)
+                                         p, device, settings.shadow_method)
         for kernel in frame.kernels:  # every kernel loaded before any worker thread launches one
             wp.load_module(kernel.module, device=device)
     return Prepared(effects=effects, plan=plan, exposure=exposure, frame=frame, tiles=tiles, workers=workers)
@@ -195,14 +214,14 @@ def _value_range(dv) -> tuple:
     return dv.value_range
 
 
-def _kernels(effects: EffectSet, p: Precision, skip_empty: bool, fused: bool) -> tuple:
+def _kernels(effects: EffectSet, p: Precision, skip_empty: bool, fused: bool, leap: bool = False) -> tuple:
     """(tile_kernel,) for the CPU's one launch per tile, else
     (ray setup, count entrants, scatter entrants, advance, shade, resolve)."""
     if fused:
-        return (tile_kernel(effects, skip_empty),)
+        return (tile_kernel(effects, skip_empty, leap),)
     ortho = effects.projection == "orthographic"
     segments = effects.compositing == "preintegrated"
-    return (ray_setup_kernel(p.dtype, effects.clipping), *entrant_kernels(p.dtype),
+    return (ray_setup_kernel(p.dtype, effects.clipping, leap), *entrant_kernels(p.dtype),
             advance_kernel(p.dtype, effects.grid, skip_empty, ortho, segments,
                            tuple(sorted(effects.advance_blend_keys().items()))),
             shade_composite_kernel(effects), resolve_kernel(p.dtype, effects.blend, effects.gradient_opacity))
@@ -334,8 +353,9 @@ class BufferPool:
 # ----------------------------------------------------------------------------- launches
 
 
-def render_tile(frame: Frame, tile: Tile, b: TileBuffers) -> tuple[int, bool]:
-    """Processes 1-4 for one tile; writes its pixels of ``frame.rgba``. Returns (samples taken, clamped)."""
+def render_tile(frame: Frame, tile: Tile, b: TileBuffers) -> tuple[int, bool, int]:
+    """Processes 1-4 for one tile; writes its pixels of ``frame.rgba``. Returns (samples taken, clamped,
+    candidates: the (pixel, plane) pairs process 2 found active and tested)."""
     tile_vec = wp.vec4i(tile.row_start, tile.row_step, tile.col_start, tile.col_count)
     n_pix = tile.pixel_count
     if len(frame.kernels) == 1:  # the CPU: the whole tile in one launch
@@ -352,8 +372,8 @@ def render_tile(frame: Frame, tile: Tile, b: TileBuffers) -> tuple[int, bool]:
     else:
         b.rays_of = None
         _launch_tile_processes(frame, tile_vec, n_pix, b)
-    taken = int(b.counts.numpy()[:, 0].sum())
-    return taken, bool(b.clamp_flag.numpy()[0])
+    counts = b.counts.numpy()
+    return int(counts[:, 0].sum()), bool(b.clamp_flag.numpy()[0]), int(counts[:, 1].sum())
 
 
 def _launch_tile_processes(frame: Frame, tile_vec, n_pix: int, b: TileBuffers) -> None:

@@ -11,6 +11,7 @@ class Levers:
     None of them changes the image beyond rounding."""
 
     empty_space_skipping: bool = True
+    brick_leaping: bool = True  # process 1 cuts each ray's planes to its visible bricks (uniform grids, physical)
     fused_sweep: bool = True  # CPU: a whole tile in one launch
     keep_rays: bool = True  # a frame with the tile's last view keeps its rays (process 1 skipped)
     gpu_style_launches: bool = False  # with fused_sweep off: one worker per item, as on a GPU (tests)

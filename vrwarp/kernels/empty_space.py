@@ -94,3 +94,40 @@ def bucket_visibility_kernel():
         visible_out[i, j, k] = visible
 
     return bucket_visibility
+
+
+BRICK_CELLS = 8  # cells per brick edge: the coarse visibility process 1 leaps over (sweep.ray_setup_func)
+
+
+@functools.cache
+def brick_visibility_kernel():
+    """Per brick of BRICK_CELLS^3 cells: 1 if any cell of it, or of the one-cell apron around it, is visible.
+
+    The apron keeps process 1's walk through the bricks conservative: a sample whose rounded position
+    lies in a visible cell has its exact ray point within half a cell of it, so in a brick whose
+    apron holds that cell."""
+
+    @wp.kernel(enable_backward=False, module="unique")
+    def brick_visibility(
+        cell_visible: wp.array3d(dtype=wp.uint8),
+        # outputs
+        visible_out: wp.array3d(dtype=wp.uint8),
+    ):
+        i, j, k = wp.tid()
+        visible = wp.uint8(0)
+        for a in range(wp.max(i * BRICK_CELLS - 1, 0), wp.min(i * BRICK_CELLS + BRICK_CELLS + 1,
+                                                              cell_visible.shape[0])):
+            for b in range(wp.max(j * BRICK_CELLS - 1, 0), wp.min(j * BRICK_CELLS + BRICK_CELLS + 1,
+                                                                  cell_visible.shape[1])):
+                for c in range(wp.max(k * BRICK_CELLS - 1, 0), wp.min(k * BRICK_CELLS + BRICK_CELLS + 1,
+                                                                      cell_visible.shape[2])):
+                    if cell_visible[a, b, c] != wp.uint8(0):
+                        visible = wp.uint8(1)
+                        break
+                if visible != wp.uint8(0):
+                    break
+            if visible != wp.uint8(0):
+                break
+        visible_out[i, j, k] = visible
+
+    return brick_visibility

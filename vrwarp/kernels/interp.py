@@ -38,14 +38,19 @@ def sample_funcs(dtype, grid_kind: str = GRID_UNIFORM):
                 and p[2] >= grid.lo[2] and p[2] <= grid.hi[2])
 
     @wp.func
+    def cell_uniform_at(p: vec3, lo: vec3, inv_spacing: vec3, node_count: wp.vec3i):
+        """cell_uniform on the grid's fields themselves (process 1's brick leaping keeps them in registers)."""
+        f = wp.cw_mul(p - lo, inv_spacing)
+        # max(min(., n - 2), 0): the compiler can see the index is >= 0 and drops negative-index wrapping
+        i = wp.max(wp.min(int(wp.floor(f[0])), node_count[0] - 2), 0)
+        j = wp.max(wp.min(int(wp.floor(f[1])), node_count[1] - 2), 0)
+        k = wp.max(wp.min(int(wp.floor(f[2])), node_count[2] - 2), 0)
+        return wp.vec3i(i, j, k)
+
+    @wp.func
     def cell_uniform(p: vec3, grid: T.GridArg):
         """Cell (i, j, k) with x[i] <= p.x < x[i+1] (the last cell takes x_last)."""
-        f = wp.cw_mul(p - grid.lo, grid.inv_spacing)
-        # max(min(., n - 2), 0): the compiler can see the index is >= 0 and drops negative-index wrapping
-        i = wp.max(wp.min(int(wp.floor(f[0])), grid.node_count[0] - 2), 0)
-        j = wp.max(wp.min(int(wp.floor(f[1])), grid.node_count[1] - 2), 0)
-        k = wp.max(wp.min(int(wp.floor(f[2])), grid.node_count[2] - 2), 0)
-        return wp.vec3i(i, j, k)
+        return cell_uniform_at(p, grid.lo, grid.inv_spacing, grid.node_count)
 
     @wp.func
     def fraction_uniform(p: vec3, cell: wp.vec3i, grid: T.GridArg):
@@ -152,7 +157,8 @@ def sample_funcs(dtype, grid_kind: str = GRID_UNIFORM):
             k = k + 1
         return wp.vec3i(i, j, k)
 
-    return SimpleNamespace(sample_point=sample_point, inside_domain=inside_domain, locate=locate, cell_of=cell_of, fraction_in=fraction_in,
+    return SimpleNamespace(sample_point=sample_point, inside_domain=inside_domain, locate=locate, cell_of=cell_of,
+                           cell_uniform_at=cell_uniform_at, fraction_in=fraction_in,
                            maybe_visible=maybe_visible, buckets_of=buckets_of, cell_of_buckets=cell_of_buckets,
                            trilinear=trilinear,
                            nearest_node=nearest_node)

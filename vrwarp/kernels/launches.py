@@ -17,11 +17,11 @@ from .types import DTYPES, types_for
 
 
 @functools.cache
-def ray_setup_kernel(dtype, clipping: bool = False):
+def ray_setup_kernel(dtype, clipping: bool = False, leap: bool = False):
     """Process 1 as its own launch (GPUs; the CPU runs a whole tile in one launch, see sweep.py)."""
     T = types_for(dtype)
     vec3 = T.vec3
-    setup_pixels = ray_setup_func(dtype, clipping)
+    setup_pixels = ray_setup_func(dtype, clipping, leap)
 
     @wp.kernel(enable_backward=False, module="unique")
     def setup_rays(

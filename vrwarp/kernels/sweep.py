@@ -2,8 +2,8 @@
 
 Per tile: process 1 sets up each pixel's ray (rendering model §6: its sample position per unit
 depth in world and grid-local space, the view vector, the opacity-correction exponent
-``LEN / (s * L_ref)``, the range of planes whose samples lie in the closed domain,
-C = 0 and T = 1) and the pixels are listed by first plane (the entrants of each plane).
+``LEN / (s * L_ref)``, the range of planes whose samples lie in the closed domain (with
+brick leaping, cut to the planes between its first and last visible brick), C = 0 and T = 1) and the pixels are listed by first plane (the entrants of each plane).
 Then per plane, front to back, process 2 keeps the active pixels and compacts the live
 samples, with their cells and fractions, into a list; one fused pass over that list
 reconstructs the value, looks up colour and opacity, and, only where the opacity is not
@@ -19,9 +19,11 @@ threads want).
 
 
 import functools
+from types import SimpleNamespace
 
 import warp as wp
 
+from .empty_space import BRICK_CELLS
 from .gradient import normal_funcs, sample_gradient_func
 from .interp import sample_funcs
 from .keys import GRID_UNIFORM, EffectSet
@@ -34,13 +36,172 @@ from .types import DTYPES, finite_func, types_for
 # ------------------------------------------------------------------ process 1: ray setup
 
 @functools.cache
-def ray_setup_func(dtype, clipping: bool = False):
+def leap_funcs(dtype):
+    """Brick leaping (process 1, uniform grids): a ray's plane range cut to its first and last visible brick.
+
+    The ray is walked through the brick grid (``grid.brick_visible``: BRICK_CELLS^3 cells a brick, 1
+    where the brick or its one-cell apron holds a visible cell) in cell coordinates
+    ``c(t) = (origin_grid + t step_grid - lo) / spacing``, in float64 (a 3-D DDA): from the range's
+    first plane forward to the first visible brick, from its last plane back to the last one. The
+    planes before the first's entry depth and after the last's exit depth, with one plane of margin,
+    are dropped; then the end samples are tested exactly as process 2 tests them (their own cell's
+    visibility), from both ends. Conservative: a sample in a visible cell lies, rounded, within a
+    quarter cell of the exact ray point of its depth (the ray is left alone where rounding could be
+    larger), so that point is in a brick whose apron holds the cell, which the walk finds visible.
+    Only samples in invisible cells are dropped: they change neither C nor T (physical compositing),
+    so the image is bit-identical."""
+    T = types_for(dtype)
+    S = sample_funcs(dtype)
+    vec3 = T.vec3
+    f64 = wp.float64
+    brick = float(BRICK_CELLS)
+    inv_brick = 1.0 / brick
+    # unit roundoff, doubled: what one rounding of the sample point can move it, relative to its size
+    eps = 2.4e-7 if dtype == wp.float32 else 4.5e-16
+    huge = 1.0e300
+
+    @wp.func
+    def brick_shows(bricks: wp.array3d(dtype=wp.uint8), bx: int, by: int, bz: int):
+        """The brick (bx, by, bz), clamped into the brick grid (a point just outside is in its face brick)."""
+        return bricks[wp.clamp(bx, 0, bricks.shape[0] - 1), wp.clamp(by, 0, bricks.shape[1] - 1),
+                      wp.clamp(bz, 0, bricks.shape[2] - 1)] != wp.uint8(0)
+
+    @wp.func
+    def axis_walk(o: f64, s: f64, inv_s: f64, t: f64, forward: bool):
+        """On one axis at depth t: (brick, depth of its next face along the walk, depth per brick, brick step);
+        ``inv_s`` = 1 / s (no division here: the float64 walk's rounding is far inside the apron)."""
+        b = int(wp.floor((o + t * s) * f64(inv_brick)))
+        if s == f64(0.0):
+            return b, f64(huge) * wp.where(forward, f64(1.0), f64(-1.0)), f64(0.0), 0
+        width = f64(brick) * wp.abs(inv_s)
+        up = s > f64(0.0)
+        if forward == up:  # the walk moves to higher bricks: the face at (b + 1) * brick
+            return b, (f64(brick) * f64(b + 1) - o) * inv_s, width, 1
+        return b, (f64(brick) * f64(b) - o) * inv_s, width, -1
+
+    @wp.func
+    def walk(bricks: wp.array3d(dtype=wp.uint8), o: wp.vec3d, s: wp.vec3d, inv_s: wp.vec3d, t_start: f64,
+             t_stop: f64, forward: bool):
+        """From depth t_start towards t_stop (forward: increasing), the depth where the ray enters its first
+        visible brick (t_start if it starts in one); (False, .) if none before t_stop."""
+        bx, tx, wx, dx = axis_walk(o[0], s[0], inv_s[0], t_start, forward)
+        by, ty, wy, dy = axis_walk(o[1], s[1], inv_s[1], t_start, forward)
+        bz, tz, wz, dz = axis_walk(o[2], s[2], inv_s[2], t_start, forward)
+        t = t_start
+        sign = wp.where(forward, f64(1.0), f64(-1.0))  # compare depths along the walk: sign * t grows
+        found = bool(False)  # bool(.): variables a dynamic loop changes
+        going = bool(True)
+        while going:
+            if brick_shows(bricks, bx, by, bz):
+                found = True
+                going = False
+            else:
+                # the nearest face along the walk (ties: one axis now, the other next, through a corner brick)
+                if sign * tx <= sign * ty and sign * tx <= sign * tz:
+                    t = tx
+                    tx = tx + sign * wx
+                    bx = bx + dx
+                elif sign * ty <= sign * tz:
+                    t = ty
+                    ty = ty + sign * wy
+                    by = by + dy
+                else:
+                    t = tz
+                    tz = tz + sign * wz
+                    bz = bz + dz
+                if sign * t > sign * t_stop:
+                    going = False
+        return found, t
+
+    @wp.func
+    def rounding_cells(origin_grid: vec3, step_grid: vec3, grid: T.GridArg, t_max: f64):
+        """A bound, in cells, on how far rounding can move a sample (and its cell coordinates) off the ray."""
+        reach = f64(0.0)
+        inv = f64(0.0)
+        for a in range(3):
+            reach = reach + wp.abs(f64(origin_grid[a])) + t_max * wp.abs(f64(step_grid[a])) \
+                + wp.abs(f64(grid.lo[a])) + wp.abs(f64(grid.hi[a]))
+            inv = wp.max(inv, wp.abs(f64(grid.inv_spacing[a])))
+        return f64(4.0 * eps) * reach * inv + f64(4.0 * eps) * f64(grid.node_count[0] + grid.node_count[1]
+                                                                 + grid.node_count[2])
+
+    @wp.func
+    def planes_near(view: T.ViewArg, t_in: f64, t_out: f64):
+        """Planes [k_first, k_last] near depths [t_in, t_out] (a first guess, in float64)."""
+        inv_dt = f64(1.0) / f64(view.dt)
+        lim = f64(view.plane_count + 4)
+        f_in = wp.clamp((t_in - f64(view.t_near)) * inv_dt - f64(0.5), f64(-4.0), lim)
+        f_out = wp.clamp((t_out - f64(view.t_near)) * inv_dt - f64(0.5), f64(-4.0), lim)
+        return wp.vec2i(int(wp.ceil(f_in)) - 1, int(wp.floor(f_out)) + 1)
+
+    @wp.func
+    def leap_range(r: wp.vec2i, origin_grid: vec3, step_grid: vec3, grid: T.GridArg, view: T.ViewArg,
+                   plane_depth: wp.array(dtype=dtype)):
+        """The plane range r cut to the ray's first and last visible brick, then its ends tested exactly."""
+        k_first = r[0]
+        k_last = r[1]
+        if k_first > k_last or grid.leap == 0:
+            return r
+        t0 = f64(plane_depth[wp.max(k_first, 0)])
+        t1 = f64(plane_depth[wp.max(k_last, 0)])
+        if rounding_cells(origin_grid, step_grid, grid, wp.max(wp.abs(t0), wp.abs(t1))) > f64(0.25):
+            return r  # rounding could move a sample across the apron: no leap for this ray
+        o = wp.vec3d(0.0, 0.0, 0.0)
+        s = wp.vec3d(0.0, 0.0, 0.0)
+        inv_s = wp.vec3d(0.0, 0.0, 0.0)
+        for a in range(3):
+            o[a] = (f64(origin_grid[a]) - f64(grid.lo[a])) * f64(grid.inv_spacing[a])
+            s[a] = f64(step_grid[a]) * f64(grid.inv_spacing[a])
+            if s[a] != f64(0.0):
+                inv_s[a] = f64(1.0) / s[a]
+        found, t_front = walk(grid.brick_visible, o, s, inv_s, t0, t1, True)
+        if not found:
+            return wp.vec2i(k_first, k_first - 1)
+        found_back, t_back = walk(grid.brick_visible, o, s, inv_s, t1, t_front, False)
+        if not found_back:
+            t_back = t1
+        # the planes of [t_front, t_back] with one plane of margin, made sure on the planes' own depths
+        b = planes_near(view, t_front, t_back)
+        kf = wp.min(wp.max(b[0], k_first), k_last)
+        kl = wp.max(wp.min(b[1], k_last), k_first)
+        while kf > k_first and f64(plane_depth[wp.max(kf, 0)]) >= t_front:
+            kf = kf - 1
+        while kl < k_last and f64(plane_depth[wp.max(kl, 0)]) <= t_back:
+            kl = kl + 1
+        # the end samples, exactly as process 2 tests them (its sample point and uniform cell lookup), on the
+        # grid's fields held in registers
+        lo = grid.lo
+        inv_spacing = grid.inv_spacing
+        node_count = grid.node_count
+        cells = grid.cell_visible
+        while kf <= kl:
+            c = S.cell_uniform_at(S.sample_point(origin_grid, plane_depth[wp.max(kf, 0)], step_grid), lo,
+                                  inv_spacing, node_count)
+            if cells[c[0], c[1], c[2]] != wp.uint8(0):
+                break
+            kf = kf + 1
+        while kl >= kf:
+            c = S.cell_uniform_at(S.sample_point(origin_grid, plane_depth[wp.max(kl, 0)], step_grid), lo,
+                                  inv_spacing, node_count)
+            if cells[c[0], c[1], c[2]] != wp.uint8(0):
+                break
+            kl = kl - 1
+        return wp.vec2i(kf, kl)
+
+    return SimpleNamespace(leap_range=leap_range)
+
+
+@functools.cache
+def ray_setup_func(dtype, clipping: bool = False, leap: bool = False):
     """Process 1 for a range of tile pixels, as a @wp.func (the GPU kernel and the CPU tile launch call it).
 
     ``clipping``: the plane range is also cut to the crop box and the camera's clipping planes
-    (rendering model §13): both are convex, so what remains of a ray is one run of planes."""
+    (rendering model §13): both are convex, so what remains of a ray is one run of planes.
+    ``leap`` (uniform grids, physical compositing with empty-space skipping): the range is then
+    narrowed to the planes between the ray's first and last visible brick (``leap_range``)."""
     T = types_for(dtype)
     S = sample_funcs(dtype)
+    L = leap_funcs(dtype)
     vec3 = T.vec3
     zero = dtype(0.0)
     one = dtype(1.0)
@@ -224,6 +385,8 @@ def ray_setup_func(dtype, clipping: bool = False):
             r = exact_plane_range(origin_grid, step_grid, grid, view, plane_depth)
             if wp.static(clipping):
                 r = clip_range(r, origin_grid, step_grid, origin_world, step_world, view, plane_depth)
+            if wp.static(leap):
+                r = L.leap_range(r, origin_grid, step_grid, grid, view, plane_depth)
             plane_range_out[pixel] = r
             color_out[pixel] = wp.vec3d(0.0, 0.0, 0.0)
             transmittance_out[pixel] = wp.float64(1.0)
@@ -860,11 +1023,12 @@ def resolve_func(dtype, reset: bool = False, blend: str = "composite", gop: bool
 # ------------------------------------------------------------------ a whole tile in one CPU launch
 
 @functools.cache
-def tile_kernel(effects: EffectSet, skip_empty: bool):
-    """Processes 1-4 for every plane of one tile, and its final pixels, in one launch (the CPU path)."""
+def tile_kernel(effects: EffectSet, skip_empty: bool, leap: bool = False):
+    """Processes 1-4 for every plane of one tile, and its final pixels, in one launch (the CPU path).
+    ``leap``: process 1 cuts each ray's range to its visible bricks (``leap_funcs``)."""
     dtype = DTYPES[effects.precision]
     T = types_for(dtype)
-    setup_pixels = ray_setup_func(dtype, getattr(effects, "clipping", False))
+    setup_pixels = ray_setup_func(dtype, getattr(effects, "clipping", False), leap)
     segments = effects.compositing == "preintegrated"
     fused_blend = effects.fused_blend
     advance_plane = advance_func(dtype, effects.grid, skip_empty, effects.projection == "orthographic", serial=True,

@@ -59,6 +59,12 @@ def _grid_struct(dtype, vec3):
         # rectilinear empty-space pre-test: boxes of 2^shift buckets, 1 where a cell they touch is visible
         bucket_shift: wp.vec3i
         bucket_visible: wp.array3d(dtype=wp.uint8)
+        # brick leaping (uniform grids, process 1): per brick of BRICK_CELLS^3 cells, 1 where it (or its
+        # one-cell apron) holds a visible cell, and the cells' own visibility for the exact end test;
+        # 1-cell placeholders where process 1 does not leap
+        brick_visible: wp.array3d(dtype=wp.uint8)
+        cell_visible: wp.array3d(dtype=wp.uint8)
+        leap: wp.int32  # 1: this frame leaps (the driver decides from the share of visible bricks)
 
     return GridArg
 

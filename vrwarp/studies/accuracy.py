@@ -334,11 +334,17 @@ def _shadowed(scene: vs.Scene) -> bool:
 
 
 def shadow_variants(scene: vs.Scene, baseline: RenderSettings) -> list[Variant]:
-    """For a scene with shadowed lights: finer shadow volumes (``shadow_resolution``), one knob."""
+    """For a scene with shadowed lights: finer shadow volumes (``shadow_resolution``), and the other way
+    of filling a directional light's (``shadow_method``), alone and with a finer volume."""
     if not _shadowed(scene):
         return []
-    return [Variant(f"shadow_resolution={m}", "shadow_resolution", {"shadow_resolution": m})
-            for m in SHADOW_RESOLUTIONS if m != baseline.shadow_resolution]
+    out = [Variant(f"shadow_resolution={m}", "shadow_resolution", {"shadow_resolution": m})
+           for m in SHADOW_RESOLUTIONS if m != baseline.shadow_resolution]
+    other = "sweep" if baseline.shadow_method == "march" else "march"
+    out.append(Variant(f"shadow_method={other}", "shadow_method", {"shadow_method": other}))
+    out.append(Variant(f"shadow_method={other}, shadow_resolution=2", "shadow_method",
+                       {"shadow_method": other, "shadow_resolution": 2}))
+    return out
 
 
 def reference_image(scene: vs.Scene, baseline: RenderSettings, planes: int, *, analytic=None) -> np.ndarray:
