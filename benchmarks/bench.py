@@ -183,6 +183,7 @@ def beyond_variants(scene: vs.Scene) -> dict:
         "minip": (scene.replace(transfer=mip_tf, lights=()), {"blend": "minip"}),
         "average": (scene.replace(transfer=mip_tf, lights=()), {"blend": "average"}),
         "shadows, directional (volume cached)": (scene.replace(lights=shadowed), {}),
+        "shadows, directional, sweep (volume cached)": (scene.replace(lights=shadowed), {"shadow_method": "sweep"}),
         "gradient opacity": (scene.replace(transfer=gop_tf), {}),
         "crop box (half)": (scene.replace(crop_box=crop), {}),
         "clipping plane (half)": (scene.replace(camera=clip_cam), {}),
@@ -225,26 +226,30 @@ def suite_beyond(frames: int) -> list[dict]:
         for name, (sc, kw) in beyond_variants(scene).items():
             st = dataclasses.replace(settings, **kw)
             frame = iter(range(10**9))
-            configs[name] = (lambda sc=sc, st=st, frame=frame: render(
+            renderer = Renderer()  # each its own caches (one shadow volume a volume: the methods would evict)
+            configs[name] = (lambda sc=sc, st=st, frame=frame, renderer=renderer: renderer.render(
                 sc.replace(camera=dataclasses.replace(cameras[next(frame) % 4],
                                                       clipping_planes=sc.camera.clipping_planes)), st))
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")  # blend modes' "lights ignored", saturation notes
             times = _interleaved(configs, frames)
             shadow_scene = beyond_variants(scene)["shadows, directional (volume cached)"][0]
-            firsts = []
-            for k in range(3):  # a new light direction: the transmittance volume is computed again
-                lights = tuple(dataclasses.replace(l, direction=tuple(np.asarray(l.direction) + 0.01 * (k + 1)))
-                               if isinstance(l, vs.DirectionalLight) else l for l in shadow_scene.lights)
-                t0 = time.perf_counter()
-                render(shadow_scene.replace(lights=lights), settings)
-                firsts.append(time.perf_counter() - t0)
+            firsts = {}
+            for method in ("march", "sweep"):
+                firsts[method] = []
+                for k in range(3):  # a new light direction: the transmittance volume is computed again
+                    lights = tuple(dataclasses.replace(l, direction=tuple(np.asarray(l.direction) + 0.01 * (k + 1)))
+                                   if isinstance(l, vs.DirectionalLight) else l for l in shadow_scene.lights)
+                    t0 = time.perf_counter()
+                    render(shadow_scene.replace(lights=lights), dataclasses.replace(settings, shadow_method=method))
+                    firsts[method].append(time.perf_counter() - t0)
         base = statistics.median(times["composite (no effect)"])
         for name, t in times.items():
             rows.append({"scene": scene_name, "effect": name, "median_ms": 1e3 * statistics.median(t),
                          "vs_composite": statistics.median(t) / base})
-        rows.append({"scene": scene_name, "effect": "shadows: first frame (volume computed)",
-                     "median_ms": 1e3 * statistics.median(firsts), "vs_composite": statistics.median(firsts) / base})
+        for method, t in firsts.items():
+            rows.append({"scene": scene_name, "effect": f"shadows, {method}: first frame (volume computed)",
+                         "median_ms": 1e3 * statistics.median(t), "vs_composite": statistics.median(t) / base})
     return rows
 
 
