@@ -130,6 +130,9 @@ class DeviceVolume:
     value_range: tuple | None = None  # (min, max) of the values, found when a blend mode asks
     shadow: wp.array | None = None  # per shadowed light, transmittance to it at every node (shadow_key's lights)
     shadow_key: tuple | None = None
+    # brick leaping (driver/frame.py): whether frames of this volume compile process 1's brick walk in,
+    # decided by its first frame that could leap (None: none yet)
+    leap_variant: bool | None = None
 
 
 

@@ -156,6 +156,13 @@ def prepare(scene: Scene, settings: RenderSettings, general: bool, levers: Lever
                 frame.grid.brick_visible, frame.grid.cell_visible = bricks, frame.cell_visible
                 # where nearly every brick shows, the walk costs process 1 what it spares process 2: no leap
                 leaping = cache.visible_share(bricks) <= LEAP_VISIBLE_MAX
+                # the walk's code alone slows the whole tile kernel (~6 % on silicon, gated off): a volume
+                # whose first frame does not leap keeps the variant without it, so a TF edit never compiles
+                if dv.leap_variant is None:
+                    dv.leap_variant = leaping
+                if not dv.leap_variant:
+                    frame.leap, leaping = False, False
+                    frame.kernels = _kernels(effects, p, skip_empty, device.is_cpu and levers.fused_sweep, False)
                 frame.grid.leap = int(leaping)
                 # a new TF or new data: new ranges
                 frame.ray_inputs = frame.ray_inputs + (weakref.ref(bricks) if leaping else None,)
