@@ -149,8 +149,7 @@ class Renderer:
         from .driver.frame import prepare
 
         def prepared():
-            prep = prepare(scene, settings, general, self.levers, self.device_cache)
-            return prep if slab_plan is None else _on_planes(prep, scene, settings, slab_plan)
+            return prepare(scene, settings, general, self.levers, self.device_cache, slab_plan)
 
         key = (settings, general, scene.volume.version, slab_plan)
         try:
@@ -272,23 +271,6 @@ class Renderer:
                 executor.submit(time.sleep, 0)
 
 
-def _on_planes(prep, scene: Scene, settings: RenderSettings, plan):
-    """``prep`` moved onto the planes of ``plan`` (a SlabPlan; Renderer._render's ``slab_plan``): the view,
-    the tiles and process 1's cache key follow it. A scene whose own box is out of view stays background."""
-    from .driver.frame import _view
-    from .driver.plan import bytes_per_pixel, resolve_threads, split_tiles
-
-    if prep.frame is None:
-        return prep
-    f = prep.frame
-    frame = dataclasses.replace(f, plan=plan, view=_view(scene, settings, plan, f.precision, f.device),
-                                ray_inputs=f.ray_inputs[:4] + (plan,) + f.ray_inputs[5:])
-    pixel_bytes = bytes_per_pixel(f.precision.name)
-    tiles = split_tiles(settings.width, settings.height, settings, pixel_bytes, plan.plane_count)
-    workers = min(resolve_threads(settings, pixel_bytes), len(tiles)) if f.device.is_cpu else 1
-    return dataclasses.replace(prep, plan=plan, frame=frame, tiles=tiles, workers=workers)
-
-
 SATURATED_SHARE = 0.5  # of the covered pixels with a channel at 1 or more: "mostly saturated"
 EXPOSURE_PIXELS = 16384  # pixels the saturation share is estimated from (a regular subsample)
 
@@ -343,7 +325,7 @@ def _node_bytes(prep, settings: RenderSettings) -> int:
     effects = prep.effects
     shadow_layers = prep.frame.shadow.shape[0] if getattr(effects, "shadows", False) else 0
     return bytes_per_node(settings.precision, effects.node_gradients, getattr(effects, "color_field", False),
-                          shadow_layers if settings.shadow_resolution == 1 else 0)
+                          shadow_layers, settings.shadow_resolution)
 
 
 def _fill_stats(stats, planes, nominal, taken, start, effects) -> None:

@@ -133,8 +133,8 @@ def describe(usd, scene, settings, frame) -> str:
     effects = effect_set(scene, settings)
     add(f"effects     {effects.describe()}")
     shadowed = sum(1 for l in scene.lights if getattr(l, "shadows", False)) if effects.shadows else 0
-    per_node = bytes_per_node(settings.precision, effects.node_gradients, effects.color_field,
-                              shadowed if settings.shadow_resolution == 1 else 0)
+    per_node = bytes_per_node(settings.precision, effects.node_gradients, effects.color_field, shadowed,
+                              settings.shadow_resolution)
     add(f"memory      {per_node} bytes a node on the device ({per_node * int(np.prod(scene.volume.shape)) / 1e6:.3g} MB "
         f"for {' x '.join(str(n) for n in scene.volume.shape)} nodes; docs/scale.md)")
     return "\n".join(lines)

@@ -103,8 +103,9 @@ class DeviceCache:
         key = (visibility_key(tf), tuple(lights), float(ref_length_world), float(step), int(multiple), method)
         with self._lock:
             if dv.shadow_key != key:
+                visible = self.visibility(dv, tf, tf_arg, p, device)[0] if min(dv.cell_min.shape) > 0 else None
                 dv.shadow = build_shadows(dv, volume, grid_arg, tf_arg, lights, ref_length_world, step, multiple, p,
-                                          device, directional=method)
+                                          device, directional=method, visible=visible)
                 dv.shadow_key = key
             return dv.shadow
 

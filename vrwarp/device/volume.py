@@ -222,12 +222,14 @@ def shadow_axes(volume: Volume, multiple: int) -> tuple:
 
 
 def build_shadows(dv: DeviceVolume, volume: Volume, grid_arg, tf_arg, lights: list, ref_length_world: float,
-                  step: float, multiple: int, p: Precision, device, directional: str = "march") -> wp.array:
+                  step: float, multiple: int, p: Precision, device, directional: str = "march",
+                  visible: wp.array | None = None) -> wp.array:
     """(lights, nx, ny, nz): each shadowed light's transmittance from every node (kernels.shadows), marched
     in steps of at most ``step * ref_length_world`` (RenderSettings.shadow_step).
 
     ``directional``: how directional lights' layers are filled, "march" (from every node) or "sweep"
-    (the sheared sweep, device/shadow_sweep.py; RenderSettings.shadow_method)."""
+    (the sheared sweep, device/shadow_sweep.py; RenderSettings.shadow_method). ``visible``: the cells' visibility
+    under ``tf_arg`` (``build_visibility``'s; None: none, as where an axis has a single node)."""
     from ..kernels.keys import GRID_UNIFORM, GRID_RECTILINEAR_TABLE
     from ..kernels import shadows as K
     from .shadow_sweep import sheared_sweep
@@ -244,9 +246,7 @@ def build_shadows(dv: DeviceVolume, volume: Volume, grid_arg, tf_arg, lights: li
     out = wp.empty((len(lights), *shape), dtype=T.dtype, device=device)
     step_world, inv_ref = float(step * ref_length_world), float(1.0 / ref_length_world)
     # the samples of the march skip the cells the TF leaves empty (their factor is exactly 1)
-    if min(dv.cell_min.shape) > 0:
-        visible, _ = build_visibility(dv, tf_arg, p, device)
-    else:  # a single node on an axis: no cells there
+    if visible is None:  # a single node on an axis: no cells there
         visible = wp.ones(tuple(max(c, 1) for c in dv.cell_min.shape), dtype=wp.uint8, device=device)
     for layer, light in enumerate(lights):
         point = hasattr(light, "position")

@@ -62,7 +62,6 @@ class Frame:
     exposure: float
     background: object
     skip_empty: bool
-    leap: bool  # process 1 cuts each ray's planes to its visible bricks (kernels/sweep.py, leap_funcs)
     kernels: tuple  # (tile_kernel,) on the CPU, else the six per-process kernels
     keep_rays: bool
     one_worker: bool  # per-process kernels: one worker loop (CPU) or one worker per item (GPU)
@@ -91,8 +90,10 @@ class Prepared:
     workers: int = 1
 
 
-def prepare(scene: Scene, settings: RenderSettings, general: bool, levers: Levers, cache: DeviceCache) -> Prepared:
-    """Checks, plan, device arguments and compiled kernels of a frame of ``scene`` with ``settings``."""
+def prepare(scene: Scene, settings: RenderSettings, general: bool, levers: Levers, cache: DeviceCache,
+            slab_plan: SlabPlan | None = None) -> Prepared:
+    """Checks, plan, device arguments and compiled kernels of a frame of ``scene`` with ``settings``;
+    ``slab_plan``: these planes instead of the scene's own (a sort-last brick on its whole volume's)."""
     if general:
         scene, effects, lights = general_form(scene, settings)
     else:
@@ -104,7 +105,7 @@ def prepare(scene: Scene, settings: RenderSettings, general: bool, levers: Lever
     if check_values and settings.precision == "float32":
         cache.mark_values_checked(scene.volume)
     width, height = settings.width, settings.height
-    plan = plan_slabs(scene, settings)
+    plan = plan_slabs(scene, settings) if slab_plan is None else slab_plan
     exposure = scene.camera.exposure_scale
     if plan is None:
         return Prepared(effects=effects, plan=None, exposure=exposure)
@@ -133,8 +134,8 @@ def prepare(scene: Scene, settings: RenderSettings, general: bool, levers: Lever
         nodes=dv.nodes if effects.node_gradients else cache.no_nodes(p, device),
         color_values=_color_values(scene, effects, p, device, cache),
         exposure=exposure, background=p.T.vec3(*settings.background),
-        skip_empty=skip_empty, leap=leap,
-        kernels=_kernels(effects, p, skip_empty, device.is_cpu and levers.fused_sweep, leap),
+        skip_empty=skip_empty,
+        kernels=(),  # below, once brick leaping is decided
         keep_rays=levers.keep_rays,
         one_worker=device.is_cpu and not levers.gpu_style_launches,
         ray_inputs=(weakref.ref(scene.camera), weakref.ref(scene.volume), width, height, plan, str(device),
@@ -151,7 +152,7 @@ def prepare(scene: Scene, settings: RenderSettings, general: bool, levers: Lever
                 frame.grid.bucket_visible = boxes  # this frame's own GridArg
             if not frame.cell_visible.numpy().any():  # no cell can show: say why the image is empty
                 _warn_empty_transfer(scene)
-            if frame.leap:
+            if leap:
                 bricks = cache.bricks(frame.cell_visible, device)
                 frame.grid.brick_visible, frame.grid.cell_visible = bricks, frame.cell_visible
                 # where nearly every brick shows, the walk costs process 1 what it spares process 2: no leap
@@ -160,14 +161,13 @@ def prepare(scene: Scene, settings: RenderSettings, general: bool, levers: Lever
                 # whose first frame does not leap keeps the variant without it, so a TF edit never compiles
                 if dv.leap_variant is None:
                     dv.leap_variant = leaping
-                if not dv.leap_variant:
-                    frame.leap, leaping = False, False
-                    frame.kernels = _kernels(effects, p, skip_empty, device.is_cpu and levers.fused_sweep, False)
-                frame.grid.leap = int(leaping)
+                leap = dv.leap_variant
+                frame.grid.leap = int(leaping and leap)
                 # a new TF or new data: new ranges
-                frame.ray_inputs = frame.ray_inputs + (weakref.ref(bricks) if leaping else None,)
+                frame.ray_inputs = frame.ray_inputs + (weakref.ref(bricks) if frame.grid.leap else None,)
         else:
             frame.cell_visible = cache.no_visibility(device)
+        frame.kernels = _kernels(effects, p, skip_empty, device.is_cpu and levers.fused_sweep, leap)
         frame.shadow = cache.no_shadow(p, device)
         bounds = {"mip": dv.cell_max, "minip": dv.cell_min}
         frame.cell_bound = bounds[effects.blend] if effects.blend in bounds else cache.no_values(p, device)
