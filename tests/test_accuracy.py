@@ -82,10 +82,16 @@ def test_default_variants_change_one_knob_each():
     names = [v.name for v in variants]
     assert names == ["baseline", "eps_T=0", "eps_T=0.01", "float64", "nearest", "gradient analytic",
                      "gradient central", "paper compositing", "preintegrated compositing", "jitter",
-                     "preintegrated + jitter"]
+                     "preintegrated + jitter", "shading=table", "transfer_table=256", "transfer_table=4096",
+                     "gradient_storage=float16", "all approximations"]
     for v in variants:
-        # one knob each; "preintegrated + jitter" is the one pair (rendering model §12)
-        assert len(v.changes) == (0 if v.name == "baseline" else 2 if "+" in v.name else 1)
+        # one knob each; "preintegrated + jitter" is the one pair (rendering model §12), and the last one
+        # takes the three approximations together
+        expected = 0 if v.name == "baseline" else 2 if "+" in v.name else 3 if v.name.startswith("all") else 1
+        assert len(v.changes) == expected
+        vr.RenderSettings(**{**dataclasses.asdict(base), **v.changes})  # each a valid setting
+    # float64 renders stay exact: a float64 baseline's study has no approximations
+    assert not acc.approximation_variants(dataclasses.replace(base, precision="float64"))
     # the USD reader stores eps_T as float32: 1e-4 is still recognised as the baseline's value
     assert "eps_T=0.0001" not in [v.name for v in acc.default_variants(dataclasses.replace(
         base, early_termination=float(np.float32(1e-4))))]

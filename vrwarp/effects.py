@@ -59,24 +59,31 @@ def effect_set(scene: Scene, settings: RenderSettings) -> EffectSet:
     specular = mat.shading and mat.ks > 0 and any(l.specular > 0 for l in surface)
     lit = diffuse or specular
     gradient_opacity = scene.transfer.has_gradient_opacity
+    directional = bool(lights["directional"]) and lit
+    gradient = settings.gradient if (lit or gradient_opacity) else "paper"
+    node_gradients = (lit or gradient_opacity) and (gradient == "paper" or settings.interpolation == "nearest")
     return EffectSet(
         precision=settings.precision,
         grid=_grid_key(scene, settings),
         interpolation=settings.interpolation,
         compositing=settings.compositing,
         projection=scene.camera.projection,
-        gradient=settings.gradient if (lit or gradient_opacity) else "paper",
+        gradient=gradient,
         shading=mat.shading,
         ambient=bool(lights["ambient"]),
         diffuse=diffuse,
         specular=specular,
-        directional=bool(lights["directional"]) and lit,
+        directional=directional,
         point=bool(lights["point"]) and lit,
         spot=bool(lights["spot"]) and lit,
         shadows=lit and any(l.shadows for l in surface),
         gradient_opacity=gradient_opacity,
         clipping=_clipping(scene),
         color_field=scene.color_volume is not None,
+        # an approximation is keyed only where it changes something (else the exact variant is reused)
+        shading_table=settings.shading == "table" and directional,
+        transfer_table=settings.transfer_table is not None,
+        gradient_storage=settings.gradient_storage if node_gradients else "exact",
     )
 
 
@@ -107,6 +114,7 @@ def _blend_effect_set(scene: Scene, settings: RenderSettings) -> EffectSet:
         gradient_opacity=gradient_opacity,
         clipping=_clipping(scene),
         color_field=scene.color_volume is not None,
+        gradient_storage=settings.gradient_storage if gradient_opacity else "exact",
     )
 
 
@@ -114,6 +122,10 @@ def check_effects(scene: Scene, settings: RenderSettings) -> None:
     """Refuse what the rendering model leaves undefined (§13): pre-integrated segments are integrated over
     the transfer function of one field's value, so neither a colour field nor gradient opacity (which
     varies along a segment with |grad v|) fits them."""
+    if settings.transfer_table is not None and settings.compositing == "preintegrated":
+        raise InputError("RenderSettings.transfer_table: pre-integrated compositing integrates the knots exactly "
+                         "and has its own tables; use 'physical' or 'paper' compositing with a transfer table, "
+                         "or drop it", field="RenderSettings.transfer_table")
     if settings.compositing != "preintegrated" or settings.blend != "composite":
         return
     if scene.transfer.has_gradient_opacity:
@@ -159,5 +171,6 @@ def general_form(scene: Scene, settings: RenderSettings) -> tuple[Scene, EffectS
                         shading=True, ambient=True, diffuse=True, specular=True, directional=True, point=True,
                         spot=True, blend=effects.blend, shadows=effects.shadows,
                         gradient_opacity=effects.gradient_opacity, clipping=effects.clipping,
-                        color_field=effects.color_field)
+                        color_field=effects.color_field, shading_table=effects.shading_table,
+                        transfer_table=effects.transfer_table, gradient_storage=effects.gradient_storage)
     return scene.replace(material=material), general, lights

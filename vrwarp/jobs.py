@@ -24,13 +24,15 @@ from .settings import RenderSettings
 MAX_FRAMES = 1_000_000  # frames in one run: more is a typo, and the list is built before any check
 
 OVERRIDE_KEYS = ("width", "height", "samples_per_ray", "sampling_distance", "precision", "compositing", "jitter",
-                 "blend", "device", "threads", "tile_size", "max_memory")
+                 "blend", "shading", "transfer_table", "gradient_storage", "device", "threads", "tile_size", "max_memory")
 # the per-frame error estimate's stats (vrwarp.estimate) that a frame file records, under these names
 ESTIMATE_KEYS = ("psnr_estimate_db", "psnr_estimate_order", "psnr_estimate_correlation", "psnr_estimate_samples",
                  "psnr_estimate_seconds", "psnr_estimate_note")
 
 # the command-line flag of each setting, for messages about overridden settings
 OPTION_OF = {"RenderSettings.compositing": "--compositing", "RenderSettings.blend": "--blend",
+             "RenderSettings.shading": "--shading", "RenderSettings.transfer_table": "--transfer-table",
+             "RenderSettings.gradient_storage": "--gradient-storage",
              "RenderSettings.threads": "--threads",
              "RenderSettings.tile_size": "--tile-size", "RenderSettings.max_memory": "--max-memory",
              "RenderSettings.device": "--device"}
@@ -104,9 +106,12 @@ def apply_overrides(settings: RenderSettings, overrides: dict) -> RenderSettings
         changes["sampling_distance"] = o["sampling_distance"]
         if o["samples_per_ray"] is None:
             changes["samples_per_ray"] = None  # asked for a distance: the scene's sample count must not win
-    for key in ("precision", "compositing", "jitter", "blend", "device", "threads", "tile_size", "max_memory"):
+    for key in ("precision", "compositing", "jitter", "blend", "shading", "gradient_storage", "device", "threads",
+                "tile_size", "max_memory"):
         if o[key] is not None:
             changes[key] = o[key]
+    if o["transfer_table"] is not None:
+        changes["transfer_table"] = o["transfer_table"] or None  # 0: no table
     try:
         settings = dataclasses.replace(settings, **changes) if changes else settings
     except InputError as exc:
@@ -143,6 +148,8 @@ def settings_metadata(settings: RenderSettings) -> dict:
     if d["sampling_distance"] is None:
         d["sampling_distance"] = "auto"
     d["background"] = list(d["background"])
+    d["transfer_table"] = d["transfer_table"] or 0
+    d["approximations"] = ", ".join(settings.approximations) or "none"
     return d
 
 

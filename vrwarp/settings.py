@@ -23,6 +23,10 @@ PRECISIONS = ("float32", "float64")
 INTERPOLATIONS = ("trilinear", "nearest")
 CELL_LOOKUPS = ("table", "search")
 GRADIENTS = ("paper", "analytic", "central")
+# opt-in approximations (docs/accuracy.md gives what each costs in PSNR): float32 only
+SHADING_MODES = ("exact", "table")  # table: directional lights shaded from a per-frame table of normal directions
+GRADIENT_STORAGES = ("exact", "float16")  # float16: node gradients kept as float16 triples (8 bytes a node)
+TRANSFER_TABLE_MAX = 1 << 20  # entries of a baked transfer-function table
 
 
 @dataclass(frozen=True)
@@ -52,6 +56,15 @@ class RenderSettings:
     §13): "march" (from every node toward the light) or "sweep" (rays parallel to the light, swept layer
     by layer: about 6x cheaper a first frame, a little less accurate; docs/accuracy.md). Point and spot
     lights always march.
+
+    Opt-in approximations (float32 only; each one's PSNR cost is in docs/accuracy.md, and a frame's metadata
+    and ``vrwarp info`` list those in use, :attr:`approximations`):
+    ``shading``: "exact" (default) or "table": directional lights (and ambient) are shaded from a table over
+    quantized normal directions, rebuilt every frame (VTK's trade; point and spot lights and shadowed
+    lights stay exact). ``transfer_table``: None (default: the knots are searched per sample) or N: colour and
+    opacity (its unit-distance correction included) are looked up in a table of N entries over the
+    knots' value range, linearly interpolated. ``gradient_storage``: "exact" (default: node gradients in the
+    precision's own floats) or "float16" (half the bytes a node; rendering model §3's node gradients rounded).
     """
 
     width: int = 250
@@ -74,6 +87,9 @@ class RenderSettings:
     max_memory: int | str | None = None
     blend: str = "composite"
     shadow_method: str = "march"
+    shading: str = "exact"
+    transfer_table: int | None = None
+    gradient_storage: str = "exact"
 
     def __post_init__(self):
         for name in ("width", "height"):
@@ -98,6 +114,18 @@ class RenderSettings:
         choice(self.gradient, "RenderSettings.gradient", GRADIENTS)
         choice(self.blend, "RenderSettings.blend", BLEND_MODES)
         choice(self.shadow_method, "RenderSettings.shadow_method", SHADOW_METHODS)
+        choice(self.shading, "RenderSettings.shading", SHADING_MODES)
+        choice(self.gradient_storage, "RenderSettings.gradient_storage", GRADIENT_STORAGES)
+        if self.transfer_table is not None:
+            n = positive_int(self.transfer_table, "RenderSettings.transfer_table")
+            if not 2 <= n <= TRANSFER_TABLE_MAX:
+                raise InputError(f"RenderSettings.transfer_table: expected 2 to {TRANSFER_TABLE_MAX} entries (or None), "
+                                 f"got {n}", field="RenderSettings.transfer_table")
+            object.__setattr__(self, "transfer_table", n)
+        if self.approximations and self.precision == "float64":
+            raise InputError(f"RenderSettings: {', '.join(self.approximations)} is a float32 approximation; float64 "
+                             f"renders stay exact (use precision='float32', or drop it)",
+                             field="RenderSettings." + self.approximations[0].split("=")[0])
         if not isinstance(self.jitter, (bool, np.bool_)):
             raise InputError(f"RenderSettings.jitter: expected True or False, got {self.jitter!r}",
                              field="RenderSettings.jitter")
@@ -117,6 +145,18 @@ class RenderSettings:
         if not isinstance(self.device, str) or not (self.device == "cpu" or self.device.startswith("cuda")):
             raise InputError(f"RenderSettings.device: expected 'cpu' or 'cuda[:N]', got {self.device!r}",
                              field="RenderSettings.device")
+
+    @property
+    def approximations(self) -> tuple[str, ...]:
+        """The opt-in approximations in use, as ``name=value`` texts (empty: an exact render)."""
+        out = []
+        if self.shading != "exact":
+            out.append(f"shading={self.shading}")
+        if self.transfer_table is not None:
+            out.append(f"transfer_table={self.transfer_table}")
+        if self.gradient_storage != "exact":
+            out.append(f"gradient_storage={self.gradient_storage}")
+        return tuple(out)
 
 
 def _tile_size(value) -> tuple[int, int]:
@@ -158,5 +198,6 @@ def parse_bytes(value, name: str) -> int:
     return n
 
 
-__all__ = ["BLEND_MODES", "CELL_LOOKUPS", "COMPOSITING_MODES", "GRADIENTS", "INTERPOLATIONS", "MAX_PIXELS", "MAX_PLANES",
-           "PRECISIONS", "RenderSettings", "parse_bytes"]
+__all__ = ["BLEND_MODES", "CELL_LOOKUPS", "COMPOSITING_MODES", "GRADIENTS", "GRADIENT_STORAGES", "INTERPOLATIONS",
+           "MAX_PIXELS", "MAX_PLANES", "PRECISIONS", "RenderSettings", "SHADING_MODES", "TRANSFER_TABLE_MAX",
+           "parse_bytes"]

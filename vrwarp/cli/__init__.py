@@ -78,6 +78,15 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--blend", metavar="MODE",
                    help="composite, or one value per ray shown unshaded: mip (maximum), minip (minimum) or "
                         "average (default: the scene's, composite)")
+    ag = r.add_argument_group("opt-in approximations (float32 only; their PSNR cost: docs/accuracy.md)")
+    ag.add_argument("--shading", choices=("exact", "table"),
+                    help="table: shade directional lights from a per-frame table of normal directions (default: "
+                         "the scene's, exact)")
+    ag.add_argument("--transfer-table", type=_nonnegative_int, metavar="N",
+                    help="look colour and corrected opacity up in a table of N entries (0: search the knots, "
+                         "the default)")
+    ag.add_argument("--gradient-storage", choices=("exact", "float16"),
+                    help="float16: node gradients rounded to float16, half the bytes a node (default: exact)")
     r.add_argument("--device", help="cpu or cuda[:N] (default: the scene's, cpu)")
     r.add_argument("--resume", action="store_true", help="skip frames whose files are already complete")
     r.add_argument("--opaque", action="store_true",

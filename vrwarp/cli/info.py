@@ -55,6 +55,7 @@ def describe(usd, scene, settings, frame) -> str:
         f"{sampling}, compositing {settings.compositing}, precision {settings.precision}, "
         f"early termination {settings.early_termination:g}, background {_fmt(settings.background)}"
         f"{'' if settings.blend == 'composite' else f', blend {settings.blend} (unshaded)'}")
+    add(f"            approximations: {', '.join(settings.approximations) or 'none (exact)'}")
     from .quicklook import sampling_line
 
     add(f"sampling    {sampling_line(scene, settings)}")

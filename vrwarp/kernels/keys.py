@@ -46,6 +46,10 @@ class EffectSet:
     gradient_opacity: bool = False  # the opacity is multiplied by g(|grad v|): gradients even when unshaded
     clipping: bool = False  # clipping planes or a crop box cut samples off
     color_field: bool = False  # the TF colour is looked up at a second field's value
+    # opt-in approximations (RenderSettings.shading / transfer_table / gradient_storage; docs/accuracy.md)
+    shading_table: bool = False  # directional lights and ambient shaded from a per-frame table of normal directions
+    transfer_table: bool = False  # colour and corrected opacity looked up in a baked table, not at the knots
+    gradient_storage: str = "exact"  # exact | float16: how the node gradients are stored (node_gradients only)
 
     @property
     def normals(self) -> bool:
@@ -78,6 +82,8 @@ class EffectSet:
             on.append("normals")
         gradient = f" gradient={self.gradient}" if self.gradients else ""
         blend = f" blend={self.blend}" if self.blend != "composite" else ""
+        if self.gradient_storage != "exact":
+            gradient += f" gradient_storage={self.gradient_storage}"
         return (f"precision={self.precision} grid={self.grid} interpolation={self.interpolation} "
                 f"compositing={self.compositing}{blend} projection={self.projection}{gradient} effects=[{', '.join(on) or 'emission-absorption only'}] "
                 f"variant={self.variant_name()}")
@@ -96,5 +102,6 @@ class EffectSet:
         """The effects beyond the paper, '' when none (the paper's variants keep their names)."""
         blend = {"composite": "", "mip": "-mip", "minip": "-minip", "average": "-avg"}[self.blend]
         flags = (("-sh", self.shadows), ("-go", self.gradient_opacity), ("-cl", self.clipping),
-                 ("-cf", self.color_field))
+                 ("-cf", self.color_field), ("-st", self.shading_table), ("-tt", self.transfer_table),
+                 ("-g16", self.gradient_storage == "float16"))
         return blend + "".join(tag for tag, on in flags if on)

@@ -289,6 +289,28 @@ def default_variants(baseline: RenderSettings) -> list[Variant]:
         if baseline.compositing != "preintegrated":
             out.append(Variant("preintegrated + jitter", "compositing", {"compositing": "preintegrated",
                                                                         "jitter": True}))
+    return out + approximation_variants(baseline)
+
+
+TRANSFER_TABLE_SIZES = (256, 4096)  # the study's transfer-table knob (RenderSettings.transfer_table)
+
+
+def approximation_variants(baseline: RenderSettings) -> list[Variant]:
+    """The opt-in approximations (RenderSettings.shading, transfer_table, gradient_storage), one at a time and
+    all together; float32 baselines only (float64 renders refuse them)."""
+    if baseline.precision != "float32":
+        return []
+    out = []
+    if baseline.shading == "exact":
+        out.append(Variant("shading=table", "shading", {"shading": "table"}))
+    if baseline.compositing != "preintegrated" and baseline.transfer_table is None:
+        out += [Variant(f"transfer_table={n}", "transfer_table", {"transfer_table": n}) for n in TRANSFER_TABLE_SIZES]
+    if baseline.gradient_storage == "exact":
+        out.append(Variant("gradient_storage=float16", "gradient_storage", {"gradient_storage": "float16"}))
+    every = {"shading": "table", "gradient_storage": "float16"}
+    if baseline.compositing != "preintegrated":
+        every["transfer_table"] = max(TRANSFER_TABLE_SIZES)
+    out.append(Variant("all approximations", "approximations", every))
     return out
 
 
@@ -308,7 +330,7 @@ class Study:
 
 
 CSV_FIELDS = ("scene", "variant", "knob", "samples_per_ray", "early_termination", "precision", "interpolation",
-              "gradient", "compositing", "jitter", "width", "height", "frames", "median_ms", "min_ms", "samples_taken",
+              "gradient", "compositing", "jitter", "approximations", "width", "height", "frames", "median_ms", "min_ms", "samples_taken",
               "rmse", "max_abs", "psnr", "pareto", "paper_clamped")
 
 
@@ -423,7 +445,8 @@ def run_study(scene: vs.Scene, baseline: RenderSettings, *, name: str = "scene",
         row = {"scene": name, "variant": variant.name, "knob": variant.knob, "samples_per_ray": n,
                "early_termination": settings.early_termination, "precision": settings.precision,
                "interpolation": settings.interpolation, "gradient": settings.gradient,
-               "compositing": settings.compositing, "jitter": settings.jitter, "width": settings.width,
+               "compositing": settings.compositing, "jitter": settings.jitter,
+               "approximations": ", ".join(settings.approximations) or "none", "width": settings.width,
                "height": settings.height,
                "frames": frames, "median_ms": 1e3 * statistics.median(times), "min_ms": 1e3 * min(times),
                "samples_taken": int(stats.get("samples_taken", 0)), "paper_clamped": clamped, **metrics}

@@ -78,6 +78,9 @@ def render_settings(at: Attrs, prim, volume_prim, t) -> RenderSettings:
         raise at.error(prim, "vrwarp:render:samplesPerRay", f"must be >= 0 (0 = use the sampling distance), got {spr}")
     early_termination = at.number(prim, "vrwarp:render:earlyTermination", t)
     background = at.vec(prim, "vrwarp:render:background", t, 3)
+    table = at.integer(prim, "vrwarp:render:transferTable", t)
+    if table < 0:
+        raise at.error(prim, "vrwarp:render:transferTable", f"must be >= 0 (0 = no table), got {table}")
     try:
         return RenderSettings(
             width=width,
@@ -90,6 +93,9 @@ def render_settings(at: Attrs, prim, volume_prim, t) -> RenderSettings:
             background=background,
             jitter=bool(at.get(prim, "vrwarp:render:jitter", t)),
             blend=str(at.get(prim, "vrwarp:render:blend", t)),
+            shading=str(at.get(prim, "vrwarp:render:shading", t)),
+            transfer_table=table or None,
+            gradient_storage=str(at.get(prim, "vrwarp:render:gradientStorage", t)),
         )
     except InputError as exc:
         raise at.input_error(exc, prim) from None

@@ -259,6 +259,12 @@ def _settings(stage, settings: RenderSettings) -> None:
         _attr(prim, "vrwarp:render:jitter", Sdf.ValueTypeNames.Bool, True, uniform=True)
     if settings.blend != "composite":
         _attr(prim, "vrwarp:render:blend", Sdf.ValueTypeNames.Token, settings.blend, uniform=True)
+    if settings.shading != "exact":
+        _attr(prim, "vrwarp:render:shading", Sdf.ValueTypeNames.Token, settings.shading, uniform=True)
+    if settings.transfer_table is not None:
+        _attr(prim, "vrwarp:render:transferTable", I, int(settings.transfer_table), uniform=True)
+    if settings.gradient_storage != "exact":
+        _attr(prim, "vrwarp:render:gradientStorage", Sdf.ValueTypeNames.Token, settings.gradient_storage, uniform=True)
     product = UsdRender.Product.Define(stage, "/Render/Settings/Product")
     product.CreateProductNameAttr(f"{Path(stage.GetRootLayer().realPath).stem}.png")
     rs.CreateProductsRel().SetTargets([product.GetPath()])
