@@ -207,7 +207,7 @@ def test_quick_run_writes_csv_markdown_and_plot(tmp_path, capsys):
     out = capsys.readouterr().out
     assert "target 5 dB: fastest is" in out
     rows = _rows(tmp_path / "marschner-lobb.csv")
-    assert len(rows) == 11 * len(acc.QUICK_SAMPLES)  # baseline + 10 variants (default_variants)
+    assert len(rows) == 16 * len(acc.QUICK_SAMPLES)  # baseline + 15 variants (default_variants)
     assert {r["variant"] for r in rows} >= {"baseline", "float64", "nearest", "gradient central", "paper compositing"}
     assert all(float(r["rmse"]) > 0 and float(r["median_ms"]) > 0 for r in rows)
     assert any(r["pareto"] == "True" for r in rows)
