@@ -84,6 +84,7 @@ def effect_set(scene: Scene, settings: RenderSettings) -> EffectSet:
         shading_table=settings.shading == "table" and directional,
         transfer_table=settings.transfer_table is not None,
         gradient_storage=settings.gradient_storage if node_gradients else "exact",
+        value_type=scene.volume.stored_type,
     )
 
 
@@ -115,6 +116,7 @@ def _blend_effect_set(scene: Scene, settings: RenderSettings) -> EffectSet:
         clipping=_clipping(scene),
         color_field=scene.color_volume is not None,
         gradient_storage=settings.gradient_storage if gradient_opacity else "exact",
+        value_type=scene.volume.stored_type,
     )
 
 
@@ -172,5 +174,6 @@ def general_form(scene: Scene, settings: RenderSettings) -> tuple[Scene, EffectS
                         spot=True, blend=effects.blend, shadows=effects.shadows,
                         gradient_opacity=effects.gradient_opacity, clipping=effects.clipping,
                         color_field=effects.color_field, shading_table=effects.shading_table,
-                        transfer_table=effects.transfer_table, gradient_storage=effects.gradient_storage)
+                        transfer_table=effects.transfer_table, gradient_storage=effects.gradient_storage,
+                        value_type=effects.value_type)
     return scene.replace(material=material), general, lights

@@ -325,7 +325,8 @@ def _node_bytes(prep, settings: RenderSettings) -> int:
     effects = prep.effects
     shadow_layers = prep.frame.shadow.shape[0] if getattr(effects, "shadows", False) else 0
     return bytes_per_node(settings.precision, effects.node_gradients, getattr(effects, "color_field", False),
-                          shadow_layers, settings.shadow_resolution)
+                          shadow_layers, settings.shadow_resolution, getattr(effects, "gradient_storage", "exact"),
+                          getattr(effects, "value_type", ""))
 
 
 def _fill_stats(stats, planes, nominal, taken, start, effects) -> None:

@@ -105,6 +105,9 @@ def _check_device_values(values):
     return values
 
 
+# integer value types kept as they are on the device (Volume.stored_type): each value is a float32 exactly
+INTEGER_STORAGE = ("uint8", "int8", "uint16", "int16")
+
 # the end of the non-finite message that only the Python API can act on (readers of files drop it)
 NONFINITE_HINT = "; pass nonfinite=<value> to replace them"
 
@@ -180,6 +183,15 @@ class Volume:
     @property
     def shape(self) -> tuple[int, int, int]:
         return tuple(int(n) for n in self.values.shape)
+
+    @property
+    def stored_type(self) -> str:
+        """The type the values keep on the render device: their own where it is an integer type that every
+        float32 holds exactly (``INTEGER_STORAGE``), widened in the kernels; else "" (the render precision)."""
+        if is_device_array(self.values):
+            return ""  # float32 or float64 (checked): cast to the precision as needed
+        name = self.values.dtype.name
+        return name if name in INTEGER_STORAGE else ""
 
     @property
     def version(self) -> int:

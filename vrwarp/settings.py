@@ -59,9 +59,9 @@ class RenderSettings:
 
     Opt-in approximations (float32 only; each one's PSNR cost is in docs/accuracy.md, and a frame's metadata
     and ``vrwarp info`` list those in use, :attr:`approximations`):
-    ``shading``: "exact" (default) or "table": directional lights (and ambient) are shaded from a table over
-    quantized normal directions, rebuilt every frame (VTK's trade; point and spot lights and shadowed
-    lights stay exact). ``transfer_table``: None (default: the knots are searched per sample) or N: colour and
+    ``shading``: "exact" (default) or "table": directional lights are shaded from a table over
+    quantized normal directions, rebuilt every frame (VTK's trade; the ambient term, point and spot lights
+    and shadowed lights stay exact; a perspective view shades the table for the camera's axis). ``transfer_table``: None (default: the knots are searched per sample) or N: colour and
     opacity (its unit-distance correction included) are looked up in a table of N entries over the
     knots' value range, linearly interpolated. ``gradient_storage``: "exact" (default: node gradients in the
     precision's own floats) or "float16" (half the bytes a node; rendering model §3's node gradients rounded).
@@ -123,9 +123,9 @@ class RenderSettings:
                                  f"got {n}", field="RenderSettings.transfer_table")
             object.__setattr__(self, "transfer_table", n)
         if self.approximations and self.precision == "float64":
-            raise InputError(f"RenderSettings: {', '.join(self.approximations)} is a float32 approximation; float64 "
-                             f"renders stay exact (use precision='float32', or drop it)",
-                             field="RenderSettings." + self.approximations[0].split("=")[0])
+            name = "RenderSettings." + self.approximations[0].split("=")[0]
+            raise InputError(f"{name}: {', '.join(self.approximations)} is a float32 approximation; float64 "
+                             f"renders stay exact (use precision='float32', or drop it)", field=name)
         if not isinstance(self.jitter, (bool, np.bool_)):
             raise InputError(f"RenderSettings.jitter: expected True or False, got {self.jitter!r}",
                              field="RenderSettings.jitter")

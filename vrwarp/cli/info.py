@@ -135,7 +135,7 @@ def describe(usd, scene, settings, frame) -> str:
     add(f"effects     {effects.describe()}")
     shadowed = sum(1 for l in scene.lights if getattr(l, "shadows", False)) if effects.shadows else 0
     per_node = bytes_per_node(settings.precision, effects.node_gradients, effects.color_field, shadowed,
-                              settings.shadow_resolution)
+                              settings.shadow_resolution, effects.gradient_storage, effects.value_type)
     add(f"memory      {per_node} bytes a node on the device ({per_node * int(np.prod(scene.volume.shape)) / 1e6:.3g} MB "
         f"for {' x '.join(str(n) for n in scene.volume.shape)} nodes; docs/scale.md)")
     return "\n".join(lines)

@@ -11,6 +11,7 @@ import numpy as np
 import warp as wp
 
 from ..kernels.preintegrate import SERIES_BELOW
+from ..kernels.shading_table import build_table_kernel
 from ..scene import Camera, Material, TransferFunction, Volume
 from .precision import Precision
 from .volume import DeviceVolume
@@ -41,6 +42,7 @@ def grid_arg(volume: Volume, dv: DeviceVolume, p: Precision, no_boxes):
     g.brick_visible = no_boxes  # a frame that leaps empty bricks sets its own (driver/frame.py)
     g.cell_visible = no_boxes
     g.leap = 0
+    g.gradient_scale = T.dtype(1.0)  # a frame of float16 node gradients sets the volume's (driver/frame.py)
     g.search_step = wp.vec3i(*(search_step(n) for n in volume.shape))
     return g
 
@@ -57,8 +59,35 @@ def _inverse_widths(x: np.ndarray, dt) -> np.ndarray:
     return inv
 
 
-def transfer_arg(tf: TransferFunction, p: Precision, device):
-    """The TF's device struct (knots rounded to the precision; merged colour/opacity knots)."""
+TABLE_LN_FLOOR = -100.0  # ln(1 - a) of a baked table where a = 1: transparency e^-100, opaque in effect
+
+
+def transfer_table(tf: TransferFunction, entries: int) -> dict:
+    """RenderSettings.transfer_table: colour, opacity and ln(1 - a) at ``entries`` evenly spaced lookup
+    positions over the knots' range (float64; rendering model §4's function, exactly, at each entry).
+    Between entries the kernel interpolates linearly: exact where the function is, except in the
+    intervals holding a knot (or a constant TF's step), which it smooths."""
+    x, rgb, a, t = merged_knots(tf, np.float64)
+    lo, hi = float(x[0]), float(x[-1])
+    if not (math.isfinite(lo) and math.isfinite(hi) and hi > lo):  # one knot position: a unit range around it
+        lo, hi = (lo - 0.5, lo + 0.5) if math.isfinite(lo) else (-0.5, 0.5)
+    pos = np.linspace(lo, hi, entries)
+    if tf.interpolation == "constant" or x.size == 1:
+        i = np.clip(np.searchsorted(x, pos, side="right") - 1, 0, x.size - 1)
+        rgb_t, a_t, t_t = rgb[i], a[i], t[i]
+    else:
+        rgb_t = np.stack([np.interp(pos, x, rgb[:, ch]) for ch in range(3)], axis=1)
+        a_t, t_t = np.interp(pos, x, a), np.interp(pos, x, t)
+    with np.errstate(divide="ignore"):
+        # ln(1 - a) from 1 - a itself near a = 1 (formed in float64 at the knots), log1p elsewhere
+        lt = np.where(a_t > 0.5, np.log(np.maximum(t_t, 0.0)), np.log1p(-np.minimum(a_t, 0.5)))
+    lt = np.maximum(lt, TABLE_LN_FLOOR)
+    return {"lo": lo, "inv_h": (entries - 1) / (hi - lo), "rgba": np.column_stack([rgb_t, a_t]), "lt": lt}
+
+
+def transfer_arg(tf: TransferFunction, p: Precision, device, table_entries: int | None = None):
+    """The TF's device struct (knots rounded to the precision; merged colour/opacity knots); with
+    ``table_entries`` its baked table too (:func:`transfer_table`)."""
     T, dt = p.T, p.np
     a = T.TransferArg()
     a.opacity_x = wp.array(tf.opacity_positions.astype(dt), dtype=T.dtype, device=device)
@@ -87,6 +116,14 @@ def transfer_arg(tf: TransferFunction, p: Precision, device):
     a.gop_g = wp.array(gg.astype(dt), dtype=T.dtype, device=device)
     a.gop_inv_width = wp.array(_inverse_widths(gx, dt), dtype=T.dtype, device=device)
     a.gop_step = search_step(gx.size)
+    if table_entries is None:  # a placeholder: the variant without the table never reads it
+        table = {"lo": 0.0, "inv_h": 0.0, "rgba": np.zeros((2, 4)), "lt": np.zeros(2)}
+    else:
+        table = transfer_table(tf, table_entries)
+    a.table_rgba = wp.array(table["rgba"].astype(dt), dtype=T.vec4, device=device)
+    a.table_lt = wp.array(table["lt"].astype(dt), dtype=T.dtype, device=device)
+    a.table_lo, a.table_inv_h = T.dtype(table["lo"]), T.dtype(table["inv_h"])
+    a.table_last = table["rgba"].shape[0] - 2
     return a
 
 
@@ -230,9 +267,14 @@ def shadowed_lights(active: dict) -> list:
 
 
 def shade_arg(material: Material, volume: Volume, g_eps: float, eps_t: float, p: Precision,
-              value_range: tuple = (0.0, 0.0), shadow_multiple: int = 1):
+              value_range: tuple = (0.0, 0.0), shadow_multiple: int = 1, device=None):
+    """The shading constants' struct, with a placeholder shading table (:func:`fill_shading_table` builds a
+    frame's own)."""
     T = p.T
     s = T.ShadeArg()
+    s.table = wp.zeros(2, dtype=T.vec3, device=device)
+    s.table_res = 1
+    s.table_half = T.dtype(0.5)
     s.ka, s.kd, s.ks, s.shininess = (T.dtype(v) for v in (material.ka, material.kd, material.ks, material.shininess))
     n = material.shininess
     s.shininess_int = int(n) if n == int(n) and 0 <= n <= 1024 else -1
@@ -246,6 +288,24 @@ def shade_arg(material: Material, volume: Volume, g_eps: float, eps_t: float, p:
     s.value_min, s.value_max = T.dtype(value_range[0]), T.dtype(value_range[1])
     s.shadow_multiple = int(shadow_multiple)
     return s
+
+
+SHADING_TABLE_RESOLUTION = 64  # R: the table's octahedral map has (R + 1)^2 normal directions (docs/accuracy.md)
+
+
+def fill_shading_table(shade, lights, camera: Camera, diffuse: bool, specular: bool, p: Precision, device,
+                       resolution: int | None = None) -> None:
+    """Build the frame's shading table (RenderSettings.shading = "table") into ``shade``: one launch over
+    the (R + 1)^2 nodes, for the unshadowed directional lights of ``lights`` (the LightsArg) and the
+    view direction -forward (orthographic: every ray's; perspective: the camera axis, an approximation
+    off-axis). Values only: a new light or camera never compiles anything."""
+    res = int(SHADING_TABLE_RESOLUTION if resolution is None else resolution)
+    T = p.T
+    forward = np.asarray(camera.basis()[3], dtype=np.float64)
+    table = wp.empty(2 * (res + 1) ** 2, dtype=T.vec3, device=device)
+    wp.launch(build_table_kernel(T.dtype, diffuse, specular), dim=(res + 1) ** 2,
+              inputs=[lights, shade, T.vec3(*(-forward)), res], outputs=[table], device=device)
+    shade.table, shade.table_res, shade.table_half = table, res, T.dtype(0.5 * res)
 
 
 def view_arg(camera: Camera, volume: Volume, width: int, height: int, t_near: float, dt: float,

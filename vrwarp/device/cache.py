@@ -57,16 +57,20 @@ class DeviceCache:
         with self._lock:
             self._checked[volume] = volume.version
 
-    def volume(self, volume: Volume, p: Precision, device, need_gradients: bool) -> DeviceVolume:
-        """Values (and node gradients when asked) of ``volume`` on ``device``, per object and version."""
-        key = (p.name, str(device))
+    def volume(self, volume: Volume, p: Precision, device, need_gradients: bool,
+               gradient_storage: str = "exact", keep_integers: bool = True) -> DeviceVolume:
+        """Values (and node gradients when asked, stored as ``gradient_storage`` says) of ``volume`` on
+        ``device``, per object and version; integer values keep their type unless ``keep_integers`` is False
+        (a colour field: the kernels read it in the precision)."""
+        key = (p.name, str(device), keep_integers)
         with self._lock:
             per_volume = self._volumes.setdefault(volume, {})
             dv = per_volume.get(key)
             if dv is None or dv.version != volume.version:
-                dv = per_volume[key] = build_device_volume(volume, p, device)
-            if need_gradients and dv.gradients is None:
-                add_node_gradients(dv, volume, p, device)
+                dv = per_volume[key] = build_device_volume(volume, p, device, keep_integers)
+            stored = dv.nodes_half if gradient_storage == "float16" else dv.gradients
+            if need_gradients and stored is None:
+                add_node_gradients(dv, volume, p, device, gradient_storage)
             return dv
 
     def visibility(self, dv: DeviceVolume, tf: TransferFunction, tf_arg, p: Precision, device) -> tuple:
@@ -114,13 +118,13 @@ class DeviceCache:
         return self._placeholder(("shadow", p.name, str(device)),
                                  lambda: wp.ones((1, 1, 1, 1), dtype=p.T.dtype, device=device))
 
-    def transfer(self, tf: TransferFunction, p: Precision, device):
-        """The TF's struct, built once per TransferFunction object, precision and device."""
+    def transfer(self, tf: TransferFunction, p: Precision, device, table_entries: int | None = None):
+        """The TF's struct, built once per TransferFunction object, precision, device and baked table size."""
         with self._lock:
             per_tf = self._transfers.setdefault(tf, {})
-            key = (p.name, str(device))
+            key = (p.name, str(device), table_entries)
             if key not in per_tf:
-                per_tf[key] = A.transfer_arg(tf, p, device)
+                per_tf[key] = A.transfer_arg(tf, p, device, table_entries)
             return per_tf[key]
 
     def lights(self, active: dict, p: Precision, device):
@@ -138,10 +142,11 @@ class DeviceCache:
                 arg = self._lights[key] = A.lights_arg(active, p, device)
             return arg
 
-    def no_nodes(self, p: Precision, device) -> wp.array:
-        """A 1-node (gradient, value) volume for variants that never read it."""
-        return self._placeholder(("nodes", p.name, str(device)),
-                                 lambda: wp.zeros((1, 1, 1), dtype=p.T.vec4, device=device))
+    def no_nodes(self, p: Precision, device, storage: str = "exact") -> wp.array:
+        """A 1-node (gradient, value) volume for variants that never read it (of the storage's type)."""
+        dtype = wp.vec4h if storage == "float16" else p.T.vec4
+        return self._placeholder(("nodes", p.name, str(device), storage),
+                                 lambda: wp.zeros((1, 1, 1), dtype=dtype, device=device))
 
     def no_values(self, p: Precision, device) -> wp.array:
         """A 1-node value volume for variants that never read it (no colour field)."""

@@ -8,6 +8,7 @@ import math
 import numpy as np
 import warp as wp
 
+from ..kernels.interp import value_type_of
 from ..kernels.shadows import sheared_kernels
 
 __all__ = ["SHEAR_RAYS_PER_NODE", "sweep_axis", "sheared_sweep"]
@@ -47,7 +48,7 @@ def sheared_sweep(values, visible, grid_arg, tf_arg, host_axes, axes, d_local, s
         count = int(math.ceil((hi - min(shift_end, 0.0) - origin) / spacing)) + 2
         lattice.append((origin, spacing, count, ratio))
     (org_b, d_b, n_b, r_b), (org_c, d_c, n_c, r_c) = lattice
-    ray_layer, resample = sheared_kernels(T.dtype, kind)
+    ray_layer, resample = sheared_kernels(T.dtype, kind, value_type_of(values))
     rays = wp.empty((n, n_b, n_c), dtype=T.dtype, device=device)
     prev = -1
     for a in order:

@@ -14,7 +14,8 @@ import warp as wp
 
 from ..errors import InputError
 from ..kernels.empty_space import bucket_visibility_kernel, cell_range_kernel, cell_visibility_kernel
-from ..kernels.gradient import max_norm_kernel, node_gradient_kernel
+from ..kernels.gradient import half_nodes_kernel, max_norm_kernel, node_gradient_kernel
+from ..kernels.interp import VALUE_TYPES, value_type_of
 from ..kernels.types import cast_kernel, nonfinite_kernel, replace_nonfinite_kernel
 from ..scene import Volume, is_device_array
 from .precision import Precision, precision_of
@@ -121,6 +122,9 @@ class DeviceVolume:
     cell_max: wp.array
     nodes: wp.array | None = None  # vec4 per node: (gx, gy, gz, value), node gradients of rendering model §3
     gradients: wp.array | None = None  # vec3 view of nodes' gradient part
+    # RenderSettings(gradient_storage="float16"): vec4h per node, (gx, gy, gz, 0) / gradient_scale
+    nodes_half: wp.array | None = None
+    gradient_scale: float = 1.0
     g_eps: float = 0.0
     version: int = 0  # Volume.version these were computed from
     visible: wp.array | None = None  # uint8 per cell, for the transfer function of visible_key
@@ -128,6 +132,7 @@ class DeviceVolume:
     visible_key: tuple | None = None
     bucket_boxes: tuple | None = None  # rectilinear: (shifts, device arrays: per-axis first cells, then last cells)
     value_range: tuple | None = None  # (min, max) of the values, found when a blend mode asks
+    value_type: str = ""  # values' type: "" (the precision's float) or an integer type (stored_value_type)
     shadow: wp.array | None = None  # per shadowed light, transmittance to it at every node (shadow_key's lights)
     shadow_key: tuple | None = None
     # brick leaping (driver/frame.py): whether frames of this volume compile process 1's brick walk in,
@@ -136,10 +141,14 @@ class DeviceVolume:
 
 
 
-def values_on(volume: Volume, p: Precision, device) -> wp.array:
-    """The volume's values as a contiguous ``precision`` array on ``device``; no copy when they already are."""
+def values_on(volume: Volume, p: Precision, device, keep_integers: bool = True) -> wp.array:
+    """The volume's values as a contiguous array on ``device``, of the precision's float, or with
+    ``keep_integers`` of ``volume.stored_type``; no copy when they already are."""
     dtype = p.dtype
     src = volume.values
+    kept = volume.stored_type if keep_integers else ""
+    if kept and not is_device_array(src):
+        return wp.array(np.ascontiguousarray(src), dtype=VALUE_TYPES[kept], device=device)
     if not is_device_array(src):
         return wp.array(np.ascontiguousarray(src, dtype=p.np), dtype=dtype, device=device)
     if str(src.device) != str(device):
@@ -165,15 +174,18 @@ def values_on(volume: Volume, p: Precision, device) -> wp.array:
 
 
 
-def build_device_volume(volume: Volume, p: Precision, device) -> DeviceVolume:
-    """Values, axes, bucket tables and cell value ranges of ``volume`` on ``device`` (no gradients yet)."""
+def build_device_volume(volume: Volume, p: Precision, device, keep_integers: bool = True) -> DeviceVolume:
+    """Values, axes, bucket tables and cell value ranges of ``volume`` on ``device`` (no gradients yet);
+    integer values keep their type with ``keep_integers`` (``volume.stored_type``)."""
     dt, dtype = p.np, p.dtype
-    values = values_on(volume, p, device)
+    values = values_on(volume, p, device, keep_integers)
+    value_type = value_type_of(values)
     axes = tuple(wp.array(a.astype(dt), dtype=dtype, device=device) for a in volume.axes())
     cells = tuple(n - 1 for n in volume.shape)
     cell_min = wp.empty(cells, dtype=dtype, device=device)
     cell_max = wp.empty(cells, dtype=dtype, device=device)
-    wp.launch(cell_range_kernel(dtype), dim=cells, inputs=[values], outputs=[cell_min, cell_max], device=device)
+    wp.launch(cell_range_kernel(dtype, value_type), dim=cells, inputs=[values], outputs=[cell_min, cell_max],
+              device=device)
     tables = [bucket_table(a, p.name) for a in volume.axes()]
     vec2 = wp.types.vector(2, dtype)
     # one record per bucket: (split, base); base as a float is exact (axes have < 2^24 nodes)
@@ -186,20 +198,36 @@ def build_device_volume(volume: Volume, p: Precision, device) -> DeviceVolume:
         shifts, lo, hi = bucket_boxes(tables, [n - 1 for n in volume.shape])
         boxes = (shifts, [wp.array(a, dtype=wp.int32, device=device) for a in lo + hi])
     return DeviceVolume(values=values, axes=axes, buckets=buckets, cells=cells, bucket_boxes=boxes,
-                        cell_min=cell_min, cell_max=cell_max, version=volume.version)
+                        cell_min=cell_min, cell_max=cell_max, version=volume.version, value_type=value_type)
 
 
-def add_node_gradients(dv: DeviceVolume, volume: Volume, p: Precision, device) -> None:
-    """The node gradients of rendering model §3 beside the values (one vec4 per node) and g_eps from their largest norm."""
+HALF_TOP_EXPONENT = 15  # float16 node gradients: the largest component is stored below 2^15 (float16 max: 65504)
+
+
+def add_node_gradients(dv: DeviceVolume, volume: Volume, p: Precision, device, storage: str = "exact") -> None:
+    """The node gradients of rendering model §3 beside the values (one vec4 per node) and g_eps from their
+    largest norm; ``storage="float16"`` (RenderSettings.gradient_storage) keeps them as vec4h instead, over a
+    power-of-two scale (``dv.gradient_scale``), and the full-precision ones only if they were there already."""
     dtype, T = p.dtype, p.T
-    nodes = wp.empty(volume.shape, dtype=T.vec4, device=device)
-    wp.launch(node_gradient_kernel(dtype), dim=volume.shape, inputs=[dv.values, *dv.axes], outputs=[nodes],
-              device=device)
-    grads = wp.array(ptr=nodes.ptr, dtype=T.vec3, shape=nodes.shape, strides=nodes.strides, device=device)
-    max_sq = wp.zeros(1, dtype=wp.float64, device=device)
-    wp.launch(max_norm_kernel(dtype), dim=volume.shape, inputs=[grads], outputs=[max_sq], device=device)
-    dv.g_eps = 1e-6 * math.sqrt(float(max_sq.numpy()[0]))
-    dv.nodes, dv.gradients = nodes, grads
+    nodes = dv.nodes
+    if nodes is None:
+        nodes = wp.empty(volume.shape, dtype=T.vec4, device=device)
+        wp.launch(node_gradient_kernel(dtype, dv.value_type), dim=volume.shape, inputs=[dv.values, *dv.axes], outputs=[nodes],
+                  device=device)
+        grads = wp.array(ptr=nodes.ptr, dtype=T.vec3, shape=nodes.shape, strides=nodes.strides, device=device)
+        max_sq = wp.zeros(1, dtype=wp.float64, device=device)
+        wp.launch(max_norm_kernel(dtype), dim=volume.shape, inputs=[grads], outputs=[max_sq], device=device)
+        dv.g_eps = 1e-6 * math.sqrt(float(max_sq.numpy()[0]))
+        if storage == "exact":
+            dv.nodes, dv.gradients = nodes, grads
+    if storage == "float16" and dv.nodes_half is None:
+        largest = dv.g_eps / 1e-6  # the largest norm bounds every component
+        # a power of two: scaling back is exact, and the largest component lands in [2^14, 2^15)
+        scale = 2.0 ** (math.frexp(largest)[1] - HALF_TOP_EXPONENT) if largest > 0 else 1.0
+        half = wp.empty(volume.shape, dtype=wp.vec4h, device=device)
+        wp.launch(half_nodes_kernel(dtype), dim=volume.shape, inputs=[nodes, dtype(1.0 / scale)], outputs=[half],
+                  device=device)
+        dv.nodes_half, dv.gradient_scale = half, scale
 
 
 def visibility_key(tf) -> tuple:
@@ -256,7 +284,7 @@ def build_shadows(dv: DeviceVolume, volume: Volume, grid_arg, tf_arg, lights: li
                             inv_ref, kind, p.T, device, layer, out)
             continue
         pos = np.asarray(light.position, dtype=np.float64) if point else np.zeros(3)
-        wp.launch(K.shadow_kernel(T.dtype, kind), dim=shape,
+        wp.launch(K.shadow_kernel(T.dtype, kind, dv.value_type), dim=shape,
                   inputs=[grid_arg, dv.values, visible, tf_arg, *axes, T.mat33(*m[:3, :3].reshape(-1)),
                           T.vec3(*m[:3, 3]), T.mat33(*inv[:3, :3].reshape(-1)), T.vec3(*to_light), T.vec3(*pos), int(point),
                           step_world, inv_ref, layer],

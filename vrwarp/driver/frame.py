@@ -26,7 +26,7 @@ import numpy as np
 import warp as wp
 
 from ..device import DeviceCache, ensure_warp, precision_of
-from ..device.args import shade_arg, shadowed_lights, view_arg
+from ..device.args import fill_shading_table, shade_arg, shadowed_lights, view_arg
 from ..device.precision import Precision
 from ..device.warp_init import get_device
 from ..effects import EffectSet, active_lights, blend_warnings, effect_set, general_form
@@ -113,7 +113,9 @@ def prepare(scene: Scene, settings: RenderSettings, general: bool, levers: Lever
     ensure_warp()
     device = get_device(settings.device)
     p = precision_of(settings.precision)
-    dv = cache.volume(scene.volume, p, device, need_gradients=effects.gradients)
+    storage = getattr(effects, "gradient_storage", "exact")
+    dv = cache.volume(scene.volume, p, device, need_gradients=effects.gradients,
+                      gradient_storage=storage if effects.node_gradients else "exact")
     # a sample of opacity 0 changes nothing (physical); a segment between empty cells neither (preintegrated);
     # a blend mode's v* may lie in empty space (then the pixel is the background), so it sees every sample
     skip_empty = (settings.compositing in ("physical", "preintegrated") and effects.blend == "composite"
@@ -126,12 +128,13 @@ def prepare(scene: Scene, settings: RenderSettings, general: bool, levers: Lever
         effects=effects, plan=plan, precision=p, device=device,
         grid=cache.grid(scene.volume, dv, p, device),
         view=_view(scene, settings, plan, p, device),
-        tf=cache.transfer(scene.transfer, p, device),
+        tf=cache.transfer(scene.transfer, p, device, settings.transfer_table if effects.transfer_table else None),
         lights=cache.lights(lights, p, device),
         shade=_shade(scene, dv.g_eps, settings, p, _value_range(dv) if effects.blend in ("mip", "minip")
-                     else (0.0, 0.0)),
+                     else (0.0, 0.0), device),
         values=dv.values,
-        nodes=dv.nodes if effects.node_gradients else cache.no_nodes(p, device),
+        nodes=(dv.nodes_half if storage == "float16" else dv.nodes) if effects.node_gradients
+        else cache.no_nodes(p, device, storage),
         color_values=_color_values(scene, effects, p, device, cache),
         exposure=exposure, background=p.T.vec3(*settings.background),
         skip_empty=skip_empty,
@@ -141,6 +144,8 @@ def prepare(scene: Scene, settings: RenderSettings, general: bool, levers: Lever
         ray_inputs=(weakref.ref(scene.camera), weakref.ref(scene.volume), width, height, plan, str(device),
                     p.name, settings.jitter, _crop_key(scene)),
     )
+    if storage == "float16":
+        frame.grid.gradient_scale = p.T.dtype(dv.gradient_scale)
     pixel_bytes = bytes_per_pixel(p.name)
     tiles = split_tiles(width, height, settings, pixel_bytes, plan.plane_count)
     workers = min(resolve_threads(settings, pixel_bytes), len(tiles)) if device.is_cpu else 1
@@ -168,6 +173,8 @@ def prepare(scene: Scene, settings: RenderSettings, general: bool, levers: Lever
         else:
             frame.cell_visible = cache.no_visibility(device)
         frame.kernels = _kernels(effects, p, skip_empty, device.is_cpu and levers.fused_sweep, leap)
+        if effects.shading_table:  # this frame's lights and view: rebuilt with every prepared frame
+            fill_shading_table(frame.shade, frame.lights, scene.camera, effects.diffuse, effects.specular, p, device)
         frame.shadow = cache.no_shadow(p, device)
         bounds = {"mip": dv.cell_max, "minip": dv.cell_min}
         frame.cell_bound = bounds[effects.blend] if effects.blend in bounds else cache.no_values(p, device)
@@ -185,7 +192,7 @@ def _color_values(scene: Scene, effects: EffectSet, p: Precision, device, cache:
     """The colour field on the device (its own cached copy), else the 1-node placeholder."""
     if not effects.color_field:
         return cache.no_values(p, device)
-    return cache.volume(scene.color_volume, p, device, need_gradients=False).values
+    return cache.volume(scene.color_volume, p, device, need_gradients=False, keep_integers=False).values
 
 
 def _crop_key(scene: Scene):
@@ -208,9 +215,9 @@ def _view(scene: Scene, settings: RenderSettings, plan: SlabPlan, p: Precision, 
                     device)
 
 
-def _shade(scene: Scene, g_eps: float, settings: RenderSettings, p: Precision, value_range: tuple):
+def _shade(scene: Scene, g_eps: float, settings: RenderSettings, p: Precision, value_range: tuple, device):
     return shade_arg(scene.material, scene.volume, g_eps, settings.early_termination, p, value_range,
-                     settings.shadow_resolution)
+                     settings.shadow_resolution, device)
 
 
 def _value_range(dv) -> tuple:

@@ -80,15 +80,19 @@ def bytes_per_pixel(precision: str) -> int:
 
 
 def bytes_per_node(precision: str, node_gradients: bool, color_field: bool = False,
-                   shadow_layers: int = 0, shadow_resolution: int = 1) -> int:
+                   shadow_layers: int = 0, shadow_resolution: int = 1, gradient_storage: str = "exact",
+                   value_type: str = "") -> int:
     """Device bytes a volume node holds while frames render (rendering model §1): its value in the
     render precision, the (gradient, value) vec4 when the variant reads node gradients, the colour
     field's value, a transmittance per shadowed light; and per cell (one per node, near enough) the
     value range of empty-space skipping and its visibility byte. Shadow volumes finer than the grid
-    (``shadow_resolution`` > 1) add theirs on top."""
+    (``shadow_resolution`` > 1) add theirs on top. ``gradient_storage="float16"``: the node gradients take
+    a vec4h (8 bytes) instead. ``value_type``: an integer type the values keep (Volume.stored_type), its size."""
     s = 4 if precision == "float32" else 8
+    value = {"uint8": 1, "int8": 1, "uint16": 2, "int16": 2}.get(value_type, s)
     shadows = s * shadow_layers if shadow_resolution == 1 else 0
-    return s + (4 * s if node_gradients else 0) + (s if color_field else 0) + shadows + 2 * s + 1
+    gradients = (8 if gradient_storage == "float16" else 4 * s) if node_gradients else 0
+    return value + gradients + (s if color_field else 0) + shadows + 2 * s + 1
 
 
 def resolve_threads(settings: RenderSettings, pixel_bytes: int | None = None) -> int:

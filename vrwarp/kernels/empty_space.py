@@ -11,28 +11,30 @@ import functools
 
 import warp as wp
 
+from .interp import value_dtype
 from .transfer import transfer_funcs
 from .types import types_for
 
 
 @functools.cache
-def cell_range_kernel(dtype):
-    """Min and max of each cell's 8 node values (once per volume, for empty-space skipping)."""
+def cell_range_kernel(dtype, value_type: str = ""):
+    """Min and max of each cell's 8 node values (once per volume, for empty-space skipping), in the precision."""
+    value_t = value_dtype(dtype, value_type)
 
     @wp.kernel(enable_backward=False, module="unique")
     def cell_value_range(
-        values: wp.array3d(dtype=dtype),
+        values: wp.array3d(dtype=value_t),
         # outputs
         min_out: wp.array3d(dtype=dtype),
         max_out: wp.array3d(dtype=dtype),
     ):
         i, j, k = wp.tid()
-        lo = values[i, j, k]
+        lo = dtype(values[i, j, k])
         hi = lo
         for di in range(2):
             for dj in range(2):
                 for dk in range(2):
-                    v = values[i + di, j + dj, k + dk]
+                    v = dtype(values[i + di, j + dj, k + dk])
                     lo = wp.min(lo, v)
                     hi = wp.max(hi, v)
         min_out[i, j, k] = lo

@@ -13,14 +13,15 @@ import functools
 
 import warp as wp
 
-from .interp import sample_funcs
+from .interp import sample_funcs, value_dtype
 from .types import finite_func, types_for
 
 
 @functools.cache
-def node_gradient_kernel(dtype):
+def node_gradient_kernel(dtype, value_type: str = ""):
     T = types_for(dtype)
     vec4 = T.vec4
+    value_t = value_dtype(dtype, value_type)
 
     @wp.func
     def axis_derivative(d_minus: dtype, d_plus: dtype, x_minus: dtype, x_plus: dtype):
@@ -28,7 +29,7 @@ def node_gradient_kernel(dtype):
 
     @wp.kernel(enable_backward=False, module="unique")
     def node_gradients(
-        values: wp.array3d(dtype=dtype),
+        values: wp.array3d(dtype=value_t),
         x: wp.array(dtype=dtype),
         y: wp.array(dtype=dtype),
         z: wp.array(dtype=dtype),
@@ -46,13 +47,28 @@ def node_gradient_kernel(dtype):
         k0 = wp.max(k - 1, 0)
         k1 = wp.min(k + 1, nz - 1)
         nodes_out[i, j, k] = vec4(
-            axis_derivative(values[i0, j, k], values[i1, j, k], x[i0], x[i1]),
-            axis_derivative(values[i, j0, k], values[i, j1, k], y[j0], y[j1]),
-            axis_derivative(values[i, j, k0], values[i, j, k1], z[k0], z[k1]),
-            values[i, j, k],
+            axis_derivative(dtype(values[i0, j, k]), dtype(values[i1, j, k]), x[i0], x[i1]),
+            axis_derivative(dtype(values[i, j0, k]), dtype(values[i, j1, k]), y[j0], y[j1]),
+            axis_derivative(dtype(values[i, j, k0]), dtype(values[i, j, k1]), z[k0], z[k1]),
+            dtype(values[i, j, k]),
         )
 
     return node_gradients
+
+
+@functools.cache
+def half_nodes_kernel(dtype):
+    """Node gradients as float16 (RenderSettings.gradient_storage="float16"): (g * inv_scale, 0) per node."""
+    T = types_for(dtype)
+
+    @wp.kernel(enable_backward=False, module="unique")
+    def half_nodes(nodes: wp.array3d(dtype=T.vec4), inv_scale: dtype, half_out: wp.array3d(dtype=wp.vec4h)):
+        i, j, k = wp.tid()
+        q = nodes[i, j, k]
+        half_out[i, j, k] = wp.vec4h(wp.float16(q[0] * inv_scale), wp.float16(q[1] * inv_scale),
+                                     wp.float16(q[2] * inv_scale), wp.float16(0.0))
+
+    return half_nodes
 
 
 @functools.cache
@@ -134,7 +150,7 @@ def normal_funcs(dtype):
 
 
 @functools.cache
-def sample_gradient_func(dtype, grid_kind: str, mode: str):
+def sample_gradient_func(dtype, grid_kind: str, mode: str, value_type: str = ""):
     """The grid-local gradient at a sample, by mode (rendering model §3; the accuracy study compares them).
 
     paper:    trilinear interpolation of the 8 node gradients of the cell (the paper's; the shading
@@ -147,6 +163,7 @@ def sample_gradient_func(dtype, grid_kind: str, mode: str):
     vec3 = T.vec3
     one = dtype(1.0)
     S = sample_funcs(dtype, grid_kind)
+    value_t = value_dtype(dtype, value_type)
 
     @wp.func
     def cell_width(grid: T.GridArg, cell: wp.vec3i):
@@ -154,41 +171,41 @@ def sample_gradient_func(dtype, grid_kind: str, mode: str):
                     grid.z[cell[2] + 1] - grid.z[cell[2]])
 
     @wp.func
-    def paper(values: wp.array3d(dtype=dtype), nodes: wp.array3d(dtype=T.vec4), grid: T.GridArg, cell: wp.vec3i,
+    def paper(values: wp.array3d(dtype=value_t), nodes: wp.array3d(dtype=T.vec4), grid: T.GridArg, cell: wp.vec3i,
               u: vec3, p: vec3):
         q = S.trilinear(nodes, cell, u)
         return vec3(q[0], q[1], q[2])
 
     @wp.func
-    def analytic(values: wp.array3d(dtype=dtype), nodes: wp.array3d(dtype=T.vec4), grid: T.GridArg,
+    def analytic(values: wp.array3d(dtype=value_t), nodes: wp.array3d(dtype=T.vec4), grid: T.GridArg,
                  cell: wp.vec3i, u: vec3, p: vec3):
         i, j, k = cell[0], cell[1], cell[2]
         a, b, c = u[0], u[1], u[2]
-        d100 = values[i + 1, j, k] - values[i, j, k]
-        d110 = values[i + 1, j + 1, k] - values[i, j + 1, k]
-        d101 = values[i + 1, j, k + 1] - values[i, j, k + 1]
-        d111 = values[i + 1, j + 1, k + 1] - values[i, j + 1, k + 1]
+        d100 = dtype(values[i + 1, j, k]) - dtype(values[i, j, k])
+        d110 = dtype(values[i + 1, j + 1, k]) - dtype(values[i, j + 1, k])
+        d101 = dtype(values[i + 1, j, k + 1]) - dtype(values[i, j, k + 1])
+        d111 = dtype(values[i + 1, j + 1, k + 1]) - dtype(values[i, j + 1, k + 1])
         gu = (one - b) * (one - c) * d100 + b * (one - c) * d110 + (one - b) * c * d101 + b * c * d111
-        e010 = values[i, j + 1, k] - values[i, j, k]
-        e110 = values[i + 1, j + 1, k] - values[i + 1, j, k]
-        e011 = values[i, j + 1, k + 1] - values[i, j, k + 1]
-        e111 = values[i + 1, j + 1, k + 1] - values[i + 1, j, k + 1]
+        e010 = dtype(values[i, j + 1, k]) - dtype(values[i, j, k])
+        e110 = dtype(values[i + 1, j + 1, k]) - dtype(values[i + 1, j, k])
+        e011 = dtype(values[i, j + 1, k + 1]) - dtype(values[i, j, k + 1])
+        e111 = dtype(values[i + 1, j + 1, k + 1]) - dtype(values[i + 1, j, k + 1])
         gv = (one - a) * (one - c) * e010 + a * (one - c) * e110 + (one - a) * c * e011 + a * c * e111
-        f001 = values[i, j, k + 1] - values[i, j, k]
-        f101 = values[i + 1, j, k + 1] - values[i + 1, j, k]
-        f011 = values[i, j + 1, k + 1] - values[i, j + 1, k]
-        f111 = values[i + 1, j + 1, k + 1] - values[i + 1, j + 1, k]
+        f001 = dtype(values[i, j, k + 1]) - dtype(values[i, j, k])
+        f101 = dtype(values[i + 1, j, k + 1]) - dtype(values[i + 1, j, k])
+        f011 = dtype(values[i, j + 1, k + 1]) - dtype(values[i, j + 1, k])
+        f111 = dtype(values[i + 1, j + 1, k + 1]) - dtype(values[i + 1, j + 1, k])
         gw = (one - a) * (one - b) * f001 + a * (one - b) * f101 + (one - a) * b * f011 + a * b * f111
         w = cell_width(grid, cell)
         return vec3(gu / w[0], gv / w[1], gw / w[2])
 
     @wp.func
-    def field_at(values: wp.array3d(dtype=dtype), grid: T.GridArg, q: vec3):
+    def field_at(values: wp.array3d(dtype=value_t), grid: T.GridArg, q: vec3):
         c, f = S.locate(q, grid)
-        return S.trilinear(values, c, f)
+        return S.trilinear_value(values, c, f)
 
     @wp.func
-    def central_axis(values: wp.array3d(dtype=dtype), grid: T.GridArg, p: vec3, e: vec3, x: dtype, width: dtype,
+    def central_axis(values: wp.array3d(dtype=value_t), grid: T.GridArg, p: vec3, e: vec3, x: dtype, width: dtype,
                      x_lo: dtype, x_hi: dtype):
         """Difference quotient along unit axis e over [x - width, x + width] clipped to [x_lo, x_hi]."""
         a = wp.max(x - width, x_lo)
@@ -196,7 +213,7 @@ def sample_gradient_func(dtype, grid_kind: str, mode: str):
         return (field_at(values, grid, p + (b - x) * e) - field_at(values, grid, p + (a - x) * e)) / (b - a)
 
     @wp.func
-    def central(values: wp.array3d(dtype=dtype), nodes: wp.array3d(dtype=T.vec4), grid: T.GridArg,
+    def central(values: wp.array3d(dtype=value_t), nodes: wp.array3d(dtype=T.vec4), grid: T.GridArg,
                 cell: wp.vec3i, u: vec3, p: vec3):
         w = cell_width(grid, cell)
         zero = dtype(0.0)

@@ -18,6 +18,20 @@ from .search import cell_search_func
 from .types import types_for
 
 
+# the integer types a volume's values keep on the device (keys.EffectSet.value_type), widened in the kernels
+VALUE_TYPES = {"uint8": wp.uint8, "int8": wp.int8, "uint16": wp.uint16, "int16": wp.int16}
+
+
+def value_dtype(dtype, value_type: str = ""):
+    """The Warp type of a volume's values on the device: the precision's ``dtype``, or an integer type."""
+    return VALUE_TYPES[value_type] if value_type else dtype
+
+
+def value_type_of(values) -> str:
+    """The value_type key of a device array of values ("" for a float array)."""
+    return next((name for name, t in VALUE_TYPES.items() if values.dtype == t), "")
+
+
 @functools.cache
 def sample_funcs(dtype, grid_kind: str = GRID_UNIFORM):
     """@wp.func building blocks for ``dtype`` and a grid kind (cell lookup differs per kind)."""
@@ -144,6 +158,32 @@ def sample_funcs(dtype, grid_kind: str = GRID_UNIFORM):
         return c0 * (one - u[2]) + c1 * u[2]
 
     @wp.func
+    def trilinear_value(values: wp.array3d(dtype=Any), cell: wp.vec3i, u: vec3):
+        """trilinear of scalar values of any type, each node widened to the precision first (for float values
+        of the precision the same arithmetic as ``trilinear``)."""
+        i, j, k = cell[0], cell[1], cell[2]
+        c00 = dtype(values[i, j, k]) * (one - u[0]) + dtype(values[i + 1, j, k]) * u[0]
+        c10 = dtype(values[i, j + 1, k]) * (one - u[0]) + dtype(values[i + 1, j + 1, k]) * u[0]
+        c01 = dtype(values[i, j, k + 1]) * (one - u[0]) + dtype(values[i + 1, j, k + 1]) * u[0]
+        c11 = dtype(values[i, j + 1, k + 1]) * (one - u[0]) + dtype(values[i + 1, j + 1, k + 1]) * u[0]
+        c0 = c00 * (one - u[1]) + c10 * u[1]
+        c1 = c01 * (one - u[1]) + c11 * u[1]
+        return c0 * (one - u[2]) + c1 * u[2]
+
+    @wp.func
+    def trilinear_vec4(nodes: wp.array3d(dtype=Any), cell: wp.vec3i, u: vec3):
+        """trilinear of vec4 node data stored in another float type (float16 node gradients), each node
+        widened to the precision's vec4 first."""
+        i, j, k = cell[0], cell[1], cell[2]
+        c00 = T.vec4(nodes[i, j, k]) * (one - u[0]) + T.vec4(nodes[i + 1, j, k]) * u[0]
+        c10 = T.vec4(nodes[i, j + 1, k]) * (one - u[0]) + T.vec4(nodes[i + 1, j + 1, k]) * u[0]
+        c01 = T.vec4(nodes[i, j, k + 1]) * (one - u[0]) + T.vec4(nodes[i + 1, j, k + 1]) * u[0]
+        c11 = T.vec4(nodes[i, j + 1, k + 1]) * (one - u[0]) + T.vec4(nodes[i + 1, j + 1, k + 1]) * u[0]
+        c0 = c00 * (one - u[1]) + c10 * u[1]
+        c1 = c01 * (one - u[1]) + c11 * u[1]
+        return c0 * (one - u[2]) + c1 * u[2]
+
+    @wp.func
     def nearest_node(cell: wp.vec3i, u: vec3):
         """The nearest node of the cell; ties go to the lower index."""
         i = cell[0]
@@ -160,5 +200,5 @@ def sample_funcs(dtype, grid_kind: str = GRID_UNIFORM):
     return SimpleNamespace(sample_point=sample_point, inside_domain=inside_domain, locate=locate, cell_of=cell_of,
                            cell_uniform_at=cell_uniform_at, fraction_in=fraction_in,
                            maybe_visible=maybe_visible, buckets_of=buckets_of, cell_of_buckets=cell_of_buckets,
-                           trilinear=trilinear,
+                           trilinear=trilinear, trilinear_vec4=trilinear_vec4, trilinear_value=trilinear_value,
                            nearest_node=nearest_node)

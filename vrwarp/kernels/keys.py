@@ -47,9 +47,12 @@ class EffectSet:
     clipping: bool = False  # clipping planes or a crop box cut samples off
     color_field: bool = False  # the TF colour is looked up at a second field's value
     # opt-in approximations (RenderSettings.shading / transfer_table / gradient_storage; docs/accuracy.md)
-    shading_table: bool = False  # directional lights and ambient shaded from a per-frame table of normal directions
+    shading_table: bool = False  # unshadowed directional lights shaded from a per-frame table of normal directions
     transfer_table: bool = False  # colour and corrected opacity looked up in a baked table, not at the knots
     gradient_storage: str = "exact"  # exact | float16: how the node gradients are stored (node_gradients only)
+    # the values' type on the device: "" (the precision's float) or the data's own integer type, widened
+    # in the kernels (exact: every uint8/int8/uint16/int16 is a float32)
+    value_type: str = ""
 
     @property
     def normals(self) -> bool:
@@ -74,7 +77,7 @@ class EffectSet:
     def advance_blend_keys(self) -> dict:
         """What process 2 needs to know of the blend mode (sweep.advance_func's keywords)."""
         return dict(blend=self.blend, fused_blend=self.fused_blend, nearest=self.interpolation == "nearest",
-                    color_field=self.color_field and self.fused_blend)
+                    color_field=self.color_field and self.fused_blend, value_type=self.value_type)
 
     def describe(self) -> str:
         on = [f.name for f in fields(self) if isinstance(getattr(self, f.name), bool) and getattr(self, f.name)]
@@ -104,4 +107,5 @@ class EffectSet:
         flags = (("-sh", self.shadows), ("-go", self.gradient_opacity), ("-cl", self.clipping),
                  ("-cf", self.color_field), ("-st", self.shading_table), ("-tt", self.transfer_table),
                  ("-g16", self.gradient_storage == "float16"))
-        return blend + "".join(tag for tag, on in flags if on)
+        values = f"-v{self.value_type[0]}{self.value_type.lstrip('uint')}" if self.value_type else ""
+        return blend + "".join(tag for tag, on in flags if on) + values

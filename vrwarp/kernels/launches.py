@@ -12,7 +12,8 @@ import functools
 import warp as wp
 
 from .keys import GRID_UNIFORM, EffectSet
-from .sweep import advance_func, ray_setup_func, resolve_func, shade_func
+from .interp import value_dtype
+from .sweep import advance_func, node_dtype, ray_setup_func, resolve_func, shade_func
 from .types import DTYPES, types_for
 
 
@@ -87,6 +88,7 @@ def advance_kernel(dtype, grid_kind: str = GRID_UNIFORM, skip_empty: bool = True
     """One plane of process 2 as its own launch (GPUs; the CPU runs the whole sweep in one, see sweep.py)."""
     T = types_for(dtype)
     advance_plane = advance_func(dtype, grid_kind, skip_empty, orthographic, segments=segments, **dict(blend_keys))
+    value_t = value_dtype(dtype, dict(blend_keys).get("value_type", ""))
 
     @wp.kernel(enable_backward=False, module="unique")
     def advance_samples(
@@ -96,7 +98,7 @@ def advance_kernel(dtype, grid_kind: str = GRID_UNIFORM, skip_empty: bool = True
         rays: T.RayArg,
         cell_visible: wp.array3d(dtype=wp.uint8),  # read only with skip_empty
         cell_bound: wp.array3d(dtype=dtype),  # read only by mip/minip
-        values: wp.array3d(dtype=dtype),  # read only by the blend modes that process 2 takes at once
+        values: wp.array3d(dtype=value_t),  # read only by the blend modes that process 2 takes at once
         color_values: wp.array3d(dtype=dtype),  # likewise, with a colour field
         shade: T.ShadeArg,  # likewise: the value range
         # outputs
@@ -114,14 +116,16 @@ def shade_composite_kernel(effects: EffectSet):
     dtype = DTYPES[effects.precision]
     T = types_for(dtype)
     shade_plane = shade_func(effects)
+    node_t = node_dtype(effects)
+    value_t = value_dtype(dtype, getattr(effects, "value_type", ""))
 
     @wp.kernel(enable_backward=False, module="unique")
     def shade_composite_samples(
         plane: wp.int32,
         stride: wp.int32,  # the launch dim
         grid: T.GridArg,
-        values: wp.array3d(dtype=dtype),
-        nodes: wp.array3d(dtype=T.vec4),  # (node gradient, value); read only by variants that need it
+        values: wp.array3d(dtype=value_t),
+        nodes: wp.array3d(dtype=node_t),  # (node gradient, value); read only by variants that need it
         color_values: wp.array3d(dtype=dtype),  # the colour field; read only by variants that need it
         shadow: wp.array4d(dtype=dtype),  # shadowed lights' transmittance at the nodes; likewise
         tf: T.TransferArg,

@@ -161,9 +161,90 @@ def light_funcs(dtype, diffuse: bool, specular: bool, shadows: bool = False):
                     out = out + phong(n, to_light, view_dir, c, e, lights.spot_kd[l], lights.spot_ks[l], shade)
         return out
 
+    # ---- the shading table (RenderSettings.shading = "table"; vrwarp/kernels/shading_table.py builds it)
+    # An octahedral map of the unit sphere onto [-1, 1]^2 (p = n / |n|_1, the lower half folded onto the
+    # corners), sampled at (R + 1)^2 nodes p = (2 i / R - 1, 2 j / R - 1): node (i, j) holds (D, S) at
+    # entries 2 (j (R + 1) + i) and that + 1. The axes are nodes for an even R (a normal along one is
+    # shaded from its own direction).
+
+    @wp.func
+    def sign_of(x: dtype):
+        return wp.where(x < zero, -one, one)
+
+    @wp.func
+    def table_direction(i: int, j: int, res: int):
+        """The unit direction of node (i, j) of an R = ``res`` table (table_shading maps a normal to its node)."""
+        px = dtype(2 * i - res) / dtype(res)
+        py = dtype(2 * j - res) / dtype(res)
+        z = one - wp.abs(px) - wp.abs(py)
+        x = px
+        y = py
+        if z < zero:
+            x = (one - wp.abs(py)) * sign_of(px)
+            y = (one - wp.abs(px)) * sign_of(py)
+        return wp.normalize(vec3(x, y, z))
+
+    @wp.func
+    def table_terms(n: vec3, to_light: vec3, view_dir: vec3, e: vec3, kd_l: dtype, ks_l: dtype, shade: T.ShadeArg):
+        """One directional light's (D, S) at normal n: phong's terms with c taken out, D ∘ c + S =
+        E ∘ (kd kd_l c max(N.L, 0) + ks ks_l spec) (zero when N.L <= 0); each saturated as phong's."""
+        ndl = wp.dot(n, to_light)
+        d = vec3(zero, zero, zero)
+        s = vec3(zero, zero, zero)
+        if ndl > zero:
+            if wp.static(diffuse):
+                k = wp.min(wp.min(shade.kd * kd_l, big) * ndl, big)
+                d = saturate(e * k)
+            if wp.static(specular):
+                rv = wp.dot(two * ndl * n - to_light, view_dir)
+                if rv > zero or shade.shininess == zero:
+                    spec = wp.min(wp.min(shade.ks * ks_l, big) * power(wp.max(rv, zero), shade), big)
+                    s = saturate(e * spec)
+        return d, s
+
+    @wp.func
+    def table_shading(n: vec3, c: vec3, shade: T.ShadeArg):
+        """D(n) ∘ c + S(n) from the frame's table at the node nearest n on the map (nearest, not bilinear:
+        as fast as one exact light, bilinear costs 4x more here; docs/accuracy.md); zero for n = 0."""
+        out = vec3(zero, zero, zero)
+        s1 = wp.abs(n[0]) + wp.abs(n[1]) + wp.abs(n[2])
+        if s1 > zero:
+            half_r = shade.table_half
+            h = half_r / s1
+            px = n[0] * h  # the map's point, scaled to [-R/2, R/2]
+            py = n[1] * h
+            # the lower half folds onto the square's corners (selects, not a branch: its side is random)
+            lower = n[2] < zero
+            qx = wp.where(lower, wp.where(px < zero, -one, one) * (half_r - wp.abs(py)), px)
+            py = wp.where(lower, wp.where(py < zero, -one, one) * (half_r - wp.abs(px)), py)
+            res = shade.table_res
+            i = wp.clamp(int(qx + half_r + dtype(0.5)), 0, res)  # (a NaN normal would still index inside)
+            j = wp.clamp(int(py + half_r + dtype(0.5)), 0, res)
+            a = 2 * (j * (res + 1) + i)
+            if wp.static(diffuse):
+                out = wp.cw_mul(shade.table[a], c)
+            if wp.static(specular):
+                out = out + shade.table[a + 1]
+        return out
+
+    @wp.func
+    def shadowed_directional_lights(lights: T.LightsArg, n: vec3, view_dir: vec3, c: vec3, shade: T.ShadeArg,
+                                    shadow: wp.array4d(dtype=dtype), cell: wp.vec3i, u: vec3):
+        """directional_lights over the shadowed ones only (the table holds the others)."""
+        out = vec3(zero, zero, zero)
+        for light in range(lights.dir_count):
+            l = wp.max(light, 0)
+            if lights.dir_shadow[l] >= 0:
+                e = lights.dir_e[l] * shadow_at(shadow, lights.dir_shadow[l], cell, u, shade.shadow_multiple)
+                out = out + phong(n, lights.dir_to_light[l], view_dir, c, e, lights.dir_kd[l],
+                                  lights.dir_ks[l], shade)
+        return out
+
     return SimpleNamespace(saturate=saturate, phong=phong, smoothstep=smoothstep, spot_factor=spot_factor,
                            directional_lights=directional_lights, point_lights=point_lights,
-                           spot_lights=spot_lights)
+                           spot_lights=spot_lights, power=power, table_direction=table_direction,
+                           table_terms=table_terms, table_shading=table_shading,
+                           shadowed_directional_lights=shadowed_directional_lights)
 
 
 @functools.cache
@@ -173,7 +254,9 @@ def shade_funcs(effects: EffectSet):
     T = types_for(dtype)
     vec3 = T.vec3
     zero = dtype(0.0)
-    L = light_funcs(dtype, effects.diffuse, effects.specular, getattr(effects, "shadows", False))
+    shadows = getattr(effects, "shadows", False)
+    table = effects.directional and getattr(effects, "shading_table", False)
+    L = light_funcs(dtype, effects.diffuse, effects.specular, shadows)
 
     @wp.func
     def shade_sample(c: vec3, p_world: vec3, n: vec3, view_dir: vec3, lights: T.LightsArg, shade: T.ShadeArg,
@@ -184,8 +267,13 @@ def shade_funcs(effects: EffectSet):
         out = vec3(zero, zero, zero)
         if wp.static(effects.ambient):
             out = shade.ka * wp.cw_mul(c, lights.ambient_e)
-        if wp.static(effects.directional):
+        if wp.static(effects.directional and not table):
             out = out + L.directional_lights(lights, n, view_dir, c, shade, shadow, cell, u)
+        if wp.static(table):
+            # the unshadowed directional lights from the frame's table (one view direction), the shadowed exactly
+            out = out + L.table_shading(n, c, shade)
+            if wp.static(shadows):
+                out = out + L.shadowed_directional_lights(lights, n, view_dir, c, shade, shadow, cell, u)
         if wp.static(effects.point):
             out = out + L.point_lights(lights, p_world, n, view_dir, c, shade, shadow, cell, u)
         if wp.static(effects.spot):

@@ -29,7 +29,7 @@ import math
 
 import warp as wp
 
-from .interp import sample_funcs
+from .interp import sample_funcs, value_dtype
 from .transfer import transfer_funcs
 from .types import types_for
 
@@ -38,15 +38,16 @@ _LOG_NEGLIGIBLE = math.log(NEGLIGIBLE)
 
 
 @functools.cache
-def segment_funcs(dtype, grid_kind: str):
+def segment_funcs(dtype, grid_kind: str, value_type: str = ""):
     T = types_for(dtype)
     S = sample_funcs(dtype, grid_kind)
     TF = transfer_funcs(dtype)
+    value_t = value_dtype(dtype, value_type)
     vec3 = T.vec3
     big = wp.float64(1.0e300)
 
     @wp.func
-    def segment(grid: T.GridArg, values: wp.array3d(dtype=dtype), visible: wp.array3d(dtype=wp.uint8),
+    def segment(grid: T.GridArg, values: wp.array3d(dtype=value_t), visible: wp.array3d(dtype=wp.uint8),
                 tf: T.TransferArg, p_local: vec3, dir_local: vec3, length: wp.float64, step_world: wp.float64,
                 inv_ref_length: wp.float64):
         """exp(-integral of tau) over ``length`` world units from p along dir_local (local per world length);
@@ -62,7 +63,7 @@ def segment_funcs(dtype, grid_kind: str):
                 p = p_local + dtype((wp.float64(m) + wp.float64(0.5)) * h) * dir_local
                 cell = S.cell_of(p, grid)
                 if visible[cell[0], cell[1], cell[2]] != wp.uint8(0):
-                    v = S.trilinear(values, cell, S.fraction_in(p, cell, grid))
+                    v = S.trilinear_value(values, cell, S.fraction_in(p, cell, grid))
                     prod = prod * (wp.float64(1.0) - wp.min(wp.float64(TF.transfer_opacity(tf, v)), wp.float64(1.0)))
                     if prod < floor:  # also an opaque sample (prod 0)
                         prod = wp.float64(0.0)
@@ -87,14 +88,15 @@ def segment_funcs(dtype, grid_kind: str):
 
 
 @functools.cache
-def shadow_kernel(dtype, grid_kind: str):
+def shadow_kernel(dtype, grid_kind: str, value_type: str = ""):
     T = types_for(dtype)
-    segment, exit_length = segment_funcs(dtype, grid_kind)
+    segment, exit_length = segment_funcs(dtype, grid_kind, value_type)
+    value_t = value_dtype(dtype, value_type)
     vec3 = T.vec3
     big = wp.float64(1.0e300)
 
     @wp.kernel(enable_backward=False, module="unique")
-    def transmittance_to_light(grid: T.GridArg, values: wp.array3d(dtype=dtype),
+    def transmittance_to_light(grid: T.GridArg, values: wp.array3d(dtype=value_t),
                                visible: wp.array3d(dtype=wp.uint8), tf: T.TransferArg,
                                xs: wp.array(dtype=dtype), ys: wp.array(dtype=dtype), zs: wp.array(dtype=dtype),
                                world_from_grid: T.mat33, world_t: vec3, grid_from_world: T.mat33,
@@ -122,12 +124,13 @@ def shadow_kernel(dtype, grid_kind: str):
 
 
 @functools.cache
-def sheared_kernels(dtype, grid_kind: str):
+def sheared_kernels(dtype, grid_kind: str, value_type: str = ""):
     """The sheared sweep of a directional light (rendering model §13): rays along the light, one per node of a
     uniform transverse lattice at the light's face, marched layer by layer (no resampling along the way), then
     each node's value bilinear between the 4 rays around it in its own layer."""
     T = types_for(dtype)
-    segment, exit_length = segment_funcs(dtype, grid_kind)
+    segment, exit_length = segment_funcs(dtype, grid_kind, value_type)
+    value_t = value_dtype(dtype, value_type)
     vec3 = T.vec3
     one = dtype(1.0)
 
@@ -166,7 +169,7 @@ def sheared_kernels(dtype, grid_kind: str):
         return wp.vec2d(r0, r1)
 
     @wp.kernel(enable_backward=False, module="unique")
-    def ray_layer(grid: T.GridArg, values: wp.array3d(dtype=dtype), visible: wp.array3d(dtype=wp.uint8),
+    def ray_layer(grid: T.GridArg, values: wp.array3d(dtype=value_t), visible: wp.array3d(dtype=wp.uint8),
                   tf: T.TransferArg, dir_local: vec3,
                   step_world: wp.float64, inv_ref_length: wp.float64, major: int, ax_b: int, ax_c: int,
                   x_a: dtype, to_prev: wp.float64, org_b: dtype, org_c: dtype, d_b: dtype, d_c: dtype,

@@ -25,7 +25,7 @@ import warp as wp
 
 from .empty_space import BRICK_CELLS
 from .gradient import normal_funcs, sample_gradient_func
-from .interp import sample_funcs
+from .interp import sample_funcs, value_dtype
 from .keys import GRID_UNIFORM, EffectSet
 from .lighting import shade_funcs
 from .preintegrate import preintegrate_funcs
@@ -457,7 +457,7 @@ def blend_sample_func(dtype, blend: str):
 @functools.cache
 def advance_func(dtype, grid_kind: str = GRID_UNIFORM, skip_empty: bool = True, orthographic: bool = False,
                  serial: bool = False, segments: bool = False, blend: str = "composite", fused_blend: bool = False,
-                 nearest: bool = False, color_field: bool = False):
+                 nearest: bool = False, color_field: bool = False, value_type: str = ""):
     """Process 2 for plane k: keep the active pixels, list the live samples (atomic slots) and their cells.
 
     Candidates are last plane's active pixels plus the entrants whose plane range starts
@@ -487,6 +487,7 @@ def advance_func(dtype, grid_kind: str = GRID_UNIFORM, skip_empty: bool = True, 
     """
     T = types_for(dtype)
     f = sample_funcs(dtype, grid_kind)
+    value_t = value_dtype(dtype, value_type)  # the volume's values: the precision's float or an integer type
     bucket_test = skip_empty and grid_kind != GRID_UNIFORM and not segments
     blend_sample = blend_sample_func(dtype, blend)
 
@@ -506,7 +507,7 @@ def advance_func(dtype, grid_kind: str = GRID_UNIFORM, skip_empty: bool = True, 
     @wp.func
     def advance_plane(plane: int, worker: int, stride: int, grid: T.GridArg, rays: T.RayArg,
                       cell_visible: wp.array3d(dtype=wp.uint8), lists: T.ListArg,
-                      cell_bound: wp.array3d(dtype=dtype), values: wp.array3d(dtype=dtype),
+                      cell_bound: wp.array3d(dtype=dtype), values: wp.array3d(dtype=value_t),
                       color_values: wp.array3d(dtype=dtype), shade: T.ShadeArg):
         half = lists.live.shape[0]  # the active list's two halves: even planes read the first
         active_in = (plane % 2) * half
@@ -580,9 +581,9 @@ def advance_func(dtype, grid_kind: str = GRID_UNIFORM, skip_empty: bool = True, 
                 value = dtype(0.0)
                 if wp.static(nearest):
                     node = f.nearest_node(cell, u)
-                    value = values[node[0], node[1], node[2]]
+                    value = dtype(values[node[0], node[1], node[2]])
                 else:
-                    value = f.trilinear(values, cell, u)
+                    value = f.trilinear_value(values, cell, u)
                 color_value = value
                 if wp.static(color_field):  # colour from the second field, at the same sample
                     color_value = f.trilinear(color_values, cell, u)
@@ -610,6 +611,14 @@ def advance_func(dtype, grid_kind: str = GRID_UNIFORM, skip_empty: bool = True, 
 
 # ------------------------------------------------------------------ processes 2-4 over the list: shade and composite
 
+def node_dtype(effects: EffectSet):
+    """The node-gradient volume's element type for ``effects``: vec4h for float16 storage, else (gradient, value)
+    in the precision."""
+    if getattr(effects, "gradient_storage", "exact") == "float16":
+        return wp.vec4h
+    return types_for(DTYPES[effects.precision]).vec4
+
+
 @functools.cache
 def shade_func(effects: EffectSet):
     """The fused list work of one plane: processes 2 (reconstruction), 3 and 4.
@@ -625,7 +634,7 @@ def shade_func(effects: EffectSet):
     S = sample_funcs(dtype, effects.grid)
     TF = transfer_funcs(dtype)
     shading_normal = normal_funcs(dtype)
-    sample_gradient = sample_gradient_func(dtype, effects.grid, effects.gradient)
+    sample_gradient = sample_gradient_func(dtype, effects.grid, effects.gradient, getattr(effects, "value_type", ""))
     shade_sample = shade_funcs(effects)
     nearest = effects.interpolation == "nearest"
     paper = effects.compositing == "paper"
@@ -637,6 +646,12 @@ def shade_func(effects: EffectSet):
     color_field = getattr(effects, "color_field", False)
     gradients = normals or gop
     fused_nodes = gradients and not nearest and effects.gradient == "paper"
+    transfer_table = getattr(effects, "transfer_table", False)  # RenderSettings.transfer_table (point samples)
+    # RenderSettings(gradient_storage="float16"): the node gradients are vec4h over grid.gradient_scale, and the
+    # value comes from the values (the fused fetch would round it)
+    half_nodes = getattr(effects, "gradient_storage", "exact") == "float16"
+    node_t = node_dtype(effects)
+    value_t = value_dtype(dtype, getattr(effects, "value_type", ""))
     ortho = effects.projection == "orthographic"
     single = dtype is wp.float32
     blend_sample = blend_sample_func(dtype, blend)
@@ -648,21 +663,23 @@ def shade_func(effects: EffectSet):
         rays.last_plane[pixel] = plane
 
     @wp.func
-    def gradient_at(grid: T.GridArg, values: wp.array3d(dtype=dtype), nodes: wp.array3d(dtype=T.vec4),
+    def gradient_at(grid: T.GridArg, values: wp.array3d(dtype=value_t), nodes: wp.array3d(dtype=node_t),
                     p_grid: vec3, cell: wp.vec3i, u: vec3, q: T.vec4, node: wp.vec3i):
         """The sample's grid-local gradient (rendering model §3; zero when the variant needs none)."""
         g = vec3(zero, zero, zero)
         if wp.static(gradients):
             g = vec3(q[0], q[1], q[2])
             if wp.static(nearest):
-                nq = nodes[node[0], node[1], node[2]]
+                nq = T.vec4(nodes[node[0], node[1], node[2]])
                 g = vec3(nq[0], nq[1], nq[2])
             elif wp.static(not fused_nodes):
                 g = sample_gradient(values, nodes, grid, cell, u, p_grid)
+            if wp.static(half_nodes):
+                g = g * grid.gradient_scale  # a power of two: exact
         return g
 
     @wp.func
-    def sample_normal(grid: T.GridArg, values: wp.array3d(dtype=dtype), nodes: wp.array3d(dtype=T.vec4),
+    def sample_normal(grid: T.GridArg, values: wp.array3d(dtype=value_t), nodes: wp.array3d(dtype=node_t),
                       shade: T.ShadeArg, rays: T.RayArg, pixel: int, t_plane: dtype, step_grid_same: vec3,
                       cell: wp.vec3i, u: vec3, q: T.vec4, node: wp.vec3i, view_dir: vec3):
         """The sample's shading normal (rendering model §3; zero when the variant needs none)."""
@@ -673,7 +690,7 @@ def shade_func(effects: EffectSet):
         return n
 
     @wp.func
-    def live_gradient(grid: T.GridArg, values: wp.array3d(dtype=dtype), nodes: wp.array3d(dtype=T.vec4),
+    def live_gradient(grid: T.GridArg, values: wp.array3d(dtype=value_t), nodes: wp.array3d(dtype=node_t),
                       rays: T.RayArg, pixel: int, t_plane: dtype, step_grid_same: vec3, cell: wp.vec3i, u: vec3,
                       q: T.vec4, node: wp.vec3i):
         """gradient_at for a listed sample: its point is formed only where the gradient mode reads it."""
@@ -686,7 +703,7 @@ def shade_func(effects: EffectSet):
         return gradient_at(grid, values, nodes, p_grid, cell, u, q, node)
 
     @wp.func
-    def sample_at(grid: T.GridArg, values: wp.array3d(dtype=dtype), nodes: wp.array3d(dtype=T.vec4), p: vec3):
+    def sample_at(grid: T.GridArg, values: wp.array3d(dtype=value_t), nodes: wp.array3d(dtype=node_t), p: vec3):
         """(value, gradient) at a grid-local point in the domain, as a live sample's (process 2)."""
         cell = S.cell_of(p, grid)
         u = S.fraction_in(p, cell, grid)
@@ -695,12 +712,15 @@ def shade_func(effects: EffectSet):
         value = zero
         if wp.static(nearest):
             node = S.nearest_node(cell, u)
-            value = values[node[0], node[1], node[2]]
+            value = dtype(values[node[0], node[1], node[2]])
+        elif wp.static(fused_nodes and half_nodes):
+            q = S.trilinear_vec4(nodes, cell, u)
+            value = S.trilinear_value(values, cell, u)
         elif wp.static(fused_nodes):
             q = S.trilinear(nodes, cell, u)
             value = q[3]
         else:
-            value = S.trilinear(values, cell, u)
+            value = S.trilinear_value(values, cell, u)
         return value, gradient_at(grid, values, nodes, p, cell, u, q, node)
 
     @wp.func
@@ -714,7 +734,7 @@ def shade_func(effects: EffectSet):
         return t_new
 
     @wp.func
-    def shade_segments(plane: int, grid: T.GridArg, values: wp.array3d(dtype=dtype), nodes: wp.array3d(dtype=T.vec4),
+    def shade_segments(plane: int, grid: T.GridArg, values: wp.array3d(dtype=value_t), nodes: wp.array3d(dtype=node_t),
                        tf: T.TransferArg, lights: T.LightsArg, shade: T.ShadeArg, rays: T.RayArg, lists: T.ListArg,
                        pixel: int, value: dtype, color_values: wp.array3d(dtype=dtype), cell: wp.vec3i, u: vec3,
                        q: T.vec4,
@@ -804,8 +824,58 @@ def shade_func(effects: EffectSet):
         return TF.at_knots(tf.gop_g, i, w)
 
     @wp.func
-    def shade_plane(plane: int, worker: int, stride: int, grid: T.GridArg, values: wp.array3d(dtype=dtype),
-                    nodes: wp.array3d(dtype=T.vec4), tf: T.TransferArg, lights: T.LightsArg, shade: T.ShadeArg,
+    def point_transfer(tf: T.TransferArg, value: dtype):
+        """(a, 1 - a in float64, knot interval, weight, rgba, ln(1 - a)) of a point sample: one knot search on
+        the merged knots, or with RenderSettings.transfer_table the baked table (rgba and ln(1 - a) only)."""
+        knot = int(0)
+        w = zero
+        rgba = T.vec4(zero, zero, zero, zero)
+        lt = zero
+        a = zero
+        if wp.static(transfer_table):
+            rgba, lt = TF.table_at(tf, value)
+            a = rgba[3]
+        else:
+            knot, w = TF.merged_interval(tf, value)
+            a = TF.at_knots(tf.merged_a, knot, w)
+        tr = wp.float64(1.0) - wp.float64(a)
+        if wp.static(not transfer_table):
+            if a > dtype(0.5):  # 1 - a formed in float64 at the knots: full precision near a = 1
+                tr = wp.float64(TF.at_knots(tf.merged_t, knot, w))
+        return a, tr, knot, w, rgba, lt
+
+    @wp.func
+    def point_color(tf: T.TransferArg, color_values: wp.array3d(dtype=dtype), cell: wp.vec3i, u: vec3, knot: int,
+                    w: dtype, rgba: T.vec4):
+        """The sample's TF colour: at its own value (point_transfer's knot and weight, or table rgba), or at
+        the colour field's value (rendering model §13)."""
+        if wp.static(color_field and transfer_table):
+            c_rgba, c_lt = TF.table_at(tf, S.trilinear(color_values, cell, u))
+            return vec3(c_rgba[0], c_rgba[1], c_rgba[2])
+        elif wp.static(color_field):
+            c_knot, c_w = TF.merged_interval(tf, S.trilinear(color_values, cell, u))
+            return TF.at_knots(tf.merged_rgb, c_knot, c_w)
+        elif wp.static(transfer_table):
+            return vec3(rgba[0], rgba[1], rgba[2])
+        return TF.at_knots(tf.merged_rgb, knot, w)
+
+    @wp.func
+    def corrected_transparency(a: dtype, tr: wp.float64, lt: dtype, segment_ratio: dtype, ratio: wp.float64):
+        """A = (1 - a)^(LEN / L_ref) (rendering model §4); from the table's ln(1 - a), exp(ratio ln(1 - a))."""
+        if wp.static(transfer_table):
+            x = segment_ratio * lt
+            if x > dtype(-1e-3):  # faint media in float64, as below
+                return wp.exp(wp.float64(x))
+            return wp.float64(wp.exp(x))
+        if wp.static(single):
+            # float32 is exact enough unless 1 - a sits within a few ulps of 1 (faint media)
+            if a > dtype(1e-3):
+                return wp.float64(wp.pow(dtype(tr), segment_ratio))
+        return wp.pow(tr, ratio)
+
+    @wp.func
+    def shade_plane(plane: int, worker: int, stride: int, grid: T.GridArg, values: wp.array3d(dtype=value_t),
+                    nodes: wp.array3d(dtype=node_t), tf: T.TransferArg, lights: T.LightsArg, shade: T.ShadeArg,
                     rays: T.RayArg, lists: T.ListArg, color_values: wp.array3d(dtype=dtype),
                     shadow: wp.array4d(dtype=dtype)):
         t_plane = lists.plane_depth[plane]
@@ -825,12 +895,15 @@ def shade_func(effects: EffectSet):
             q = T.vec4(zero, zero, zero, zero)
             if wp.static(nearest):
                 node = S.nearest_node(cell, u)
-                value = values[node[0], node[1], node[2]]
+                value = dtype(values[node[0], node[1], node[2]])
+            elif wp.static(fused_nodes and half_nodes):
+                q = S.trilinear_vec4(nodes, cell, u)  # the float16 node gradients, widened
+                value = S.trilinear_value(values, cell, u)
             elif wp.static(fused_nodes):
                 q = S.trilinear(nodes, cell, u)  # value and paper gradient from one fetch of 8 nodes
                 value = q[3]
             else:
-                value = S.trilinear(values, cell, u)
+                value = S.trilinear_value(values, cell, u)
             if wp.static(blend != "composite"):
                 color_value = value
                 if wp.static(color_field):  # colour from the second field, at the same sample
@@ -846,12 +919,7 @@ def shade_func(effects: EffectSet):
                                cell, u, q, node, view_same, ratio_same, step_world_same, step_grid_same, shadow)
                 continue
 
-            # one knot search for opacity, 1 - opacity and colour (the merged knots)
-            knot, w = TF.merged_interval(tf, value)
-            a = TF.at_knots(tf.merged_a, knot, w)
-            tr = wp.float64(1.0) - wp.float64(a)  # 1 - a
-            if a > dtype(0.5):
-                tr = wp.float64(TF.at_knots(tf.merged_t, knot, w))
+            a, tr, knot, w, rgba, lt = point_transfer(tf, value)
             g = vec3(zero, zero, zero)  # gradient opacity's gradient, the normal's too
             if wp.static(gop):
                 if a > zero:
@@ -860,18 +928,15 @@ def shade_func(effects: EffectSet):
                     if factor < dtype(1.0):
                         a = a * factor
                         tr = wp.float64(1.0) - wp.float64(a)
+                        if wp.static(transfer_table):
+                            lt = wp.log(dtype(tr))
             t_old = rays.transmittance[pixel]  # float64 at both precisions
             segment_ratio = ratio_same
             if wp.static(not ortho):
                 segment_ratio = rays.segment_ratio[pixel]
             ratio = wp.float64(segment_ratio)
             if a > zero:
-                c = vec3(zero, zero, zero)
-                if wp.static(color_field):  # colour from the second field, at the same sample (§13)
-                    c_knot, c_w = TF.merged_interval(tf, S.trilinear(color_values, cell, u))
-                    c = TF.at_knots(tf.merged_rgb, c_knot, c_w)
-                else:
-                    c = TF.at_knots(tf.merged_rgb, knot, w)
+                c = point_color(tf, color_values, cell, u, knot, w, rgba)
                 view_dir = view_same
                 if wp.static(not ortho):
                     view_dir = rays.view_dir[pixel]
@@ -890,15 +955,7 @@ def shade_func(effects: EffectSet):
                 if wp.static(paper):
                     rays.color[pixel] = rays.color[pixel] + i64 * (wp.float64(a) * t_old)
                 else:
-                    big_a = wp.float64(0.0)
-                    if wp.static(single):
-                        # float32 is exact enough unless 1 - a sits within a few ulps of 1 (faint media)
-                        if a > dtype(1e-3):
-                            big_a = wp.float64(wp.pow(dtype(tr), segment_ratio))
-                        else:
-                            big_a = wp.pow(tr, ratio)
-                    else:
-                        big_a = wp.pow(tr, ratio)
+                    big_a = corrected_transparency(a, tr, lt, segment_ratio, ratio)
                     rays.color[pixel] = rays.color[pixel] + i64 * ((wp.float64(1.0) - big_a) * t_old)
                     t_new = t_old * big_a
                     rays.transmittance[pixel] = t_new
@@ -1034,6 +1091,8 @@ def tile_kernel(effects: EffectSet, skip_empty: bool, leap: bool = False):
     advance_plane = advance_func(dtype, effects.grid, skip_empty, effects.projection == "orthographic", serial=True,
                                  segments=segments, **effects.advance_blend_keys())
     shade_plane = shade_func(effects)
+    node_t = node_dtype(effects)
+    value_t = value_dtype(dtype, getattr(effects, "value_type", ""))
     # and C = 0, T = 1 for the next frame that keeps the rays
     resolve_pixels = resolve_func(dtype, True, getattr(effects, "blend", "composite"),
                                   getattr(effects, "gradient_opacity", False))
@@ -1047,8 +1106,8 @@ def tile_kernel(effects: EffectSet, skip_empty: bool, leap: bool = False):
         grid: T.GridArg,
         cell_visible: wp.array3d(dtype=wp.uint8),
         cell_bound: wp.array3d(dtype=dtype),  # mip/minip: the cells' maxima/minima, else a placeholder
-        values: wp.array3d(dtype=dtype),
-        nodes: wp.array3d(dtype=T.vec4),
+        values: wp.array3d(dtype=value_t),
+        nodes: wp.array3d(dtype=node_t),
         color_values: wp.array3d(dtype=dtype),  # the colour field (rendering model §13), else a placeholder
         shadow: wp.array4d(dtype=dtype),  # per shadowed light, its transmittance at the nodes (§13)
         tf: T.TransferArg,

@@ -84,6 +84,18 @@ def transfer_funcs(dtype):
                 m = wp.max(m, tf.opacity_a[i])
         return m
 
+    @wp.func
+    def table_at(tf: T.TransferArg, value: dtype):
+        """(rgba, ln(1 - a)) from the baked table (RenderSettings.transfer_table): no search, linear between
+        entries, clamped at the ends as the knots are."""
+        f = wp.clamp((lookup_position(tf, value) - tf.table_lo) * tf.table_inv_h, dtype(0.0),
+                     dtype(tf.table_last + 1))  # clamped first: int() of a huge float is undefined
+        i = wp.min(int(f), tf.table_last)  # f >= 0: int() is floor
+        w = wp.min(f - dtype(i), one)
+        j = wp.max(i, 0)  # an index the compiler sees is >= 0: no negative-index wrapping
+        rgba = tf.table_rgba[j] * (one - w) + tf.table_rgba[j + 1] * w
+        return rgba, tf.table_lt[j] * (one - w) + tf.table_lt[j + 1] * w
+
     return SimpleNamespace(transfer_opacity=transfer_opacity, max_opacity=max_opacity,
                            merged_interval=merged_interval, at_knots=at_knots, lookup_position=lookup_position,
-                           knot_interval=knot_interval)
+                           knot_interval=knot_interval, table_at=table_at)

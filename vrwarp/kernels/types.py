@@ -22,7 +22,7 @@ def types_for(dtype) -> SimpleNamespace:
     mat33 = wp.types.matrix((3, 3), dtype)
     GridArg = _grid_struct(dtype, vec3)
     ViewArg = _view_struct(dtype, vec3, mat33)
-    TransferArg = _transfer_struct(dtype, vec3)
+    TransferArg = _transfer_struct(dtype, vec3, vec4)
     LightsArg, ShadeArg = _lighting_structs(dtype, vec3, mat33)
     RayArg, ListArg = _tile_structs(dtype, vec3)
     return SimpleNamespace(dtype=dtype, vec3=vec3, vec4=vec4, mat33=mat33, RayArg=RayArg, ListArg=ListArg, GridArg=GridArg, ViewArg=ViewArg,
@@ -65,6 +65,9 @@ def _grid_struct(dtype, vec3):
         brick_visible: wp.array3d(dtype=wp.uint8)
         cell_visible: wp.array3d(dtype=wp.uint8)
         leap: wp.int32  # 1: this frame leaps (the driver decides from the share of visible bricks)
+        # RenderSettings(gradient_storage="float16"): the stored node gradients are the true ones over this
+        # power of two (so that every gradient above g_eps is a normal float16 number); 1 otherwise
+        gradient_scale: dtype
 
     return GridArg
 
@@ -101,7 +104,7 @@ def _view_struct(dtype, vec3, mat33):
     return ViewArg
 
 
-def _transfer_struct(dtype, vec3):
+def _transfer_struct(dtype, vec3, vec4):
     @wp.struct
     class TransferArg:
         opacity_x: wp.array(dtype=dtype)  # the opacity knots (empty-space skipping: max opacity on a range)
@@ -135,6 +138,14 @@ def _transfer_struct(dtype, vec3):
         gop_g: wp.array(dtype=dtype)
         gop_inv_width: wp.array(dtype=dtype)
         gop_step: wp.int32
+        # RenderSettings.transfer_table (an approximation): colour and opacity (rgba), and ln(1 - a) floored at
+        # device.args.TABLE_LN_FLOOR, at N evenly spaced lookup positions lo + k / inv_h, linear between them;
+        # a 2-entry placeholder when off
+        table_rgba: wp.array(dtype=vec4)
+        table_lt: wp.array(dtype=dtype)
+        table_lo: dtype
+        table_inv_h: dtype
+        table_last: wp.int32  # N - 2: the last interval
 
     return TransferArg
 
@@ -189,6 +200,11 @@ def _lighting_structs(dtype, vec3, mat33):
         value_min: dtype  # the volume's smallest and largest value: a MIP (MinIP) ray that meets one is done
         value_max: dtype
         shadow_multiple: wp.int32  # the shadow volume's parts per data cell and axis (RenderSettings.shadow_resolution)
+        # RenderSettings.shading = "table": the frame's (D, S) at the (R + 1)^2 nodes of an octahedral map of
+        # normal directions (lighting.table_shading; a 2-entry placeholder when the variant reads none)
+        table: wp.array(dtype=vec3)
+        table_res: wp.int32  # R
+        table_half: dtype  # R / 2
 
     return LightsArg, ShadeArg
 
