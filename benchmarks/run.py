@@ -1,6 +1,7 @@
 """vrwarp's benchmark suite, with peers in the same run (not part of the tests).
 
     python benchmarks/run.py [--quick] [--csv out.csv] [--peers vtk,numpy] [--scenes 1,2,3,4]
+                             [--approx transfer_table=4096,shading=table]
 
 Scenes
   1  paper     the paper's work unit: silicon 48^3, 250x250, 72 samples per ray, ambient + 1 directional
@@ -18,6 +19,10 @@ set to a new temporary folder); the measuring process then starts with that fill
 which gives "process start -> first frame, warm cache". Afterwards: a pixels x samples
 sweep of vrwarp (3 image sizes x 3 sample counts) with a least-squares line
 ms = a + b * W*H*N.
+
+``--approx K=V,...`` adds a second vrwarp process whose settings carry these opt-in approximations
+(RenderSettings.shading / transfer_table / gradient_storage, docs/accuracy.md), interleaved with the
+rest, and reports its ratio to VTK and its PSNR against the exact vrwarp frame.
 
 Peers need ``pip install -r benchmarks/requirements.txt`` (vtk, psutil); the suite skips a peer
 whose package is missing and says so.
@@ -148,7 +153,17 @@ def _process_age() -> float:
 _T_IMPORT = time.perf_counter()
 
 
-def worker(system: str, sid: int, threads: int | None, once: bool) -> int:
+def parse_approx(text: str | None) -> dict:
+    """``"transfer_table=4096,shading=table"`` -> RenderSettings changes (whole numbers as ints)."""
+    out = {}
+    for item in (text or "").split(","):
+        if item.strip():
+            key, _, value = item.partition("=")
+            out[key.strip()] = int(value) if value.strip().isdigit() else value.strip()
+    return out
+
+
+def worker(system: str, sid: int, threads: int | None, once: bool, approx: str | None = None) -> int:
     # the protocol owns the real stdout; anything libraries print goes to stderr
     proto = os.fdopen(os.dup(1), "w", buffering=1)
     os.dup2(2, 1)
@@ -157,9 +172,13 @@ def worker(system: str, sid: int, threads: int | None, once: bool) -> int:
         proto.write(json.dumps(obj) + "\n")
         proto.flush()
 
-    scene, settings, source = build(sid, threads if system == "vrwarp" else None)
+    scene, settings, source = build(sid, threads if system.startswith("vrwarp") else None)
     info: dict = {"source": source}
-    if system == "vrwarp":
+    if system == "vrwarp-approx":
+        import dataclasses
+
+        settings = dataclasses.replace(settings, **parse_approx(approx))
+    if system.startswith("vrwarp"):
         import vrwarp as vr
         from bench import machine
 
@@ -270,9 +289,9 @@ def sweep_worker(sizes, spps, frames: int) -> int:
 
 class Worker:
     def __init__(self, system: str, sid: int, threads: int | None, frames: int, env: dict | None = None,
-                 once: bool = False, log=None):
+                 once: bool = False, log=None, approx: str | None = None):
         self.system, self.sid, self.threads, self.frames = system, sid, threads, frames
-        self.label = {"vrwarp": "vrwarp", "vtk": "VTK", "numpy": "NumPy"}[system]
+        self.label = {"vrwarp": "vrwarp", "vrwarp-approx": "vrwarp approx", "vtk": "VTK", "numpy": "NumPy"}[system]
         if system != "numpy":
             self.label += f" {threads or os.cpu_count()}t"
         cmd = [sys.executable, str(Path(__file__).resolve()), "--worker", system, "--scene", str(sid)]
@@ -280,6 +299,8 @@ class Worker:
             cmd += ["--threads", str(threads)]
         if once:
             cmd += ["--once"]
+        if approx:
+            cmd += ["--approx", approx]
         self.proc = subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=log or subprocess.DEVNULL,
                                      text=True, bufsize=1, env=dict(os.environ, **(env or {})), cwd=str(REPO))
         self.times: list[float] = []
@@ -359,6 +380,8 @@ def run_scene(sid: int, args, log, tmp: Path) -> tuple[list[dict], dict]:
             extra["vtk_version"] = workers[-1].ready["vtk"]
         if "numpy" in args.peers:
             workers.append(Worker("numpy", sid, None, np_frames, log=log))
+        if args.approx:
+            workers.append(Worker("vrwarp-approx", sid, None, frames, env=env, log=log, approx=args.approx))
         if sid in args.single_thread_scenes:
             workers.append(Worker("vrwarp", sid, 1, frames, env=env, log=log))
             if "vtk" in args.peers:
@@ -383,6 +406,9 @@ def run_scene(sid: int, args, log, tmp: Path) -> tuple[list[dict], dict]:
                 w.ask(f"image {path}")
                 imgs[w.system] = np.load(path)
         ours = imgs["vrwarp"]
+        if "vrwarp-approx" in imgs:
+            mse = float(np.mean((imgs["vrwarp-approx"][..., :3].astype(np.float64) - ours[..., :3]) ** 2))
+            extra["approx_psnr_db"] = float("inf") if mse == 0 else 10.0 * np.log10(1.0 / mse)
         if "numpy" in imgs:
             d = np.abs(imgs["numpy"] - ours).max(axis=2)
             extra["numpy_max_abs_diff"] = float(d.max())
@@ -497,6 +523,16 @@ def print_report(rows, extras, sweep, fit, header):
               f"| {e['warm_start_first_frame_s']:.2f} (render call {e['warm_start_first_render_ms'] / 1e3:.2f}) "
               f"| {sci(e.get('numpy_max_abs_diff'))} ({e.get('numpy_pixels_over_1e-3', '–')} px > 1e-3) "
               f"| {fmt(e.get('vtk_mean_abs_rgb'), 4)} | {e['load_start']} / {e.get('load_end', '?')} |")
+    approx = [(sid, d) for sid, d in by.items() if f"vrwarp approx {ncpu}t" in d]
+    if approx:
+        print()
+        print("| scene | vrwarp approx ms (med / min) | approx / exact vrwarp | approx / VTK 2t | PSNR vs exact dB |")
+        print("|---|---|---|---|---|")
+        for sid, d in approx:
+            a, v, k = d[f"vrwarp approx {ncpu}t"], d[f"vrwarp {ncpu}t"], d.get("VTK 2t")
+            rk = f"{a['median_ms'] / k['median_ms']:.2f}" if k else "–"
+            print(f"| {SHORT[sid]} | {a['median_ms']:.1f} / {a['min_ms']:.1f} | {a['median_ms'] / v['median_ms']:.3f} "
+                  f"| {rk} | {fmt(extras[sid].get('approx_psnr_db'), 1)} |")
     singles = [(sid, d) for sid, d in by.items() if "vrwarp 1t" in d]
     if singles:
         print()
@@ -533,6 +569,8 @@ def main(argv=None) -> int:
     p.add_argument("--numpy-big-frames", type=int, default=3, help="NumPy timed frames on scenes 3 and 4")
     p.add_argument("--no-sweep", action="store_true", help="skip the pixels x samples sweep")
     p.add_argument("--images", help="also write vtk_vs_vrwarp_<scene>.png for scenes 2-4 into this folder")
+    p.add_argument("--approx", metavar="K=V,...",
+                   help="also time vrwarp with these opt-in approximations, e.g. transfer_table=4096")
     p.add_argument("--worker", help=argparse.SUPPRESS)
     p.add_argument("--scene", type=int, help=argparse.SUPPRESS)
     p.add_argument("--threads", type=int, help=argparse.SUPPRESS)
@@ -544,7 +582,7 @@ def main(argv=None) -> int:
         sizes, spps, frames = json.loads(args.sweep_args)
         return sweep_worker(sizes, spps, frames)
     if args.worker:
-        return worker(args.worker, args.scene, args.threads, args.once)
+        return worker(args.worker, args.scene, args.threads, args.once, args.approx)
 
     args.frames = args.frames or (3 if args.quick else 15)
     if args.quick:
