@@ -136,6 +136,10 @@ def suite_levers(frames: int) -> list[dict]:
         "no brick leaping": (full, {"brick_leaping": False}),
         "rays set up every frame (none kept from the last)": (full, {"keep_rays": False}),
         "one launch per process and plane (no tile launch)": (full, {"fused_sweep": False}),
+        # the opt-in approximations (docs/accuracy.md gives their PSNR), each alone
+        "approximation: transfer_table=4096": (dataclasses.replace(full, transfer_table=4096), {}),
+        "approximation: gradient_storage=float16": (dataclasses.replace(full, gradient_storage="float16"), {}),
+        "approximation: shading=table": (dataclasses.replace(full, shading="table"), {}),
     }
 
     def runner(settings, levers):
