@@ -49,3 +49,12 @@ def test_render_silicon_example(tmp_path):
     run_example("render_silicon.py", "--width", "32", "--height", "24", "--samples-per-ray", "16",
                 "--out", str(tmp_path / "s.png"))
     assert read_image(tmp_path / "s.png")[0].shape == (24, 32, 4)
+
+
+def test_sparse_plume(tmp_path):
+    """A NanoVDB plume in a 128^3 domain (the example's 1024^3 at a test's size), rendered in place."""
+    res = run_example("sparse_plume.py", "--domain", "128", "--frames", "1-2", "--width", "32", "--height", "32",
+                      "--samples-per-ray", "48", "--out", str(tmp_path / "p.####.png"))
+    assert "active voxels" in res.stdout
+    a, _ = read_image(tmp_path / "p.0002.png")
+    assert a.shape == (32, 32, 4) and a[..., 3].max() > 0

@@ -685,7 +685,7 @@ def test_vtk_errors(tmp_path):
 
 
 def test_registry_and_format_for(tmp_path):
-    assert set(READERS) == {"cube", "chgcar", "vtk", "json", "netcdf", "zarr", "nifti"}
+    assert set(READERS) == {"cube", "chgcar", "vtk", "json", "netcdf", "zarr", "nifti", "nvdb"}
     assert format_for("a/b/rho.cube") == "cube" and format_for("x.CUB") == "cube"
     assert format_for("run/CHGCAR") == "chgcar" and format_for("Si.CHGCAR.gz") == "chgcar"
     assert format_for("AECCAR2") == "chgcar" and format_for("x.chgcar") == "chgcar"

@@ -44,7 +44,7 @@ from typing import Callable, Iterable, NamedTuple
 import numpy as np
 
 from .errors import InputError
-from .scene import Scene, UniformGrid, Volume, is_device_array
+from .scene import Scene, UniformGrid, Volume, is_device_array, sparse_world_from_index
 from .settings import RenderSettings
 
 __all__ = ["AnimationResult", "TimeSeries", "render_animation"]
@@ -211,6 +211,10 @@ class TimeSeries:
 
     def _wrap(self, values, what: str) -> Volume:
         if isinstance(values, Volume):
+            if values.sparse and not np.array_equal(self.world_from_grid, np.eye(4)):  # a wp.Volume: its own map kept
+                return Volume(values.values, world_from_grid=self.world_from_grid
+                              @ values.world_from_grid @ np.linalg.inv(sparse_world_from_index(values.values)),
+                              index_bbox=values.index_bbox, value_sample=values.value_sample)
             if not np.array_equal(self.world_from_grid, np.eye(4)):
                 return Volume(values.values, values.grid, world_from_grid=self.world_from_grid @ values.world_from_grid,
                               nonfinite=values.nonfinite)

@@ -64,6 +64,12 @@ def default_scene(volume: Volume, *, colormap: str = "viridis", opacity="ramp", 
 
 
 def _value_range(volume: Volume) -> tuple[float, float] | None:
+    if volume.sparse:  # a wp.Volume: its stored values and background, when sampled
+        if volume.value_sample is None:
+            return None
+        stored, bg = volume.value_sample
+        v = np.append(np.asarray(stored, dtype=np.float64).reshape(-1), float(bg))
+        return float(v.min()), float(v.max())
     v = np.asarray(volume.host_values(), dtype=np.float64)
     v = v[np.isfinite(v)]
     return (float(v.min()), float(v.max())) if v.size else None

@@ -124,6 +124,8 @@ def check_effects(scene: Scene, settings: RenderSettings) -> None:
     """Refuse what the rendering model leaves undefined (§13): pre-integrated segments are integrated over
     the transfer function of one field's value, so neither a colour field nor gradient opacity (which
     varies along a segment with |grad v|) fits them."""
+    if scene.volume.sparse:
+        check_sparse(scene, settings)
     if settings.transfer_table is not None and settings.compositing == "preintegrated":
         raise InputError("RenderSettings.transfer_table: pre-integrated compositing integrates the knots exactly "
                          "and has its own tables; use 'physical' or 'paper' compositing with a transfer table, "
@@ -136,6 +138,22 @@ def check_effects(scene: Scene, settings: RenderSettings) -> None:
     if scene.color_volume is not None:
         raise InputError("RenderSettings.compositing: 'preintegrated' does not support a colour field "
                          "(Scene.color_volume); use 'physical'", field="RenderSettings.compositing")
+
+
+def check_sparse(scene: Scene, settings: RenderSettings) -> None:
+    """Refuse what a wp.Volume (NanoVDB) volume read in place does not support (docs/formats.md, "NanoVDB"):
+    each of these needs a dense per-node or per-cell array."""
+    lit = scene.material.shading and any(getattr(l, "shadows", False) for l in scene.lights)
+    refused = [("Scene.lights", "shadows (a transmittance per node)", lit),
+               ("Scene.color_volume", "a colour field", scene.color_volume is not None),
+               ("RenderSettings.blend", f"blend={settings.blend!r} (per-cell value bounds)",
+                settings.blend in ("mip", "minip")),
+               ("RenderSettings.gradient_storage", "gradient_storage='float16' (no node gradients are stored: "
+                "they are found from lookups)", settings.gradient_storage == "float16")]
+    for field, what, bad in refused:
+        if bad:
+            raise InputError(f"{field}: {what} is not supported for a wp.Volume (NanoVDB) volume; drop it or "
+                             f"render a dense Volume", field=field)
 
 
 def blend_warnings(scene: Scene, settings: RenderSettings) -> list[str]:

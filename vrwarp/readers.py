@@ -11,11 +11,13 @@ from .io.readers import (
     BOHR_IN_ANGSTROM,
     READERS,
     format_for,
+    nanovdb_volume,
     raw_dtype,
     read_array,
     read_chgcar,
     read_cube,
     read_nifti,
+    read_nvdb,
     read_raw_json,
     read_volume,
     read_vtk,
@@ -24,5 +26,5 @@ from .io.readers import (
 
 __all__ = [
     "BOHR_IN_ANGSTROM", "READERS", "format_for", "raw_dtype", "read_array", "read_chgcar", "read_cube",
-    "read_nifti", "read_raw_json", "read_vtk", "read_volume", "read_xarray",
+    "read_nifti", "read_raw_json", "read_vtk", "read_volume", "read_xarray", "read_nvdb", "nanovdb_volume",
 ]

@@ -142,6 +142,11 @@ class Renderer:
             # device bytes a volume node holds
             stats.update(thread_busy_s=thread_busy, bytes_per_node=_node_bytes(prep, settings),
                          candidates=candidates)
+            if scene.volume.sparse:  # a wp.Volume: bytes_per_node is its footprint over the domain's nodes
+                from .driver.plan import sparse_bytes
+
+                grid, ours, voxels = sparse_bytes(scene.volume)
+                stats.update(sparse_bytes=grid + ours, bytes_per_stored_voxel=(grid + ours) / max(voxels, 1))
         return image
 
     def _prepare(self, scene: Scene, settings: RenderSettings, general: bool, slab_plan=None):
@@ -323,6 +328,12 @@ def _node_bytes(prep, settings: RenderSettings) -> int:
     from .driver.plan import bytes_per_node
 
     effects = prep.effects
+    if getattr(effects, "value_type", "") == "nanovdb":  # a wp.Volume: its whole footprint over the domain's nodes
+        from .driver.plan import sparse_bytes
+
+        volume = prep.frame.ray_inputs[1]()
+        grid, ours, _ = sparse_bytes(volume)
+        return round((grid + ours) / max(int(np.prod(volume.shape)), 1), 4)
     shadow_layers = prep.frame.shadow.shape[0] if getattr(effects, "shadows", False) else 0
     return bytes_per_node(settings.precision, effects.node_gradients, getattr(effects, "color_field", False),
                           shadow_layers, settings.shadow_resolution, getattr(effects, "gradient_storage", "exact"),

@@ -93,6 +93,53 @@ def is_device_array(values) -> bool:
     return type(values).__module__.split(".")[0] == "warp" and hasattr(values, "ptr")
 
 
+def is_sparse_volume(values) -> bool:
+    """A NanoVDB volume (``warp.Volume``), duck-typed: this layer imports no Warp."""
+    return (type(values).__module__.split(".")[0] == "warp" and hasattr(values, "get_tiles")
+            and hasattr(values, "get_grid_info") and hasattr(values, "id"))
+
+
+SPARSE_VALUE_TYPE = "nanovdb"  # Volume.stored_type of a NanoVDB volume: the kernels look its values up in place
+
+
+def _sparse_domain(values, index_bbox) -> tuple:
+    """(index min, index max) of a NanoVDB volume's domain, inclusive: ``index_bbox``, else its allocated tiles' box."""
+    info = values.get_grid_info()
+    if info.type_str != "float":
+        raise InputError(f"Volume.values: a wp.Volume of {info.type_str!r} values; vrwarp renders scalar float "
+                         f"NanoVDB grids (a vector or integer grid: render one float component or convert it)",
+                         field="Volume.values")
+    if index_bbox is None:
+        tiles = np.asarray(values.get_tiles().numpy()).reshape(-1, 3)
+        if not tiles.size:
+            raise InputError("Volume.values: the wp.Volume has no active voxels; pass index_bbox=((i0, j0, k0), "
+                             "(i1, j1, k1)) for an empty domain", field="Volume.index_bbox")
+        lo, hi = tiles.min(axis=0), tiles.max(axis=0) + 7  # a tile (NanoVDB leaf) is 8^3 voxels
+    else:
+        try:
+            box = np.asarray(index_bbox, dtype=np.float64).reshape(2, 3)
+        except (TypeError, ValueError) as exc:
+            raise InputError(f"Volume.index_bbox: expected ((i0, j0, k0), (i1, j1, k1)), got {index_bbox!r}",
+                             field="Volume.index_bbox") from exc
+        if not np.all(np.isfinite(box)) or np.any(box != np.round(box)):
+            raise InputError(f"Volume.index_bbox: expected integer index coordinates, got {index_bbox!r}",
+                             field="Volume.index_bbox")
+        lo, hi = box[0].astype(np.int64), box[1].astype(np.int64)
+    if np.any(hi - lo < 1) or np.any(np.abs(np.concatenate([lo, hi])) >= 2**30):
+        raise InputError(f"Volume.index_bbox: each axis needs at least 2 nodes inside +-2^30, got "
+                         f"{tuple(int(x) for x in lo)} .. {tuple(int(x) for x in hi)}", field="Volume.index_bbox")
+    return tuple(int(x) for x in lo), tuple(int(x) for x in hi)
+
+
+def sparse_world_from_index(values) -> np.ndarray:
+    """A NanoVDB volume's own index-to-world map as a 4x4 (column vectors)."""
+    info = values.get_grid_info()
+    m = np.eye(4)
+    m[:3, :3] = np.asarray(list(info.transform_matrix), dtype=np.float64).reshape(3, 3)
+    m[:3, 3] = np.asarray(list(info.translation), dtype=np.float64)
+    return m
+
+
 def _check_device_values(values):
     shape = tuple(int(n) for n in values.shape)
     if len(shape) != 3:
@@ -149,7 +196,14 @@ class Volume:
 
     ``values[i, j, k]`` is the value at ``(x[i], y[j], z[k])`` (shape ``(nx, ny, nz)``):
     a NumPy array, or a Warp ``array3d`` of float32/float64 on any device, which the
-    renderer reads in place (no copy through NumPy). Non-finite values are refused unless
+    renderer reads in place (no copy through NumPy).
+
+    ``values`` may also be a ``warp.Volume`` (a NanoVDB float grid), rendered in place: the grid is then
+    its index grid over ``index_bbox`` (inclusive index corners; default: the box of its allocated 8^3
+    tiles), spacing 1, origin the box's minimum, and ``world_from_grid`` is applied after the volume's
+    own index-to-world map; inactive voxels take its background value (docs/formats.md, "NanoVDB").
+    ``value_sample``: its stored values (vrwarp.readers.nanovdb_volume fills it) for the default
+    transfer function's robust range. Non-finite values are refused unless
     ``nonfinite`` gives a replacement value (for Warp arrays: when first rendered).
     Identity-hashed: the renderer caches device copies, node gradients and value ranges
     per object and per :meth:`updated` call. After changing ``values`` in place, call
@@ -163,8 +217,15 @@ class Volume:
     #: what the file says about the data, as (key, value) strings: ``("units", "kg m-3")``,
     #: ``("x.units", "m")``; informational only (printed by ``vrwarp info``, never rendered)
     attrs: tuple[tuple[str, str], ...] = ()
+    index_bbox: tuple | None = None  # a wp.Volume's domain in index space, ((i0, j0, k0), (i1, j1, k1))
+    value_sample: tuple | None = None  # a wp.Volume's (stored values in the domain, background): see above
 
     def __post_init__(self):
+        if is_sparse_volume(self.values):
+            self._init_sparse()
+            return
+        if self.index_bbox is not None:
+            raise InputError("Volume.index_bbox: only for a wp.Volume (NanoVDB) volume", field="Volume.index_bbox")
         if not isinstance(self.grid, (UniformGrid, RectilinearGrid)):
             raise InputError(f"Volume.grid: expected UniformGrid or RectilinearGrid, got {type(self.grid).__name__}",
                              field="Volume.grid")
@@ -180,14 +241,39 @@ class Volume:
         object.__setattr__(self, "_version", 0)
         object.__setattr__(self, "world_from_grid", _affine(self.world_from_grid, "Volume.world_from_grid"))
 
+    def _init_sparse(self) -> None:
+        g = self.grid
+        if not (isinstance(g, UniformGrid) and g.origin == (0.0, 0.0, 0.0) and g.spacing == (1.0, 1.0, 1.0)):
+            raise InputError("Volume.grid: a wp.Volume's grid is its index grid; pass index_bbox= to choose the "
+                             "domain and world_from_grid= to place it", field="Volume.grid")
+        if self.nonfinite is not None:
+            raise InputError("Volume.nonfinite: not supported for a wp.Volume", field="Volume.nonfinite")
+        lo, hi = _sparse_domain(self.values, self.index_bbox)
+        object.__setattr__(self, "index_bbox", (lo, hi))
+        object.__setattr__(self, "grid", UniformGrid(origin=tuple(float(x) for x in lo)))
+        object.__setattr__(self, "attrs", _attr_pairs(self.attrs))
+        object.__setattr__(self, "_version", 0)
+        m = _affine(self.world_from_grid, "Volume.world_from_grid") @ sparse_world_from_index(self.values)
+        object.__setattr__(self, "world_from_grid", _affine(m, "Volume.world_from_grid (with the wp.Volume's map)"))
+
+    @property
+    def sparse(self) -> bool:
+        """True for a wp.Volume (NanoVDB) volume, read in place by index lookups."""
+        return self.index_bbox is not None
+
     @property
     def shape(self) -> tuple[int, int, int]:
+        if self.index_bbox is not None:
+            lo, hi = self.index_bbox
+            return tuple(int(b - a + 1) for a, b in zip(lo, hi))
         return tuple(int(n) for n in self.values.shape)
 
     @property
     def stored_type(self) -> str:
         """The type the values keep on the render device: their own where it is an integer type that every
         float32 holds exactly (``INTEGER_STORAGE``), widened in the kernels; else "" (the render precision)."""
+        if self.index_bbox is not None:
+            return SPARSE_VALUE_TYPE
         if is_device_array(self.values):
             return ""  # float32 or float64 (checked): cast to the precision as needed
         name = self.values.dtype.name
@@ -204,7 +290,11 @@ class Volume:
         return self
 
     def host_values(self) -> np.ndarray:
-        """The values as a NumPy array (a copy for CUDA arrays, zero-copy on the CPU)."""
+        """The values as a NumPy array (a copy for CUDA arrays, zero-copy on the CPU); not for a wp.Volume."""
+        if self.index_bbox is not None:
+            raise InputError("Volume.values: a wp.Volume (NanoVDB) volume has no dense host array; this needs "
+                             "one (convert with wp.Volume -> NumPy yourself, or use a dense Volume)",
+                             field="Volume.values")
         return self.values.numpy() if is_device_array(self.values) else self.values
 
     def axes(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -573,6 +663,8 @@ def robust_range(volume: "Volume", scale: str = "linear") -> tuple[float, float]
         raise InputError(f"TransferFunction.from_colormap volume: expected vrwarp.Volume (needed when "
                          f"value_range is None), got {type(volume).__name__}",
                          field="TransferFunction.from_colormap.volume")
+    if volume.sparse:
+        return _sparse_robust_range(volume, scale)
     v = np.asarray(volume.host_values(), dtype=np.float64).reshape(-1)
     v = v[np.isfinite(v)]
     if scale == "log10":
@@ -585,12 +677,58 @@ def robust_range(volume: "Volume", scale: str = "linear") -> tuple[float, float]
         raise InputError("TransferFunction.from_colormap volume: no finite values",
                          field="TransferFunction.from_colormap.volume")
     lo, hi = (float(x) for x in np.percentile(v, ROBUST_PERCENTILES))
+    return _nonempty_range(lo, hi, v)
+
+
+def _nonempty_range(lo: float, hi: float, v: np.ndarray) -> tuple[float, float]:
+    """(lo, hi) widened where the percentiles met: to the values' extremes, else a little around lo."""
     if not hi > lo:
         lo, hi = (float(v.min()), float(v.max())) if v.max() > v.min() else (lo, hi)
     if not hi > lo:
         half = max(abs(lo) * 1e-3, 1e-6)
         lo, hi = lo - half, hi + half
     return lo, hi
+
+
+def sparse_node_values(volume: "Volume") -> tuple[np.ndarray, float, int]:
+    """A wp.Volume's node values as (stored values in the domain, background, count of background nodes
+    besides them): together the multiset of a dense copy's values. An InputError without ``value_sample``."""
+    if volume.value_sample is None:
+        raise InputError("TransferFunction.from_colormap volume: a wp.Volume's values are on its device; pass "
+                         "value_range=(lo, hi), or build the Volume with vrwarp.readers.nanovdb_volume (which "
+                         "samples them)", field="TransferFunction.from_colormap.volume")
+    stored, background = volume.value_sample
+    stored = np.asarray(stored, dtype=np.float64).reshape(-1)
+    rest = int(np.prod(volume.shape)) - stored.size
+    return stored, float(background), max(rest, 0)
+
+
+def _sparse_robust_range(volume: "Volume", scale: str) -> tuple[float, float]:
+    """robust_range of a wp.Volume: the same percentiles as of a dense copy, the background counted once a node."""
+    stored, bg, rest = sparse_node_values(volume)
+    v = np.sort(np.concatenate([stored, [bg]]))
+    weight = np.where(v == bg, 0, 1)
+    weight[np.searchsorted(v, bg)] = rest + int(np.count_nonzero(stored == bg))  # every background node
+    keep = weight > 0
+    v, weight = v[keep], weight[keep]
+    if scale == "log10":
+        pos = v > 0
+        if not pos.any():
+            raise InputError("TransferFunction.from_colormap volume: scale='log10' needs positive values, "
+                             "and the volume has none", field="TransferFunction.from_colormap.volume")
+        v, weight = np.log10(v[pos]), weight[pos]
+    ends = np.cumsum(weight)  # the last 0-based rank of each distinct value, plus one
+
+    def ranked(r: int) -> float:
+        return float(v[np.searchsorted(ends, r, side="right")])
+
+    out = []
+    for q in ROBUST_PERCENTILES:  # numpy.percentile's linear interpolation between order statistics
+        h = (ends[-1] - 1) * q / 100.0
+        below = int(np.floor(h))
+        out.append(ranked(below) + (h - below) * (ranked(min(below + 1, ends[-1] - 1)) - ranked(below)))
+    lo, hi = out
+    return _nonempty_range(lo, hi, v)
 
 
 def _tf_range(value_range, volume, scale: str) -> tuple[float, float]:
@@ -1131,6 +1269,8 @@ def check_values_float32(volume: Volume) -> None:
     fits; the values of a Warp array volume are checked on the device.
     """
     values = volume.values
+    if volume.sparse:  # a NanoVDB float grid: float32 values
+        return
     if is_device_array(values) or not np.issubdtype(values.dtype, np.floating) or not values.size:
         return
     if float(np.max(np.abs(values))) > _F32_MAX:

@@ -73,8 +73,15 @@ def describe(usd, scene, settings, frame) -> str:
     lo, hi = vol.bounds()
     add(f"volume      {usd.volume_path} (field {usd.field_path})")
     add(f"  data      {usd.data_file(frame)}")
-    add(f"            {vals.dtype}, (nx, ny, nz) = {vol.shape}, values {float(np.min(vals)):.6g} .. "
-        f"{float(np.max(vals)):.6g} (mean {float(np.mean(vals)):.6g})")
+    if vol.sparse:
+        from .quicklook import _value_stats
+
+        kind, (v_min, v_max, v_mean) = _value_stats(vol)
+        add(f"            {kind}, (nx, ny, nz) = {vol.shape} (index {vol.index_bbox[0]} .. {vol.index_bbox[1]}), "
+            f"values {v_min:.6g} .. {v_max:.6g} (mean {v_mean:.6g})")
+    else:
+        add(f"            {vals.dtype}, (nx, ny, nz) = {vol.shape}, values {float(np.min(vals)):.6g} .. "
+            f"{float(np.max(vals)):.6g} (mean {float(np.mean(vals)):.6g})")
     g = vol.grid
     if g.kind.value == "uniform":
         add(f"  grid      uniform: origin {_fmt(g.origin)}, spacing {_fmt(g.spacing)}")
@@ -136,6 +143,22 @@ def describe(usd, scene, settings, frame) -> str:
     shadowed = sum(1 for l in scene.lights if getattr(l, "shadows", False)) if effects.shadows else 0
     per_node = bytes_per_node(settings.precision, effects.node_gradients, effects.color_field, shadowed,
                               settings.shadow_resolution, effects.gradient_storage, effects.value_type)
-    add(f"memory      {per_node} bytes a node on the device ({per_node * int(np.prod(scene.volume.shape)) / 1e6:.3g} MB "
-        f"for {' x '.join(str(n) for n in scene.volume.shape)} nodes; docs/scale.md)")
+    if scene.volume.sparse:
+        add(f"memory      {_sparse_memory(scene.volume)}")
+    else:
+        add(f"memory      {per_node} bytes a node on the device ({per_node * int(np.prod(scene.volume.shape)) / 1e6:.3g} "
+            f"MB for {' x '.join(str(n) for n in scene.volume.shape)} nodes; docs/scale.md)")
     return "\n".join(lines)
+
+
+def _sparse_memory(volume) -> str:
+    """A wp.Volume's footprint: the NanoVDB grid (read in place) and vrwarp's per-tile arrays, per stored voxel."""
+    import numpy as np
+
+    from ..driver.plan import sparse_bytes
+
+    grid, ours, voxels = sparse_bytes(volume)
+    nodes = int(np.prod(volume.shape))
+    return (f"NanoVDB grid {grid / 1e6:.3g} MB read in place + {ours / 1e6:.3g} MB of per-tile arrays = "
+            f"{(grid + ours) / max(voxels, 1):.3g} bytes a stored voxel ({voxels:,}), {(grid + ours) / nodes:.3g} "
+            f"bytes a domain node (dense: 13+ bytes a node; docs/scale.md)")

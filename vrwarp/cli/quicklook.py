@@ -186,8 +186,7 @@ def describe_data(path, var=None, time=None) -> str:
         if var is None:
             return "\n".join([f"file        {path}"] + head)
     volume = read_volume(path, **reader_args(path, var, time))
-    v = np.asarray(volume.host_values(), dtype=np.float64)
-    finite = v[np.isfinite(v)]
+    kind, (v_min, v_max, v_mean) = _value_stats(volume)
     lo, hi = volume.bounds()
     scene = default_scene(volume)
     settings = RenderSettings()
@@ -196,8 +195,7 @@ def describe_data(path, var=None, time=None) -> str:
             else f"rectilinear, smallest spacing {volume.smallest_spacing():.4g}")
     lines = [
         f"file        {path}", *head,
-        f"values      {volume.values.dtype} -> (nx, ny, nz) = {volume.shape}; {finite.min():.6g} .. {finite.max():.6g} "
-        f"(mean {finite.mean():.6g})",
+        f"values      {kind} -> (nx, ny, nz) = {volume.shape}; {v_min:.6g} .. {v_max:.6g} (mean {v_mean:.6g})",
         f"grid        {grid}; box {tuple(round(float(x), 6) for x in lo)} .. {tuple(round(float(x), 6) for x in hi)}",
         f"default     colours viridis over {_fmt_range(scene.transfer)} (the 0.5th-99.5th percentiles), "
         f"camera framing the box from {VIEWS['iso']}",
@@ -243,3 +241,22 @@ def sampling_line(scene, settings) -> str:
     per_voxel = plan.world_scale * scene.volume.smallest_spacing() / plan.dt
     hint = "; below 1, expect rings: raise --samples-per-ray" if per_voxel < 1.0 else ""
     return f"{plan.plane_count} planes, {per_voxel:.3g} samples per voxel spacing along a ray{hint}"
+
+
+def _value_stats(volume) -> tuple[str, tuple[float, float, float]]:
+    """(what the values are, (min, max, mean) of the finite node values); a wp.Volume's from its value sample,
+    the background counted once a node it covers."""
+    import numpy as np
+
+    if volume.sparse:
+        from ..scene import sparse_node_values
+
+        stored, bg, rest = sparse_node_values(volume)
+        v = np.append(stored, bg) if rest else stored
+        mean = (float(stored.sum()) + bg * rest) / max(stored.size + rest, 1)
+        active = stored.size / max(int(np.prod(volume.shape)), 1)
+        return (f"NanoVDB float grid (in place; {stored.size:,} stored voxels, {100 * active:.3g} % of the domain, "
+                f"background {bg:g})", (float(v.min()), float(v.max()), mean))
+    v = np.asarray(volume.host_values(), dtype=np.float64)
+    finite = v[np.isfinite(v)]
+    return str(volume.values.dtype), (float(finite.min()), float(finite.max()), float(finite.mean()))

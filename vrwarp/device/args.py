@@ -44,6 +44,7 @@ def grid_arg(volume: Volume, dv: DeviceVolume, p: Precision, no_boxes):
     g.leap = 0
     g.gradient_scale = T.dtype(1.0)  # a frame of float16 node gradients sets the volume's (driver/frame.py)
     g.search_step = wp.vec3i(*(search_step(n) for n in volume.shape))
+    g.tile_base = wp.vec3i(*(dv.sparse.tile_base if dv.sparse is not None else (0, 0, 0)))
     return g
 
 

@@ -17,6 +17,7 @@ from ..scene import TransferFunction, Volume
 from . import args as A
 from .bricks import build_bricks
 from .precision import Precision
+from .sparse import build_sparse_bricks, build_sparse_device_volume, build_tile_visibility, sparse_g_eps
 from .volume import (DeviceVolume, add_node_gradients, build_device_volume, build_shadows, build_visibility,
                      visibility_key)
 
@@ -67,7 +68,13 @@ class DeviceCache:
             per_volume = self._volumes.setdefault(volume, {})
             dv = per_volume.get(key)
             if dv is None or dv.version != volume.version:
-                dv = per_volume[key] = build_device_volume(volume, p, device, keep_integers)
+                build = build_sparse_device_volume if volume.sparse else build_device_volume
+                dv = per_volume[key] = build(volume, p, device) if volume.sparse else build(volume, p, device,
+                                                                                             keep_integers)
+            if volume.sparse:  # no node-gradient volume: the kernels find them from lookups; only g_eps here
+                if need_gradients and dv.gradients is None and dv.g_eps == 0.0:
+                    dv.g_eps = sparse_g_eps(dv.values, dv.sparse, volume, p, device)
+                return dv
             stored = dv.nodes_half if gradient_storage == "float16" else dv.gradients
             if need_gradients and stored is None:
                 add_node_gradients(dv, volume, p, device, gradient_storage)
@@ -77,17 +84,23 @@ class DeviceCache:
         """(per cell, per bucket box) visibility of ``dv`` under ``tf``; rebuilt when the opacity knots change."""
         key = visibility_key(tf)
         with self._lock:
-            if dv.visible_key != key:
+            if dv.visible_key != key and dv.sparse is not None:  # per tile of the domain's tile grid
+                dv.visible, dv.visible_boxes = build_tile_visibility(dv.sparse, tf_arg, p, device), None
+            elif dv.visible_key != key:
                 dv.visible, dv.visible_boxes = build_visibility(dv, tf_arg, p, device)
                 dv.visible_key = key
             return dv.visible, dv.visible_boxes
 
-    def bricks(self, cell_visible: wp.array, device) -> wp.array:
+    def bricks(self, cell_visible: wp.array, device, dv: DeviceVolume | None = None) -> wp.array:
         """The brick visibility (device/bricks.py) of a cell visibility array from ``visibility``: built once
-        per such array, so rebuilt exactly when the cell visibility is (new opacity knots, new data)."""
+        per such array, so rebuilt exactly when the cell visibility is (new opacity knots, new data). ``dv`` of
+        a wp.Volume: ``cell_visible`` is its tile visibility."""
         with self._lock:
             bricks = self._bricks.get(cell_visible)
-            if bricks is None:
+            if bricks is None and dv is not None and dv.sparse is not None:
+                cells = tuple(a.shape[0] - 1 for a in dv.axes)
+                bricks = self._bricks[cell_visible] = build_sparse_bricks(cell_visible, dv.sparse, cells, device)
+            elif bricks is None:
                 bricks = self._bricks[cell_visible] = build_bricks(cell_visible, device)
             return bricks
 

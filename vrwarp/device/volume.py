@@ -138,6 +138,7 @@ class DeviceVolume:
     # brick leaping (driver/frame.py): whether frames of this volume compile process 1's brick walk in,
     # decided by its first frame that could leap (None: none yet)
     leap_variant: bool | None = None
+    sparse: object | None = None  # a wp.Volume read in place: its device/sparse.py SparseTiles (else None)
 
 
 
@@ -174,25 +175,33 @@ def values_on(volume: Volume, p: Precision, device, keep_integers: bool = True) 
 
 
 
+def lookup_arrays(volume: Volume, p: Precision, device) -> tuple:
+    """(axes, bucket tables, buckets, cells) of ``volume`` on ``device``: node coordinates, the O(1) cell lookup
+    per axis (one record per bucket: (split, base); base as a float is exact, axes have < 2^24 nodes) and
+    each cell's (x[i], 1 / width)."""
+    dt, dtype = p.np, p.dtype
+    axes = tuple(wp.array(a.astype(dt), dtype=dtype, device=device) for a in volume.axes())
+    tables = [bucket_table(a, p.name) for a in volume.axes()]
+    vec2 = wp.types.vector(2, dtype)
+    buckets = tuple((wp.array(np.stack([t.split, t.base.astype(dt)], axis=1), dtype=vec2, device=device), t)
+                    for t in tables)
+    cells = tuple(wp.array(np.stack([a[:-1], 1.0 / np.diff(a)], axis=1).astype(dt), dtype=vec2, device=device)
+                  for a in volume.axes())
+    return axes, tables, buckets, cells
+
+
 def build_device_volume(volume: Volume, p: Precision, device, keep_integers: bool = True) -> DeviceVolume:
     """Values, axes, bucket tables and cell value ranges of ``volume`` on ``device`` (no gradients yet);
     integer values keep their type with ``keep_integers`` (``volume.stored_type``)."""
     dt, dtype = p.np, p.dtype
     values = values_on(volume, p, device, keep_integers)
     value_type = value_type_of(values)
-    axes = tuple(wp.array(a.astype(dt), dtype=dtype, device=device) for a in volume.axes())
-    cells = tuple(n - 1 for n in volume.shape)
-    cell_min = wp.empty(cells, dtype=dtype, device=device)
-    cell_max = wp.empty(cells, dtype=dtype, device=device)
-    wp.launch(cell_range_kernel(dtype, value_type), dim=cells, inputs=[values], outputs=[cell_min, cell_max],
+    cell_shape = tuple(n - 1 for n in volume.shape)
+    cell_min = wp.empty(cell_shape, dtype=dtype, device=device)
+    cell_max = wp.empty(cell_shape, dtype=dtype, device=device)
+    wp.launch(cell_range_kernel(dtype, value_type), dim=cell_shape, inputs=[values], outputs=[cell_min, cell_max],
               device=device)
-    tables = [bucket_table(a, p.name) for a in volume.axes()]
-    vec2 = wp.types.vector(2, dtype)
-    # one record per bucket: (split, base); base as a float is exact (axes have < 2^24 nodes)
-    buckets = tuple((wp.array(np.stack([t.split, t.base.astype(dt)], axis=1), dtype=vec2, device=device), t)
-                    for t in tables)
-    cells = tuple(wp.array(np.stack([a[:-1], 1.0 / np.diff(a)], axis=1).astype(dt), dtype=vec2, device=device)
-                  for a in volume.axes())
+    axes, tables, buckets, cells = lookup_arrays(volume, p, device)
     boxes = None
     if volume.grid.kind.value != "uniform":
         shifts, lo, hi = bucket_boxes(tables, [n - 1 for n in volume.shape])

@@ -122,8 +122,9 @@ def prepare(scene: Scene, settings: RenderSettings, general: bool, levers: Lever
                   and levers.empty_space_skipping)
     # brick leaping: process 1 drops the planes before the first and after the last visible brick; only
     # where a sample in an empty cell changes nothing and is never listed (not pre-integrated segments)
+    # (a wp.Volume: its bricks from its tile visibility; on the CPU's tile launch only)
     leap = (skip_empty and settings.compositing == "physical" and effects.grid == GRID_UNIFORM
-            and levers.brick_leaping)
+            and levers.brick_leaping and (dv.sparse is None or (device.is_cpu and levers.fused_sweep)))
     frame = Frame(
         effects=effects, plan=plan, precision=p, device=device,
         grid=cache.grid(scene.volume, dv, p, device),
@@ -133,7 +134,7 @@ def prepare(scene: Scene, settings: RenderSettings, general: bool, levers: Lever
         shade=_shade(scene, dv.g_eps, settings, p, _value_range(dv) if effects.blend in ("mip", "minip")
                      else (0.0, 0.0), device),
         values=dv.values,
-        nodes=(dv.nodes_half if storage == "float16" else dv.nodes) if effects.node_gradients
+        nodes=(dv.nodes_half if storage == "float16" else dv.nodes) if effects.node_gradients and dv.sparse is None
         else cache.no_nodes(p, device, storage),
         color_values=_color_values(scene, effects, p, device, cache),
         exposure=exposure, background=p.T.vec3(*settings.background),
@@ -158,7 +159,7 @@ def prepare(scene: Scene, settings: RenderSettings, general: bool, levers: Lever
             if not frame.cell_visible.numpy().any():  # no cell can show: say why the image is empty
                 _warn_empty_transfer(scene)
             if leap:
-                bricks = cache.bricks(frame.cell_visible, device)
+                bricks = cache.bricks(frame.cell_visible, device, dv)
                 frame.grid.brick_visible, frame.grid.cell_visible = bricks, frame.cell_visible
                 # where nearly every brick shows, the walk costs process 1 what it spares process 2: no leap
                 leaping = cache.visible_share(bricks) <= LEAP_VISIBLE_MAX

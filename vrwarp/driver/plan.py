@@ -10,7 +10,8 @@ from ..errors import InputError
 from ..scene import Scene
 from ..settings import MAX_PLANES, RenderSettings
 
-__all__ = ["SlabPlan", "plan_slabs", "Tile", "split_tiles", "bytes_per_pixel", "bytes_per_node", "resolve_threads"]
+__all__ = ["SlabPlan", "plan_slabs", "Tile", "split_tiles", "bytes_per_pixel", "bytes_per_node", "resolve_threads",
+           "sparse_bytes"]
 
 
 @dataclass(frozen=True)
@@ -93,6 +94,18 @@ def bytes_per_node(precision: str, node_gradients: bool, color_field: bool = Fal
     shadows = s * shadow_layers if shadow_resolution == 1 else 0
     gradients = (8 if gradient_storage == "float16" else 4 * s) if node_gradients else 0
     return value + gradients + (s if color_field else 0) + shadows + 2 * s + 1
+
+
+def sparse_bytes(volume) -> tuple[int, int, int]:
+    """A wp.Volume Volume's device footprint: (its NanoVDB grid's bytes, vrwarp's per-tile arrays' bytes (24 per
+    allocated tile, 1 per tile of the domain's tile grid), its stored voxels)."""
+    vol = volume.values
+    tiles = int(vol.get_tile_count())
+    lo, hi = volume.index_bbox
+    domain_tiles = 1
+    for a, b in zip(lo, hi):
+        domain_tiles *= (b >> 3) - (a >> 3) + 1
+    return int(vol.get_grid_info().size_in_bytes), 24 * max(tiles, 1) + domain_tiles, int(vol.get_voxel_count())
 
 
 def resolve_threads(settings: RenderSettings, pixel_bytes: int | None = None) -> int:

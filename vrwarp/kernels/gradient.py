@@ -13,7 +13,7 @@ import functools
 
 import warp as wp
 
-from .interp import sample_funcs, value_dtype
+from .interp import sample_funcs, value_dtype, value_funcs
 from .types import finite_func, types_for
 
 
@@ -164,6 +164,7 @@ def sample_gradient_func(dtype, grid_kind: str, mode: str, value_type: str = "")
     one = dtype(1.0)
     S = sample_funcs(dtype, grid_kind)
     value_t = value_dtype(dtype, value_type)
+    V = value_funcs(dtype, value_type)  # node values of the value kind (a wp.Volume: lookups)
 
     @wp.func
     def cell_width(grid: T.GridArg, cell: wp.vec3i):
@@ -181,20 +182,20 @@ def sample_gradient_func(dtype, grid_kind: str, mode: str, value_type: str = "")
                  cell: wp.vec3i, u: vec3, p: vec3):
         i, j, k = cell[0], cell[1], cell[2]
         a, b, c = u[0], u[1], u[2]
-        d100 = dtype(values[i + 1, j, k]) - dtype(values[i, j, k])
-        d110 = dtype(values[i + 1, j + 1, k]) - dtype(values[i, j + 1, k])
-        d101 = dtype(values[i + 1, j, k + 1]) - dtype(values[i, j, k + 1])
-        d111 = dtype(values[i + 1, j + 1, k + 1]) - dtype(values[i, j + 1, k + 1])
+        d100 = V.node(values, i + 1, j, k) - V.node(values, i, j, k)
+        d110 = V.node(values, i + 1, j + 1, k) - V.node(values, i, j + 1, k)
+        d101 = V.node(values, i + 1, j, k + 1) - V.node(values, i, j, k + 1)
+        d111 = V.node(values, i + 1, j + 1, k + 1) - V.node(values, i, j + 1, k + 1)
         gu = (one - b) * (one - c) * d100 + b * (one - c) * d110 + (one - b) * c * d101 + b * c * d111
-        e010 = dtype(values[i, j + 1, k]) - dtype(values[i, j, k])
-        e110 = dtype(values[i + 1, j + 1, k]) - dtype(values[i + 1, j, k])
-        e011 = dtype(values[i, j + 1, k + 1]) - dtype(values[i, j, k + 1])
-        e111 = dtype(values[i + 1, j + 1, k + 1]) - dtype(values[i + 1, j, k + 1])
+        e010 = V.node(values, i, j + 1, k) - V.node(values, i, j, k)
+        e110 = V.node(values, i + 1, j + 1, k) - V.node(values, i + 1, j, k)
+        e011 = V.node(values, i, j + 1, k + 1) - V.node(values, i, j, k + 1)
+        e111 = V.node(values, i + 1, j + 1, k + 1) - V.node(values, i + 1, j, k + 1)
         gv = (one - a) * (one - c) * e010 + a * (one - c) * e110 + (one - a) * c * e011 + a * c * e111
-        f001 = dtype(values[i, j, k + 1]) - dtype(values[i, j, k])
-        f101 = dtype(values[i + 1, j, k + 1]) - dtype(values[i + 1, j, k])
-        f011 = dtype(values[i, j + 1, k + 1]) - dtype(values[i, j + 1, k])
-        f111 = dtype(values[i + 1, j + 1, k + 1]) - dtype(values[i + 1, j + 1, k])
+        f001 = V.node(values, i, j, k + 1) - V.node(values, i, j, k)
+        f101 = V.node(values, i + 1, j, k + 1) - V.node(values, i + 1, j, k)
+        f011 = V.node(values, i, j + 1, k + 1) - V.node(values, i, j + 1, k)
+        f111 = V.node(values, i + 1, j + 1, k + 1) - V.node(values, i + 1, j + 1, k)
         gw = (one - a) * (one - b) * f001 + a * (one - b) * f101 + (one - a) * b * f011 + a * b * f111
         w = cell_width(grid, cell)
         return vec3(gu / w[0], gv / w[1], gw / w[2])
@@ -202,7 +203,7 @@ def sample_gradient_func(dtype, grid_kind: str, mode: str, value_type: str = "")
     @wp.func
     def field_at(values: wp.array3d(dtype=value_t), grid: T.GridArg, q: vec3):
         c, f = S.locate(q, grid)
-        return S.trilinear_value(values, c, f)
+        return V.trilinear(values, c, f)
 
     @wp.func
     def central_axis(values: wp.array3d(dtype=value_t), grid: T.GridArg, p: vec3, e: vec3, x: dtype, width: dtype,

@@ -22,8 +22,24 @@ from .types import types_for
 VALUE_TYPES = {"uint8": wp.uint8, "int8": wp.int8, "uint16": wp.uint16, "int16": wp.int16}
 
 
+NANOVDB = "nanovdb"  # keys.EffectSet.value_type of a wp.Volume read in place (scene.SPARSE_VALUE_TYPE)
+TILE_SHIFT = 3  # a NanoVDB leaf (tile) is 2^3 = 8 voxels an axis
+
+
+@wp.struct
+class NanoVDBRef:
+    """A wp.Volume read in place: its id and the index of the domain's node (0, 0, 0). The kernels get it as
+    a 1x1x1 array in the values' place, so every kernel signature keeps ``values: array3d(value_t)``."""
+
+    id: wp.uint64
+    offset: wp.vec3i
+
+
 def value_dtype(dtype, value_type: str = ""):
-    """The Warp type of a volume's values on the device: the precision's ``dtype``, or an integer type."""
+    """The Warp type of a volume's values on the device: the precision's ``dtype``, an integer type, or
+    NanoVDBRef for a wp.Volume."""
+    if value_type == NANOVDB:
+        return NanoVDBRef
     return VALUE_TYPES[value_type] if value_type else dtype
 
 
@@ -202,3 +218,95 @@ def sample_funcs(dtype, grid_kind: str = GRID_UNIFORM):
                            maybe_visible=maybe_visible, buckets_of=buckets_of, cell_of_buckets=cell_of_buckets,
                            trilinear=trilinear, trilinear_vec4=trilinear_vec4, trilinear_value=trilinear_value,
                            nearest_node=nearest_node)
+
+
+@functools.cache
+def value_funcs(dtype, value_type: str = ""):
+    """How kernels read node values of a value kind (keys.EffectSet.value_type): ``node(values, i, j, k)`` in
+    the precision, ``trilinear(values, cell, u)`` (sample_funcs' trilinear_value for arrays), and for a
+    wp.Volume ``trilinear_q(values, node_count, cell, u)``: the paper's (node gradient, value) of the cell's 8
+    nodes, found from lookups with kernels/gradient.py's formula, trilinearly interpolated (as the stored
+    vec4 nodes of a dense volume are), and ``cell_shows(tile_visible, grid, cell)``: the empty-space test."""
+    S = sample_funcs(dtype)
+    T = types_for(dtype)
+    vec3, vec4 = T.vec3, T.vec4
+    one = dtype(1.0)
+    value_t = value_dtype(dtype, value_type)
+    if value_type != NANOVDB:
+        @wp.func
+        def node(values: wp.array3d(dtype=value_t), i: int, j: int, k: int):
+            return dtype(values[i, j, k])
+
+        @wp.func
+        def cell_shows(visible: wp.array3d(dtype=wp.uint8), grid: T.GridArg, cell: wp.vec3i):
+            return visible[cell[0], cell[1], cell[2]] != wp.uint8(0)
+
+        return SimpleNamespace(node=node, trilinear=S.trilinear_value, cell_shows=cell_shows)
+
+    @wp.func
+    def node(values: wp.array3d(dtype=value_t), i: int, j: int, k: int):
+        r = values[0, 0, 0]
+        return dtype(wp.volume_lookup_f(r.id, i + r.offset[0], j + r.offset[1], k + r.offset[2]))
+
+    @wp.func
+    def trilinear(values: wp.array3d(dtype=value_t), cell: wp.vec3i, u: vec3):
+        """trilinear_value's arithmetic on looked-up nodes."""
+        i, j, k = cell[0], cell[1], cell[2]
+        c00 = node(values, i, j, k) * (one - u[0]) + node(values, i + 1, j, k) * u[0]
+        c10 = node(values, i, j + 1, k) * (one - u[0]) + node(values, i + 1, j + 1, k) * u[0]
+        c01 = node(values, i, j, k + 1) * (one - u[0]) + node(values, i + 1, j, k + 1) * u[0]
+        c11 = node(values, i, j + 1, k + 1) * (one - u[0]) + node(values, i + 1, j + 1, k + 1) * u[0]
+        c0 = c00 * (one - u[1]) + c10 * u[1]
+        c1 = c01 * (one - u[1]) + c11 * u[1]
+        return c0 * (one - u[2]) + c1 * u[2]
+
+    @wp.func
+    def node_q(values: wp.array3d(dtype=value_t), n: wp.vec3i, i: int, j: int, k: int):
+        """(gx, gy, gz, value) at node (i, j, k): central differences, one-sided at the domain's ends (spacing 1:
+        the denominators are the index distances, as x[i+1] - x[i-1] of the dense grid)."""
+        i0 = wp.max(i - 1, 0)
+        i1 = wp.min(i + 1, n[0] - 1)
+        j0 = wp.max(j - 1, 0)
+        j1 = wp.min(j + 1, n[1] - 1)
+        k0 = wp.max(k - 1, 0)
+        k1 = wp.min(k + 1, n[2] - 1)
+        return vec4((node(values, i1, j, k) - node(values, i0, j, k)) / dtype(i1 - i0),
+                    (node(values, i, j1, k) - node(values, i, j0, k)) / dtype(j1 - j0),
+                    (node(values, i, j, k1) - node(values, i, j, k0)) / dtype(k1 - k0),
+                    node(values, i, j, k))
+
+    @wp.func
+    def trilinear_q(values: wp.array3d(dtype=value_t), n: wp.vec3i, cell: wp.vec3i, u: vec3):
+        """sample_funcs' trilinear over the 8 nodes' (gradient, value)."""
+        i, j, k = cell[0], cell[1], cell[2]
+        c00 = node_q(values, n, i, j, k) * (one - u[0]) + node_q(values, n, i + 1, j, k) * u[0]
+        c10 = node_q(values, n, i, j + 1, k) * (one - u[0]) + node_q(values, n, i + 1, j + 1, k) * u[0]
+        c01 = node_q(values, n, i, j, k + 1) * (one - u[0]) + node_q(values, n, i + 1, j, k + 1) * u[0]
+        c11 = node_q(values, n, i, j + 1, k + 1) * (one - u[0]) + node_q(values, n, i + 1, j + 1, k + 1) * u[0]
+        c0 = c00 * (one - u[1]) + c10 * u[1]
+        c1 = c01 * (one - u[1]) + c11 * u[1]
+        return c0 * (one - u[2]) + c1 * u[2]
+
+    @wp.func
+    def cell_shows(visible: wp.array3d(dtype=wp.uint8), grid: T.GridArg, cell: wp.vec3i):
+        """False only where every tile holding one of the cell's 8 nodes is invisible (``visible``: per tile of
+        the domain's tile grid, whose tile (0, 0, 0) holds node ``-grid.tile_base``)."""
+        a0 = (cell[0] + grid.tile_base[0]) >> TILE_SHIFT
+        b0 = (cell[1] + grid.tile_base[1]) >> TILE_SHIFT
+        c0 = (cell[2] + grid.tile_base[2]) >> TILE_SHIFT
+        if visible[a0, b0, c0] != wp.uint8(0):
+            return True
+        a1 = (cell[0] + 1 + grid.tile_base[0]) >> TILE_SHIFT
+        b1 = (cell[1] + 1 + grid.tile_base[1]) >> TILE_SHIFT
+        c1 = (cell[2] + 1 + grid.tile_base[2]) >> TILE_SHIFT
+        found = bool(False)
+        if a1 != a0 or b1 != b0 or c1 != c0:
+            for a in range(a0, a1 + 1):
+                for b in range(b0, b1 + 1):
+                    for c in range(c0, c1 + 1):
+                        if visible[a, b, c] != wp.uint8(0):
+                            found = True
+        return found
+
+    return SimpleNamespace(node=node, trilinear=trilinear, node_q=node_q, trilinear_q=trilinear_q,
+                           cell_shows=cell_shows)

@@ -25,7 +25,7 @@ import warp as wp
 
 from .empty_space import BRICK_CELLS
 from .gradient import normal_funcs, sample_gradient_func
-from .interp import sample_funcs, value_dtype
+from .interp import NANOVDB, sample_funcs, value_dtype, value_funcs
 from .keys import GRID_UNIFORM, EffectSet
 from .lighting import shade_funcs
 from .preintegrate import preintegrate_funcs
@@ -36,7 +36,7 @@ from .types import DTYPES, finite_func, types_for
 # ------------------------------------------------------------------ process 1: ray setup
 
 @functools.cache
-def leap_funcs(dtype):
+def leap_funcs(dtype, sparse: bool = False):
     """Brick leaping (process 1, uniform grids): a ray's plane range cut to its first and last visible brick.
 
     The ray is walked through the brick grid (``grid.brick_visible``: BRICK_CELLS^3 cells a brick, 1
@@ -49,9 +49,10 @@ def leap_funcs(dtype):
     quarter cell of the exact ray point of its depth (the ray is left alone where rounding could be
     larger), so that point is in a brick whose apron holds the cell, which the walk finds visible.
     Only samples in invisible cells are dropped: they change neither C nor T (physical compositing),
-    so the image is bit-identical."""
+    so the image is bit-identical. ``sparse`` (a wp.Volume): the cells' test is per tile (value_funcs.cell_shows)."""
     T = types_for(dtype)
     S = sample_funcs(dtype)
+    V = value_funcs(dtype, NANOVDB if sparse else "")
     vec3 = T.vec3
     f64 = wp.float64
     brick = float(BRICK_CELLS)
@@ -177,13 +178,19 @@ def leap_funcs(dtype):
         while kf <= kl:
             c = S.cell_uniform_at(S.sample_point(origin_grid, plane_depth[wp.max(kf, 0)], step_grid), lo,
                                   inv_spacing, node_count)
-            if cells[c[0], c[1], c[2]] != wp.uint8(0):
+            if wp.static(sparse):
+                if V.cell_shows(cells, grid, c):
+                    break
+            elif cells[c[0], c[1], c[2]] != wp.uint8(0):
                 break
             kf = kf + 1
         while kl >= kf:
             c = S.cell_uniform_at(S.sample_point(origin_grid, plane_depth[wp.max(kl, 0)], step_grid), lo,
                                   inv_spacing, node_count)
-            if cells[c[0], c[1], c[2]] != wp.uint8(0):
+            if wp.static(sparse):
+                if V.cell_shows(cells, grid, c):
+                    break
+            elif cells[c[0], c[1], c[2]] != wp.uint8(0):
                 break
             kl = kl - 1
         return wp.vec2i(kf, kl)
@@ -192,7 +199,7 @@ def leap_funcs(dtype):
 
 
 @functools.cache
-def ray_setup_func(dtype, clipping: bool = False, leap: bool = False):
+def ray_setup_func(dtype, clipping: bool = False, leap: bool = False, sparse: bool = False):
     """Process 1 for a range of tile pixels, as a @wp.func (the GPU kernel and the CPU tile launch call it).
 
     ``clipping``: the plane range is also cut to the crop box and the camera's clipping planes
@@ -201,7 +208,7 @@ def ray_setup_func(dtype, clipping: bool = False, leap: bool = False):
     narrowed to the planes between the ray's first and last visible brick (``leap_range``)."""
     T = types_for(dtype)
     S = sample_funcs(dtype)
-    L = leap_funcs(dtype)
+    L = leap_funcs(dtype, sparse)
     vec3 = T.vec3
     zero = dtype(0.0)
     one = dtype(1.0)
@@ -488,6 +495,8 @@ def advance_func(dtype, grid_kind: str = GRID_UNIFORM, skip_empty: bool = True, 
     T = types_for(dtype)
     f = sample_funcs(dtype, grid_kind)
     value_t = value_dtype(dtype, value_type)  # the volume's values: the precision's float or an integer type
+    V = value_funcs(dtype, value_type)
+    sparse = value_type == NANOVDB  # a wp.Volume: per-tile visibility (value_funcs.cell_shows)
     bucket_test = skip_empty and grid_kind != GRID_UNIFORM and not segments
     blend_sample = blend_sample_func(dtype, blend)
 
@@ -570,8 +579,14 @@ def advance_func(dtype, grid_kind: str = GRID_UNIFORM, skip_empty: bool = True, 
                         else:
                             if bound >= rays.color[pixel][0]:
                                 continue
-                if wp.static(skip_empty and segments):
+                if wp.static(skip_empty and segments and sparse):
+                    if segment_empty(rays, pixel, plane, cell, not V.cell_shows(cell_visible, grid, cell)):
+                        continue
+                elif wp.static(skip_empty and segments):
                     if segment_empty(rays, pixel, plane, cell, cell_visible[cell[0], cell[1], cell[2]] == wp.uint8(0)):
+                        continue
+                elif wp.static(skip_empty and sparse):
+                    if not V.cell_shows(cell_visible, grid, cell):
                         continue
                 elif wp.static(skip_empty):
                     if cell_visible[cell[0], cell[1], cell[2]] == wp.uint8(0):
@@ -581,9 +596,9 @@ def advance_func(dtype, grid_kind: str = GRID_UNIFORM, skip_empty: bool = True, 
                 value = dtype(0.0)
                 if wp.static(nearest):
                     node = f.nearest_node(cell, u)
-                    value = dtype(values[node[0], node[1], node[2]])
+                    value = V.node(values, node[0], node[1], node[2])
                 else:
-                    value = f.trilinear_value(values, cell, u)
+                    value = V.trilinear(values, cell, u)
                 color_value = value
                 if wp.static(color_field):  # colour from the second field, at the same sample
                     color_value = f.trilinear(color_values, cell, u)
@@ -652,6 +667,8 @@ def shade_func(effects: EffectSet):
     half_nodes = getattr(effects, "gradient_storage", "exact") == "float16"
     node_t = node_dtype(effects)
     value_t = value_dtype(dtype, getattr(effects, "value_type", ""))
+    V = value_funcs(dtype, getattr(effects, "value_type", ""))
+    sparse = getattr(effects, "value_type", "") == NANOVDB  # a wp.Volume: node gradients found from lookups
     ortho = effects.projection == "orthographic"
     single = dtype is wp.float32
     blend_sample = blend_sample_func(dtype, blend)
@@ -669,7 +686,10 @@ def shade_func(effects: EffectSet):
         g = vec3(zero, zero, zero)
         if wp.static(gradients):
             g = vec3(q[0], q[1], q[2])
-            if wp.static(nearest):
+            if wp.static(nearest and sparse):
+                nq = V.node_q(values, grid.node_count, node[0], node[1], node[2])
+                g = vec3(nq[0], nq[1], nq[2])
+            elif wp.static(nearest):
                 nq = T.vec4(nodes[node[0], node[1], node[2]])
                 g = vec3(nq[0], nq[1], nq[2])
             elif wp.static(not fused_nodes):
@@ -712,7 +732,10 @@ def shade_func(effects: EffectSet):
         value = zero
         if wp.static(nearest):
             node = S.nearest_node(cell, u)
-            value = dtype(values[node[0], node[1], node[2]])
+            value = V.node(values, node[0], node[1], node[2])
+        elif wp.static(fused_nodes and sparse):
+            q = V.trilinear_q(values, grid.node_count, cell, u)
+            value = q[3]
         elif wp.static(fused_nodes and half_nodes):
             q = S.trilinear_vec4(nodes, cell, u)
             value = S.trilinear_value(values, cell, u)
@@ -720,7 +743,7 @@ def shade_func(effects: EffectSet):
             q = S.trilinear(nodes, cell, u)
             value = q[3]
         else:
-            value = S.trilinear_value(values, cell, u)
+            value = V.trilinear(values, cell, u)
         return value, gradient_at(grid, values, nodes, p, cell, u, q, node)
 
     @wp.func
@@ -895,7 +918,10 @@ def shade_func(effects: EffectSet):
             q = T.vec4(zero, zero, zero, zero)
             if wp.static(nearest):
                 node = S.nearest_node(cell, u)
-                value = dtype(values[node[0], node[1], node[2]])
+                value = V.node(values, node[0], node[1], node[2])
+            elif wp.static(fused_nodes and sparse):
+                q = V.trilinear_q(values, grid.node_count, cell, u)  # a wp.Volume: node gradients from lookups
+                value = q[3]
             elif wp.static(fused_nodes and half_nodes):
                 q = S.trilinear_vec4(nodes, cell, u)  # the float16 node gradients, widened
                 value = S.trilinear_value(values, cell, u)
@@ -903,7 +929,7 @@ def shade_func(effects: EffectSet):
                 q = S.trilinear(nodes, cell, u)  # value and paper gradient from one fetch of 8 nodes
                 value = q[3]
             else:
-                value = S.trilinear_value(values, cell, u)
+                value = V.trilinear(values, cell, u)
             if wp.static(blend != "composite"):
                 color_value = value
                 if wp.static(color_field):  # colour from the second field, at the same sample
@@ -1085,7 +1111,8 @@ def tile_kernel(effects: EffectSet, skip_empty: bool, leap: bool = False):
     ``leap``: process 1 cuts each ray's range to its visible bricks (``leap_funcs``)."""
     dtype = DTYPES[effects.precision]
     T = types_for(dtype)
-    setup_pixels = ray_setup_func(dtype, getattr(effects, "clipping", False), leap)
+    setup_pixels = ray_setup_func(dtype, getattr(effects, "clipping", False), leap,
+                                  leap and getattr(effects, "value_type", "") == NANOVDB)
     segments = effects.compositing == "preintegrated"
     fused_blend = effects.fused_blend
     advance_plane = advance_func(dtype, effects.grid, skip_empty, effects.projection == "orthographic", serial=True,

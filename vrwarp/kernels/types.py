@@ -68,6 +68,9 @@ def _grid_struct(dtype, vec3):
         # RenderSettings(gradient_storage="float16"): the stored node gradients are the true ones over this
         # power of two (so that every gradient above g_eps is a normal float16 number); 1 otherwise
         gradient_scale: dtype
+        # a wp.Volume (value_type "nanovdb"): node (i, j, k) lies in tile ((i, j, k) + tile_base) >> 3 of the
+        # per-tile visibility (kernels/interp.py value_funcs.cell_shows); 0 otherwise
+        tile_base: wp.vec3i
 
     return GridArg
 

@@ -28,7 +28,9 @@ VOLUME_API = "VrwarpVolumeRenderAPI"
 SETTINGS_API = "VrwarpRenderSettingsAPI"
 
 #: field formats read whole by vrwarp.readers (grid included); npy/npz/raw are bare arrays
-FILE_FORMATS = ("cube", "chgcar", "vtk", "json", "netcdf", "zarr", "nifti")
+FILE_FORMATS = ("cube", "chgcar", "vtk", "json", "netcdf", "zarr", "nifti", "nvdb")
+#: UsdVol's own field asset of a NanoVDB (.nvdb) file, read in place like vrwarp's (docs/formats.md, "NanoVDB")
+OPENVDB_TYPE = "OpenVDBAsset"
 #: the file formats with named variables (fieldName) and a time axis of their own (vrwarp:timeIndex)
 VARIABLE_FORMATS = ("netcdf", "zarr")
 TIME_FORMATS = ("netcdf", "zarr", "nifti")

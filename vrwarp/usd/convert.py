@@ -119,8 +119,7 @@ def transfer_function(at: Attrs, prim, t, volume: Volume) -> TransferFunction:
             raise at.error(prim, f"vrwarp:transfer:{missing}", f"not authored, but vrwarp:transfer:{present} is "
                                                                f"(both are needed)")
     if cp is None or op is None:
-        lo = float(np.min(volume.values))
-        hi = float(np.max(volume.values))
+        lo, hi = _data_range(volume)
         if cp is None:
             cp, cols = np.array([lo]), np.array([[1.0, 1.0, 1.0]])
             at.warn(f"{prim.GetPath()}: no vrwarp:transfer:colors authored; using white")
@@ -239,3 +238,14 @@ def _light(at: Attrs, prim, kind: str, t):
                                            "inputs:shaping:cone:softness", t)),
                      focus=float(_value(at, prim, shaping.GetShapingFocusAttr(), "inputs:shaping:focus", t)),
                      focus_tint=_floats(tint) if tint is not None else (0.0, 0.0, 0.0))
+
+
+def _data_range(volume) -> tuple[float, float]:
+    """(min, max) of the node values; a wp.Volume's from its value sample (its stored values and background)."""
+    if volume.sparse:
+        from ..scene import sparse_node_values
+
+        stored, bg, rest = sparse_node_values(volume)
+        v = np.append(stored, bg) if rest or not stored.size else stored
+        return float(v.min()), float(v.max())
+    return float(np.min(volume.values)), float(np.max(volume.values))

@@ -19,7 +19,7 @@ from ..errors import InputError, SceneFileError, VrwarpError
 from ..scene import Camera, Scene
 from ..settings import RenderSettings
 from . import convert
-from .attrs import FIELD_TYPE, MALFORMED, SETTINGS_API, VOLUME_API, Attrs, detail, first_line, name_problem
+from .attrs import FIELD_TYPE, MALFORMED, OPENVDB_TYPE, SETTINGS_API, VOLUME_API, Attrs, detail, first_line, name_problem
 from .layers import check_layers, usd_stderr_dropped
 from .volume import FieldReader
 
@@ -251,7 +251,7 @@ def _schema_of(prim) -> str | None:
         return SETTINGS_API
     if prim.IsA(UsdVol.Volume):
         return VOLUME_API
-    if prim.GetTypeName() == FIELD_TYPE:
+    if prim.GetTypeName() in (FIELD_TYPE, OPENVDB_TYPE):
         return FIELD_TYPE
     return None
 
@@ -392,9 +392,9 @@ def field_prim(at: Attrs, stage, vol, name: str, by: str):
     fprim = stage.GetPrimAtPath(fields[name])
     if not fprim:
         raise at.error(vol, rel, f"target {fields[name]} does not exist")
-    if fprim.GetTypeName() != FIELD_TYPE:
+    if fprim.GetTypeName() not in (FIELD_TYPE, OPENVDB_TYPE):
         raise at.error(fprim, None, f"field prim of type {fprim.GetTypeName() or '(none)'!r} is not supported; "
-                                    f"expected a {FIELD_TYPE}")
+                                    f"expected a {FIELD_TYPE} (or an {OPENVDB_TYPE} of a .nvdb file)")
     if UsdGeom.Xformable(fprim).GetOrderedXformOps():
         at.warn(f"{fprim.GetPath()}: field prims carry no transform in vrwarp; its xformOps are ignored "
                 f"(place the grid with the Volume prim's transform)")

@@ -96,7 +96,7 @@ class FieldReader:
             if fmt is None:
                 raise at.error(f, "filePath", f"cannot tell the format of {asset.path!r} from its name "
                                               f"(expected .npy, .npz, .raw, .cube, CHGCAR, .vtk, a .json "
-                                              f"sidecar, .nc, .zarr or .nii, or author vrwarp:fileFormat)")
+                                              f"sidecar, .nc, .zarr, .nii or .nvdb, or author vrwarp:fileFormat)")
         dims = at.get(f, "vrwarp:dimensions", t)
         try:
             dims = tuple(int(d) for d in dims)
@@ -138,6 +138,10 @@ class FieldReader:
             for n in _GRID_ATTRS:
                 if self.at.authored(self.field_prim, n):
                     self.at.warn(f"{self.field_prim.GetPath()}.{n} is ignored: the {src.fmt} file defines the grid")
+            if file_volume.sparse:  # a .nvdb grid, read in place: the prim's transform after the grid's own map
+                key = (src, ("file", src.fmt), world.tobytes())
+                return self._cached(self._volumes, key, lambda: self._place_sparse(src, file_volume, world),
+                                    counts=False), src
             values, grid, attrs = file_volume.values, file_volume.grid, file_volume.attrs
             world = world @ file_volume.world_from_grid
             grid_key = ("file", src.fmt)
@@ -162,11 +166,18 @@ class FieldReader:
                 raise at.error(self.volume_prim, "xformOp", f"local-to-world transform: {detail}") from None
             raise at.input_error(exc, f) from None
 
+    def _place_sparse(self, src: FieldSource, file_volume: Volume, world) -> Volume:
+        try:
+            return Volume(file_volume.values, world_from_grid=world, index_bbox=file_volume.index_bbox,
+                          attrs=file_volume.attrs, value_sample=file_volume.value_sample)
+        except InputError as exc:
+            raise self.at.input_error(exc, self.field_prim) from None
+
     def _read_file(self, src: FieldSource) -> Volume:
         """A whole Volume (values, grid, placement) from a scientific file format."""
         kw = {}
         if src.key:
-            kw = ({"array": src.key} if src.fmt == "vtk" else {"field": src.key} if src.fmt in _CELL_FORMATS
+            kw = ({"array": src.key} if src.fmt == "vtk" else {"grid": src.key} if src.fmt == "nvdb" else {"field": src.key} if src.fmt in _CELL_FORMATS
                   else {"var": src.key} if src.fmt in VARIABLE_FORMATS else {})
         if src.fmt in _CELL_FORMATS:
             kw.update(skewed=src.skewed, periodic=src.periodic)

@@ -54,12 +54,13 @@ from .chgcar import _vasp_kind, read_chgcar
 from .cube import BOHR_IN_ANGSTROM, read_cube
 from .labelled import read_xarray
 from .nifti import read_nifti
+from .nvdb import VDB_HINT, nanovdb_volume, read_nvdb
 from .raw import raw_dtype, read_array, read_raw_json
 from .vtk import read_vtk
 
 __all__ = [
     "BOHR_IN_ANGSTROM", "READERS", "format_for", "raw_dtype", "read_array", "read_chgcar", "read_cube",
-    "read_nifti", "read_raw_json", "read_vtk", "read_volume", "read_xarray",
+    "read_nifti", "read_raw_json", "read_vtk", "read_volume", "read_xarray", "read_nvdb", "nanovdb_volume",
 ]
 
 
@@ -72,18 +73,20 @@ READERS = {
     "netcdf": read_xarray,
     "zarr": read_xarray,
     "nifti": read_nifti,
+    "nvdb": read_nvdb,
 }
 
 _EXTENSIONS = {".cube": "cube", ".cub": "cube", ".vtk": "vtk", ".json": "json", ".chgcar": "chgcar",
                ".nc": "netcdf", ".nc4": "netcdf", ".h5": "netcdf", ".hdf5": "netcdf", ".zarr": "zarr",
-               ".nii": "nifti"}
+               ".nii": "nifti", ".nvdb": "nvdb", ".vdb": "nvdb"}  # .vdb: refused, naming the conversion
 
 
 def format_for(path) -> str | None:
     """The reader token for a file name, or None when no reader here knows it.
 
     ``.cube``/``.cub`` -> "cube"; ``.vtk`` -> "vtk"; ``.json`` -> "json"; ``.nc``/``.nc4``/``.h5``/
-    ``.hdf5`` -> "netcdf"; ``.zarr`` (a folder) -> "zarr"; ``.nii`` -> "nifti"; VASP names
+    ``.hdf5`` -> "netcdf"; ``.zarr`` (a folder) -> "zarr"; ``.nii`` -> "nifti"; ``.nvdb`` (and ``.vdb``, which
+    the reader refuses, naming the conversion) -> "nvdb"; VASP names
     (``CHGCAR``, ``CHG``, ``AECCAR0..2``, ``PARCHG``, ``LOCPOT``, ``ELFCAR``, also with a
     prefix/suffix such as ``Si.CHGCAR`` or ``CHGCAR_sum``, and ``*.chgcar``) -> "chgcar";
     a trailing ``.gz`` is ignored. A ``.raw`` file maps to "json" only when its sidecar
@@ -133,7 +136,7 @@ def read_volume(path, format: str = "auto", **kw):
         fmt = format_for(path)
         if fmt is None:
             raise _err(path, f"unknown volume file type (known: .cube/.cub, .vtk, .json (+ .raw), VASP CHGCAR-"
-                             f"style names, .nc/.nc4/.h5/.hdf5, .zarr, .nii/.nii.gz); pass format= one of "
+                             f"style names, .nc/.nc4/.h5/.hdf5, .zarr, .nii/.nii.gz, .nvdb); pass format= one of "
                              f"{', '.join(READERS)}")
     if fmt not in READERS:
         raise InputError(f"read_volume format: expected 'auto' or one of {', '.join(READERS)}; got {format!r}")
