@@ -115,7 +115,8 @@ def _blend_effect_set(scene: Scene, settings: RenderSettings) -> EffectSet:
         gradient_opacity=gradient_opacity,
         clipping=_clipping(scene),
         color_field=scene.color_volume is not None,
-        gradient_storage=settings.gradient_storage if gradient_opacity else "exact",
+        gradient_storage=settings.gradient_storage if gradient_opacity and (
+            settings.gradient == "paper" or settings.interpolation == "nearest") else "exact",
         value_type=scene.volume.stored_type,
     )
 
