@@ -19,6 +19,7 @@ domain is the unit cube); time in steps of ``--dt``.
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 import sys
 import time
 
@@ -108,8 +109,11 @@ def main(argv=None) -> int:
     ap.add_argument("--width", type=int, default=320)
     ap.add_argument("--height", type=int, default=320)
     ap.add_argument("--samples-per-ray", type=int, default=None)
-    ap.add_argument("--out", default="out/plume/plume.####.png")
+    ap.add_argument("--out", default="out/plume/plume.####.png",
+                    help="frame file pattern (#### = the frame number), or a folder for plume.####.png in it")
     args = ap.parse_args(argv)
+    if not Path(args.out).suffix or args.out.endswith("/"):
+        args.out = str(Path(args.out) / "plume.####.png")
     n = args.domain
     rng = np.random.default_rng(7)
     positions = np.zeros((0, 3), np.float32)
