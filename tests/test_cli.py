@@ -389,3 +389,18 @@ def test_info_says_how_many_samples_per_voxel(scene, capsys):
     assert cli.main(["info", str(scene)]) == 0
     line = [l for l in capsys.readouterr().out.splitlines() if l.startswith("sampling")][0]
     assert "24 planes" in line and "samples per voxel spacing" in line
+
+
+def test_approximations_from_the_command_line_are_recorded_and_summarised(scene, tmp_path):
+    """--transfer-table / --gradient-storage reach the settings, the summary says so, the frame records it."""
+    out = tmp_path / "out"
+    r = run(["render", str(scene), "--frames", "1", "--width", "24", "--height", "18", "--samples-per-ray", "12",
+             "--transfer-table", "256", "--gradient-storage", "float16", "-o", f"{out}/"])
+    assert r.returncode == 0, r.stderr
+    assert "approximations: gradient_storage=float16, transfer_table=256" in r.stdout
+    _px, attrs = read_image(next(out.glob("*.exr")))
+    assert attrs["vrwarp:settings:approximations"] == "transfer_table=256, gradient_storage=float16"
+    assert attrs["vrwarp:variant"].endswith("-tt-g16")
+    bad = run(["render", str(scene), "--frames", "1", "--precision", "float64", "--transfer-table", "256",
+               "-o", f"{out}/"])
+    assert bad.returncode != 0 and "--transfer-table" in bad.stderr + bad.stdout

@@ -112,6 +112,7 @@ class _Totals:
         self.skipped: list = []
         self.psnr_db: list = []  # --error-estimate: the frames' estimates (None where undefined)
         self.estimate = 0.0  # ... and the seconds they took
+        self.approximations: set = set()  # the opt-in approximations the frames used (RenderSettings.approximations)
 
     def print_summary(self, frames, paths, wall: float, open_seconds: float, where_desc: str | None = None,
                       workers: int | None = None, threads: str | None = None, movie=None,
@@ -143,6 +144,8 @@ class _Totals:
                       f"write {per * self.write:.1f} ms per frame, {threads} thread(s) per frame")
                 print(f"  {self.taken / n:,.0f} samples/frame of {self.nominal / n:,.0f} nominal, "
                       f"{rate / 1e6:.2f} M samples/s per frame in flight")
+        if self.approximations:
+            print(f"  approximations: {', '.join(sorted(self.approximations))} (their PSNR cost: docs/accuracy.md)")
         if self.psnr_db:
             known = [db for db in self.psnr_db if db is not None]
             span = (f"{_fmt_db(min(known))}-{_fmt_db(max(known))} dB" if len(known) > 1
@@ -272,6 +275,7 @@ def _render_here(args, console, usd, scene_path, frames, paths, open_seconds, ov
                 continue
             jobs.remove_stale_temps(path)
             rendered = jobs.render_frame(scene, settings, f, error_estimate=args.error_estimate)
+            totals.approximations.update(settings.approximations)
             if args.error_estimate:
                 _note_estimate(args, console, totals, f, rendered.stats)
             totals.render += rendered.seconds
