@@ -82,12 +82,13 @@ def test_default_variants_change_one_knob_each():
     names = [v.name for v in variants]
     assert names == ["baseline", "eps_T=0", "eps_T=0.01", "float64", "nearest", "gradient analytic",
                      "gradient central", "paper compositing", "preintegrated compositing", "jitter",
-                     "preintegrated + jitter", "shading=table", "transfer_table=256", "transfer_table=4096",
+                     "preintegrated + jitter", "preintegrated faces", "shading=table", "transfer_table=256", "transfer_table=4096",
                      "gradient_storage=float16", "all approximations"]
     for v in variants:
         # one knob each; "preintegrated + jitter" is the one pair (rendering model §12), and the last one
         # takes the three approximations together
-        expected = 0 if v.name == "baseline" else 2 if "+" in v.name else 3 if v.name.startswith("all") else 1
+        expected = (0 if v.name == "baseline" else 2 if "+" in v.name or v.name == "preintegrated faces"
+                    else 3 if v.name.startswith("all") else 1)
         assert len(v.changes) == expected
         vr.RenderSettings(**{**dataclasses.asdict(base), **v.changes})  # each a valid setting
     # float64 renders stay exact: a float64 baseline's study has no approximations
@@ -207,7 +208,7 @@ def test_quick_run_writes_csv_markdown_and_plot(tmp_path, capsys):
     out = capsys.readouterr().out
     assert "target 5 dB: fastest is" in out
     rows = _rows(tmp_path / "marschner-lobb.csv")
-    assert len(rows) == 16 * len(acc.QUICK_SAMPLES)  # baseline + 15 variants (default_variants)
+    assert len(rows) == 17 * len(acc.QUICK_SAMPLES)  # baseline + 16 variants (default_variants)
     assert {r["variant"] for r in rows} >= {"baseline", "float64", "nearest", "gradient central", "paper compositing"}
     assert all(float(r["rmse"]) > 0 and float(r["median_ms"]) > 0 for r in rows)
     assert any(r["pareto"] == "True" for r in rows)

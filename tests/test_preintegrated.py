@@ -200,3 +200,84 @@ def test_effect_set_names_the_mode():
 def test_bad_jitter_is_a_clear_error():
     with pytest.raises(vr.InputError, match="RenderSettings.jitter"):
         vr.RenderSettings(jitter="yes")
+
+
+# ----------------------------------------------------------------------------- preintegration="faces"
+
+
+def _faces(**kw):
+    return _settings(preintegration="faces", **kw)
+
+
+def test_faces_on_a_linear_ramp_is_exact_too():
+    """A field linear along every ray is linear through the faces: the split changes nothing but rounding,
+    and the ray's alpha is the exact exp(-integral of tau), including the pieces at the domain's faces."""
+    nz = 11
+    zs = np.linspace(0.0, 1.0, nz)
+    values = np.broadcast_to(zs, (3, 3, nz)).copy()
+    grid = vr.UniformGrid(origin=(-1, -1, 0), spacing=(1.0, 1.0, 0.1))
+    # opacity up to both ends this time: the boundary pieces take the ray from face to face exactly
+    tf = vr.TransferFunction([0.0, 1.0], [(1, 1, 1)] * 2, [0.0, 0.37, 0.5, 1.0], [0.3, 0.8, 0.3, 0.2],
+                             unit_distance=0.25)
+    cam = vr.Camera.look_at((0.0, 0.0, 5.0), (0.0, 0.0, 0.0), projection="orthographic", horizontal_aperture=10.0,
+                            vertical_aperture=10.0)
+    scene = vr.Scene(volume=vr.Volume(values, grid), transfer=tf, camera=cam, material=vr.Material(shading=False))
+    v = (np.arange(2_000_000) + 0.5) / 2_000_000
+    tau = -np.log1p(-np.interp(v, tf.opacity_positions, tf.opacities))
+    exact_alpha = 1.0 - np.exp(-tau.mean() * 1.0 / 0.25)
+    for planes in (3, 7, 16):
+        img = vr.render(scene, _faces(samples_per_ray=planes, early_termination=0.0, width=4, height=4))
+        # FACES_RAMP: the pieces' float32 crossing fractions (~1e-7) on top of the output rounding
+        np.testing.assert_allclose(img[..., 3], exact_alpha, rtol=FACES_RAMP, err_msg=f"{planes} planes")
+
+
+FACES_RAMP = 2e-6  # float32 crossing fractions and depths enter the pieces' lengths
+
+
+def test_faces_converge_and_beat_the_ends_at_few_samples():
+    """The blob's rays cross several cells a segment at 10-20 samples: following the field through the faces
+    gets far closer to the converged image than the value linear between the ends, and still converges."""
+    scene = _blob_scene(shading=False)
+    truth = vr.render(scene, _settings(samples_per_ray=1600, compositing="physical"))
+
+    def rms(settings):
+        return float(np.sqrt(np.mean((vr.render(scene, settings) - truth) ** 2)))
+    faces = [rms(_faces(samples_per_ray=n)) for n in (10, 20, 40, 80)]
+    assert all(b < a for a, b in zip(faces, faces[1:])), faces
+    for n, err in zip((10, 20), faces):
+        assert err < 0.5 * rms(_settings(samples_per_ray=n)), (n, err)
+
+
+@pytest.mark.parametrize("grid_kind", ["uniform", "rectilinear"])
+def test_faces_bit_identical_across_tiles_and_threads(grid_kind):
+    scene = _blob_scene(grid_kind=grid_kind)
+    one = vr.Renderer().render(scene, _faces(precision="float32", threads=1))
+    split = vr.Renderer().render(scene, _faces(precision="float32", threads=2, tile_size=(7, 5)))
+    assert np.array_equal(one, split)
+    assert one[..., 3].max() > 0.05
+
+
+def test_faces_is_keyed_and_refused_where_it_means_nothing():
+    from vrwarp.effects import effect_set
+
+    scene = _blob_scene()
+    assert effect_set(scene, _faces()).variant_name().endswith("-pf")
+    assert not effect_set(scene, _settings()).face_split
+    for bad in (dict(compositing="physical"), dict(interpolation="nearest"), dict(blend="mip")):
+        with pytest.raises(vr.InputError, match="preintegration"):
+            vr.render(scene, _faces(**bad))
+    with pytest.raises(vr.InputError, match="RenderSettings.preintegration"):
+        _settings(preintegration="cells")
+
+
+def test_faces_with_a_crop_box_keep_the_cut_ends():
+    """With a crop box the ray's ends are the crop's, not the domain's: no piece reaches outside the crop, so
+    a crop that leaves only empty space shows nothing, and cropping nothing changes nothing."""
+    scene = _blob_scene(shading=False)
+    full = vr.render(scene, _faces(precision="float32"))
+    lo, hi = (-1.0, -1.0, -1.0), (1.0, 1.0, 1.0)
+    same = vr.render(scene.replace(crop_box=(lo, hi)), _faces(precision="float32"))
+    np.testing.assert_allclose(same, full, atol=1e-6)  # clipping compiled in, nothing cut
+    # the blob's band sits near the centre; a thin slab at the far corner holds none of it
+    corner = vr.render(scene.replace(crop_box=((0.9, 0.9, 0.9), hi)), _faces(precision="float32"))
+    assert corner[..., 3].max() < 0.5 * full[..., 3].max()

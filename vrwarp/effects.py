@@ -83,6 +83,7 @@ def effect_set(scene: Scene, settings: RenderSettings) -> EffectSet:
         # an approximation is keyed only where it changes something (else the exact variant is reused)
         shading_table=settings.shading == "table" and directional,
         transfer_table=settings.transfer_table is not None,
+        face_split=settings.compositing == "preintegrated" and settings.preintegration == "faces",
         gradient_storage=settings.gradient_storage if node_gradients else "exact",
         value_type=scene.volume.stored_type,
     )
@@ -127,6 +128,12 @@ def check_effects(scene: Scene, settings: RenderSettings) -> None:
     varies along a segment with |grad v|) fits them."""
     if scene.volume.sparse:
         check_sparse(scene, settings)
+    if settings.preintegration == "faces" and (settings.compositing != "preintegrated" or settings.blend != "composite"):
+        raise InputError("RenderSettings.preintegration: 'faces' splits pre-integrated segments; it needs "
+                         "compositing='preintegrated' (and blend='composite')", field="RenderSettings.preintegration")
+    if settings.preintegration == "faces" and settings.interpolation != "trilinear":
+        raise InputError("RenderSettings.preintegration: 'faces' follows the trilinear field through the cells; "
+                         "it needs interpolation='trilinear'", field="RenderSettings.preintegration")
     if settings.transfer_table is not None and settings.compositing == "preintegrated":
         raise InputError("RenderSettings.transfer_table: pre-integrated compositing integrates the knots exactly "
                          "and has its own tables; use 'physical' or 'paper' compositing with a transfer table, "
@@ -194,5 +201,5 @@ def general_form(scene: Scene, settings: RenderSettings) -> tuple[Scene, EffectS
                         gradient_opacity=effects.gradient_opacity, clipping=effects.clipping,
                         color_field=effects.color_field, shading_table=effects.shading_table,
                         transfer_table=effects.transfer_table, gradient_storage=effects.gradient_storage,
-                        value_type=effects.value_type)
+                        value_type=effects.value_type, face_split=effects.face_split)
     return scene.replace(material=material), general, lights

@@ -24,7 +24,8 @@ from .settings import RenderSettings
 MAX_FRAMES = 1_000_000  # frames in one run: more is a typo, and the list is built before any check
 
 OVERRIDE_KEYS = ("width", "height", "samples_per_ray", "sampling_distance", "precision", "compositing", "jitter",
-                 "blend", "shading", "transfer_table", "gradient_storage", "device", "threads", "tile_size", "max_memory")
+                 "blend", "shading", "transfer_table", "gradient_storage", "preintegration", "device", "threads",
+                 "tile_size", "max_memory")
 # the per-frame error estimate's stats (vrwarp.estimate) that a frame file records, under these names
 ESTIMATE_KEYS = ("psnr_estimate_db", "psnr_estimate_order", "psnr_estimate_correlation", "psnr_estimate_samples",
                  "psnr_estimate_seconds", "psnr_estimate_note")
@@ -33,6 +34,7 @@ ESTIMATE_KEYS = ("psnr_estimate_db", "psnr_estimate_order", "psnr_estimate_corre
 OPTION_OF = {"RenderSettings.compositing": "--compositing", "RenderSettings.blend": "--blend",
              "RenderSettings.shading": "--shading", "RenderSettings.transfer_table": "--transfer-table",
              "RenderSettings.gradient_storage": "--gradient-storage",
+             "RenderSettings.preintegration": "--preintegration",
              "RenderSettings.threads": "--threads",
              "RenderSettings.tile_size": "--tile-size", "RenderSettings.max_memory": "--max-memory",
              "RenderSettings.device": "--device"}
@@ -106,7 +108,8 @@ def apply_overrides(settings: RenderSettings, overrides: dict) -> RenderSettings
         changes["sampling_distance"] = o["sampling_distance"]
         if o["samples_per_ray"] is None:
             changes["samples_per_ray"] = None  # asked for a distance: the scene's sample count must not win
-    for key in ("precision", "compositing", "jitter", "blend", "shading", "gradient_storage", "device", "threads",
+    for key in ("precision", "compositing", "preintegration", "jitter", "blend", "shading", "gradient_storage",
+                "device", "threads",
                 "tile_size", "max_memory"):
         if o[key] is not None:
             changes[key] = o[key]

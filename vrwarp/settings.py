@@ -17,6 +17,9 @@ MAX_PLANES = 10_000_000  # slab planes per ray: a sampling this fine is a mistak
 MAX_PIXELS = 2**31 - 1  # kernels index pixels with int32
 
 COMPOSITING_MODES = ("physical", "paper", "preintegrated")
+# pre-integrated segments (rendering model §12): the value linear between the segment's ends (SPEC 11.2), or
+# piecewise linear through the cell faces the segment crosses (the trilinear field's value at each face)
+PREINTEGRATIONS = ("ends", "faces")
 BLEND_MODES = ("composite", "mip", "minip", "average")  # SPEC 11.3; all but composite are unshaded
 SHADOW_METHODS = ("march", "sweep")  # how a directional light's shadow volume is filled (rendering model §13)
 PRECISIONS = ("float32", "float64")
@@ -46,6 +49,9 @@ class RenderSettings:
     tiles concurrently. The image is bit-identical for every split and thread count.
     ``compositing``: "physical" (point samples, rendering model §6), "paper" (the seed's formulas) or
     "preintegrated" (each segment between two planes integrated exactly for a linear value, §12).
+    ``preintegration`` (with ``compositing="preintegrated"``): "ends" (the value linear between a segment's
+    two samples, SPEC 11.2) or "faces" (also split at every cell face the segment crosses, where the
+    trilinear field's value is taken: far more accurate at few samples, a piece's cost per face; §12).
     ``jitter``: each pixel's planes shifted by a fixed offset in [-dt/2, dt/2) from a hash of the pixel
     (rings become fine noise; still the same image for every split and thread count).
     ``blend``: "composite" (front-to-back compositing), or one value per ray: "mip" (the largest
@@ -90,6 +96,7 @@ class RenderSettings:
     shading: str = "exact"
     transfer_table: int | None = None
     gradient_storage: str = "exact"
+    preintegration: str = "ends"
 
     def __post_init__(self):
         for name in ("width", "height"):
@@ -115,6 +122,7 @@ class RenderSettings:
         choice(self.blend, "RenderSettings.blend", BLEND_MODES)
         choice(self.shadow_method, "RenderSettings.shadow_method", SHADOW_METHODS)
         choice(self.shading, "RenderSettings.shading", SHADING_MODES)
+        choice(self.preintegration, "RenderSettings.preintegration", PREINTEGRATIONS)
         choice(self.gradient_storage, "RenderSettings.gradient_storage", GRADIENT_STORAGES)
         if self.transfer_table is not None:
             n = positive_int(self.transfer_table, "RenderSettings.transfer_table")
@@ -199,5 +207,5 @@ def parse_bytes(value, name: str) -> int:
 
 
 __all__ = ["BLEND_MODES", "CELL_LOOKUPS", "COMPOSITING_MODES", "GRADIENTS", "GRADIENT_STORAGES", "INTERPOLATIONS",
-           "MAX_PIXELS", "MAX_PLANES", "PRECISIONS", "RenderSettings", "SHADING_MODES", "TRANSFER_TABLE_MAX",
+           "MAX_PIXELS", "MAX_PLANES", "PRECISIONS", "PREINTEGRATIONS", "RenderSettings", "SHADING_MODES", "TRANSFER_TABLE_MAX",
            "parse_bytes"]

@@ -73,6 +73,9 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--compositing", metavar="MODE",
                    help="physical, preintegrated (segments integrated exactly: no rings from narrow opacity bands) "
                         "or paper (default: the scene's, physical)")
+    r.add_argument("--preintegration", choices=("ends", "faces"),
+                   help="with --compositing preintegrated: faces also splits each segment at the cell faces it "
+                        "crosses (far more accurate at few samples per ray; default: the scene's, ends)")
     r.add_argument("--jitter", action="store_const", const=True, default=None,
                    help="shift each pixel's planes by a fixed hash offset: rings of coarse sampling become fine noise")
     r.add_argument("--blend", metavar="MODE",

@@ -53,6 +53,7 @@ class EffectSet:
     # the values' type on the device: "" (the precision's float) or the data's own integer type, widened
     # in the kernels (exact: every uint8/int8/uint16/int16 is a float32)
     value_type: str = ""
+    face_split: bool = False  # pre-integrated segments split at the cell faces they cross (preintegration="faces")
 
     @property
     def normals(self) -> bool:
@@ -77,7 +78,8 @@ class EffectSet:
     def advance_blend_keys(self) -> dict:
         """What process 2 needs to know of the blend mode (sweep.advance_func's keywords)."""
         return dict(blend=self.blend, fused_blend=self.fused_blend, nearest=self.interpolation == "nearest",
-                    color_field=self.color_field and self.fused_blend, value_type=self.value_type)
+                    color_field=self.color_field and self.fused_blend, value_type=self.value_type,
+                    face_split=self.face_split)
 
     def describe(self) -> str:
         on = [f.name for f in fields(self) if isinstance(getattr(self, f.name), bool) and getattr(self, f.name)]
@@ -106,6 +108,6 @@ class EffectSet:
         blend = {"composite": "", "mip": "-mip", "minip": "-minip", "average": "-avg"}[self.blend]
         flags = (("-sh", self.shadows), ("-go", self.gradient_opacity), ("-cl", self.clipping),
                  ("-cf", self.color_field), ("-st", self.shading_table), ("-tt", self.transfer_table),
-                 ("-g16", self.gradient_storage == "float16"))
+                 ("-g16", self.gradient_storage == "float16"), ("-pf", self.face_split))
         values = f"-v{self.value_type[0]}{self.value_type.lstrip('uint')}" if self.value_type else ""
         return blend + "".join(tag for tag, on in flags if on) + values

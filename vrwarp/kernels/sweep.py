@@ -464,7 +464,7 @@ def blend_sample_func(dtype, blend: str):
 @functools.cache
 def advance_func(dtype, grid_kind: str = GRID_UNIFORM, skip_empty: bool = True, orthographic: bool = False,
                  serial: bool = False, segments: bool = False, blend: str = "composite", fused_blend: bool = False,
-                 nearest: bool = False, color_field: bool = False, value_type: str = ""):
+                 nearest: bool = False, color_field: bool = False, value_type: str = "", face_split: bool = False):
     """Process 2 for plane k: keep the active pixels, list the live samples (atomic slots) and their cells.
 
     Candidates are last plane's active pixels plus the entrants whose plane range starts
@@ -508,6 +508,9 @@ def advance_func(dtype, grid_kind: str = GRID_UNIFORM, skip_empty: bool = True, 
             rays.prev_hidden[pixel] = wp.vec3i(-1, 0, 0)
             return False
         rays.prev_hidden[pixel] = cell
+        if wp.static(face_split):  # the pieces from the domain's face to the first sample, and on to the exit
+            if plane == rays.plane_range[pixel][0] or plane == rays.plane_range[pixel][1]:
+                return False
         if plane == rays.plane_range[pixel][0]:
             return True
         return prev[0] >= 0 and wp.abs(prev[0] - cell[0]) <= 1 and wp.abs(prev[1] - cell[1]) <= 1 and wp.abs(
@@ -662,6 +665,9 @@ def shade_func(effects: EffectSet):
     gradients = normals or gop
     fused_nodes = gradients and not nearest and effects.gradient == "paper"
     transfer_table = getattr(effects, "transfer_table", False)  # RenderSettings.transfer_table (point samples)
+    face_split = preint and getattr(effects, "face_split", False)  # RenderSettings.preintegration="faces"
+    # ... whose first and last pieces run from the domain's faces (not with clipping: the ends are cut there)
+    face_bounds = face_split and not getattr(effects, "clipping", False)
     # RenderSettings(gradient_storage="float16"): the node gradients are vec4h over grid.gradient_scale, and the
     # value comes from the values (the fused fetch would round it)
     half_nodes = getattr(effects, "gradient_storage", "exact") == "float16"
@@ -757,6 +763,117 @@ def shade_func(effects: EffectSet):
         return t_new
 
     @wp.func
+    def node_coord(grid: T.GridArg, axis: int, i: int):
+        """x[i], y[i] or z[i]: a node coordinate of the grid (every grid kind keeps them)."""
+        if axis == 0:
+            return grid.x[wp.max(i, 0)]
+        if axis == 1:
+            return grid.y[wp.max(i, 0)]
+        return grid.z[wp.max(i, 0)]
+
+    @wp.func
+    def face_pieces(tf: T.TransferArg, grid: T.GridArg, values: wp.array3d(dtype=value_t), p_front: vec3,
+                    p_back: vec3, front: wp.vec4d, back: wp.vec4d, ratio: wp.float64):
+        """(alpha, colour) of a full segment split at the cell faces it crosses (preintegration="faces",
+        rendering model §12): the trilinear field's value at each crossing, linear between crossings, each
+        piece pre-integrated over its share of LEN and the pieces composited front to back; the colour is
+        their opacity-weighted mean. A segment inside one cell is the unsplit segment, exactly."""
+        c0 = S.cell_of(p_front, grid)
+        c1 = S.cell_of(p_back, grid)
+        d = p_back - p_front
+        nxt = wp.vec3i(0, 0, 0)  # per axis: the next node to cross, how many are left, and which way
+        left = wp.vec3i(0, 0, 0)
+        way = wp.vec3i(0, 0, 0)
+        for a in range(3):
+            if c1[a] > c0[a]:
+                nxt[a] = c0[a] + 1
+                left[a] = c1[a] - c0[a]
+                way[a] = 1
+            elif c1[a] < c0[a]:
+                nxt[a] = c0[a]
+                left[a] = c0[a] - c1[a]
+                way[a] = -1
+        if left[0] + left[1] + left[2] == 0:
+            mean, c = PI.segment(tf, front, back)
+            return wp.float64(1.0) - PI.transparency(mean, ratio), c
+        s_prev = zero
+        e_prev = front
+        t_in = wp.float64(1.0)
+        c_acc = wp.vec3d(0.0, 0.0, 0.0)
+        while left[0] + left[1] + left[2] > 0:
+            best = dtype(2.0)
+            ax = int(0)
+            for a in range(3):
+                if left[a] > 0:
+                    s_a = (node_coord(grid, a, nxt[a]) - p_front[a]) / d[a]
+                    if s_a < best:
+                        best = s_a
+                        ax = a
+            s_here = wp.clamp(best, s_prev, dtype(1.0))  # rounding never takes a crossing backwards
+            p = p_front + s_here * d
+            cell = S.cell_of(p, grid)
+            e = PI.end_at(tf, wp.float64(TF.lookup_position(tf, V.trilinear(values, cell, S.fraction_in(p, cell,
+                                                                                                          grid)))))
+            mean, c = PI.segment(tf, e_prev, e)
+            a_piece = PI.transparency(mean, ratio * wp.float64(s_here - s_prev))
+            c_acc = c_acc + c * (t_in * (wp.float64(1.0) - a_piece))
+            t_in = t_in * a_piece
+            s_prev = s_here
+            e_prev = e
+            nxt[ax] = nxt[ax] + way[ax]
+            left[ax] = left[ax] - 1
+        mean, c = PI.segment(tf, e_prev, back)
+        a_piece = PI.transparency(mean, ratio * wp.float64(dtype(1.0) - s_prev))
+        c_acc = c_acc + c * (t_in * (wp.float64(1.0) - a_piece))
+        t_in = t_in * a_piece
+        alpha = wp.float64(1.0) - t_in
+        if alpha > wp.float64(0.0):
+            return alpha, c_acc / alpha
+        return alpha, c
+
+    @wp.func
+    def domain_span(o: vec3, step: vec3, grid: T.GridArg):
+        """(t_enter, t_exit): where the ray o + t step is inside the domain box (grid-local)."""
+        t0 = dtype(-1.0e30)
+        t1 = dtype(1.0e30)
+        for a in range(3):
+            if step[a] != zero:
+                ta = (grid.lo[a] - o[a]) / step[a]
+                tb = (grid.hi[a] - o[a]) / step[a]
+                t0 = wp.max(t0, wp.min(ta, tb))
+                t1 = wp.min(t1, wp.max(ta, tb))
+        return t0, t1
+
+    @wp.func
+    def plane_spacing(lists: T.ListArg, plane: int):
+        """The depth between neighbouring planes (dt)."""
+        n = lists.plane_depth.shape[0]
+        if n < 2:
+            return dtype(0.0)
+        k = wp.min(wp.max(plane, 1), n - 1)
+        return lists.plane_depth[k] - lists.plane_depth[k - 1]
+
+    @wp.func
+    def boundary_piece(tf: T.TransferArg, grid: T.GridArg, values: wp.array3d(dtype=value_t), o: vec3, step: vec3,
+                       t_a: dtype, t_b: dtype, sample: wp.vec4d, entering: bool, ratio: wp.float64, dt: dtype):
+        """faces: the piece between the domain's face and the ray's first (``entering``) or last sample, over
+        its own share of LEN, split at the cell faces it crosses; the sample's end is ``sample``."""
+        if dt <= zero or t_b <= t_a:
+            mean0, c0 = PI.point(tf, sample)
+            return wp.float64(0.0), c0
+        t_face = t_b
+        if entering:
+            t_face = t_a
+        p_face = o + t_face * step
+        cell = S.cell_of(p_face, grid)
+        face = PI.end_at(tf, wp.float64(TF.lookup_position(tf, V.trilinear(values, cell, S.fraction_in(p_face, cell,
+                                                                                                          grid)))))
+        share = ratio * wp.float64((t_b - t_a) / dt)
+        if entering:
+            return face_pieces(tf, grid, values, p_face, o + t_b * step, face, sample, share)
+        return face_pieces(tf, grid, values, o + t_a * step, p_face, sample, face, share)
+
+    @wp.func
     def shade_segments(plane: int, grid: T.GridArg, values: wp.array3d(dtype=value_t), nodes: wp.array3d(dtype=node_t),
                        tf: T.TransferArg, lights: T.LightsArg, shade: T.ShadeArg, rays: T.RayArg, lists: T.ListArg,
                        pixel: int, value: dtype, color_values: wp.array3d(dtype=dtype), cell: wp.vec3i, u: vec3,
@@ -780,6 +897,7 @@ def shade_func(effects: EffectSet):
         g_seg = g_back
         t_seg = t_plane
         length = wp.float64(0.5)  # of LEN
+        t_front = t_plane
         if plane > r[0]:
             length = wp.float64(1.0)
             t_front = lists.plane_depth[plane - 1]
@@ -798,11 +916,39 @@ def shade_func(effects: EffectSet):
         if wp.static(not ortho):
             segment_ratio = rays.segment_ratio[pixel]
         ratio = wp.float64(segment_ratio)
-        mean, c_seg = PI.segment(tf, front, back)
-        alpha = wp.float64(1.0) - PI.transparency(mean, ratio * length)
+        alpha = wp.float64(0.0)
+        c_seg = wp.vec3d(0.0, 0.0, 0.0)
+        alpha_exit = wp.float64(-1.0)  # faces: the exit piece's (alpha, colour), when this is the last sample
+        c_exit = wp.vec3d(0.0, 0.0, 0.0)
+        if wp.static(face_split):
+            o = rays.origin_grid[pixel]
+            if plane > r[0]:
+                alpha, c_seg = face_pieces(tf, grid, values, o + t_front * step_grid, o + t_plane * step_grid, front,
+                                           back, ratio)
+            elif wp.static(face_bounds):  # from where the ray enters the domain to its first sample
+                t_enter, t_leave = domain_span(o, step_grid, grid)
+                dt_plane = plane_spacing(lists, plane)
+                t_in = wp.clamp(t_enter, t_plane - dt_plane, t_plane)
+                alpha, c_seg = boundary_piece(tf, grid, values, o, step_grid, t_in, t_plane, back, True, ratio,
+                                              dt_plane)
+            else:  # clipped: the ray's ends are not the domain's faces; half segments, as with "ends"
+                mean_h, c_seg = PI.segment(tf, front, back)
+                alpha = wp.float64(1.0) - PI.transparency(mean_h, ratio * length)
+            if wp.static(face_bounds) and plane == r[1]:  # and from its last sample to where it leaves
+                t_enter2, t_leave2 = domain_span(o, step_grid, grid)
+                dt_plane = plane_spacing(lists, plane)
+                t_out = wp.clamp(t_leave2, t_plane, t_plane + dt_plane)
+                alpha_exit, c_exit = boundary_piece(tf, grid, values, o, step_grid, t_plane, t_out, back, False,
+                                                    ratio, dt_plane)
+        else:
+            mean, c_seg = PI.segment(tf, front, back)
+            alpha = wp.float64(1.0) - PI.transparency(mean, ratio * length)
         alpha_last = wp.float64(0.0)
         c_last = wp.vec3d(0.0, 0.0, 0.0)
-        if plane == r[1]:
+        if alpha_exit >= wp.float64(0.0):
+            alpha_last = alpha_exit
+            c_last = c_exit
+        elif plane == r[1]:
             mean_last, c_last = PI.point(tf, back)
             alpha_last = wp.float64(1.0) - PI.transparency(mean_last, ratio * wp.float64(0.5))
         if wp.static(color_field):  # the colour at the back sample's colour-field value (rendering model §13)

@@ -289,6 +289,9 @@ def default_variants(baseline: RenderSettings) -> list[Variant]:
         if baseline.compositing != "preintegrated":
             out.append(Variant("preintegrated + jitter", "compositing", {"compositing": "preintegrated",
                                                                         "jitter": True}))
+    if baseline.preintegration == "ends" and baseline.interpolation == "trilinear":
+        out.append(Variant("preintegrated faces", "compositing", {"compositing": "preintegrated",
+                                                                  "preintegration": "faces"}))
     return out + approximation_variants(baseline)
 
 

@@ -21,7 +21,7 @@ import numpy as np
 from pxr import Tf, Usd
 
 from ..errors import InputError, SceneFileError
-from ..settings import BLEND_MODES, COMPOSITING_MODES, GRADIENT_STORAGES, PRECISIONS, SHADING_MODES
+from ..settings import BLEND_MODES, COMPOSITING_MODES, GRADIENT_STORAGES, PRECISIONS, PREINTEGRATIONS, SHADING_MODES
 
 FIELD_TYPE = "VrwarpArrayFieldAsset"
 VOLUME_API = "VrwarpVolumeRenderAPI"
@@ -118,6 +118,8 @@ ATTRIBUTES: tuple[Attr, ...] = (
     Attr("vrwarp:render:jitter", SETTINGS_API, "bool", False, uniform=True, fields=("RenderSettings.jitter",)),
     Attr("vrwarp:render:blend", SETTINGS_API, "token", "composite", BLEND_MODES, True, ("RenderSettings.blend",)),
     Attr("vrwarp:render:shading", SETTINGS_API, "token", "exact", SHADING_MODES, True, ("RenderSettings.shading",)),
+    Attr("vrwarp:render:preintegration", SETTINGS_API, "token", "ends", PREINTEGRATIONS, True,
+         ("RenderSettings.preintegration",)),
     Attr("vrwarp:render:transferTable", SETTINGS_API, "int", 0, uniform=True, fields=("RenderSettings.transfer_table",)),
     Attr("vrwarp:render:gradientStorage", SETTINGS_API, "token", "exact", GRADIENT_STORAGES, True,
          ("RenderSettings.gradient_storage",)),

@@ -94,6 +94,7 @@ def render_settings(at: Attrs, prim, volume_prim, t) -> RenderSettings:
             jitter=bool(at.get(prim, "vrwarp:render:jitter", t)),
             blend=str(at.get(prim, "vrwarp:render:blend", t)),
             shading=str(at.get(prim, "vrwarp:render:shading", t)),
+            preintegration=str(at.get(prim, "vrwarp:render:preintegration", t)),
             transfer_table=table or None,
             gradient_storage=str(at.get(prim, "vrwarp:render:gradientStorage", t)),
         )

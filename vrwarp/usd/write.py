@@ -259,6 +259,8 @@ def _settings(stage, settings: RenderSettings) -> None:
         _attr(prim, "vrwarp:render:jitter", Sdf.ValueTypeNames.Bool, True, uniform=True)
     if settings.blend != "composite":
         _attr(prim, "vrwarp:render:blend", Sdf.ValueTypeNames.Token, settings.blend, uniform=True)
+    if settings.preintegration != "ends":
+        _attr(prim, "vrwarp:render:preintegration", Sdf.ValueTypeNames.Token, settings.preintegration, uniform=True)
     if settings.shading != "exact":
         _attr(prim, "vrwarp:render:shading", Sdf.ValueTypeNames.Token, settings.shading, uniform=True)
     if settings.transfer_table is not None:
