@@ -281,3 +281,23 @@ def test_faces_with_a_crop_box_keep_the_cut_ends():
     # the blob's band sits near the centre; a thin slab at the far corner holds none of it
     corner = vr.render(scene.replace(crop_box=((0.9, 0.9, 0.9), hi)), _faces(precision="float32"))
     assert corner[..., 3].max() < 0.5 * full[..., 3].max()
+
+
+@pytest.mark.parametrize("projection", ["perspective", "orthographic"])
+def test_faces_skip_empty_space_exactly(projection):
+    """Skipping a sample whose segment runs between two empty cells is exact only where every face the pieces
+    cross is one of those two cells' (at most two axes apart): on and off give the same image."""
+    from vrwarp.driver.levers import Levers
+
+    shape = (20, 18, 13)
+    x, y, z = np.meshgrid(*[np.linspace(-1, 1, m) for m in shape], indexing="ij")
+    a = np.maximum(0, 1 - (x ** 2 + y ** 2 + z ** 2) * 1.5)
+    a[a < 0.05] = 0.0  # an empty shell around a sphere: segments run diagonally between empty cells
+    vol = vr.Volume(a)
+    scene = vr.Scene(vol, vr.TransferFunction.from_colormap("viridis", value_range=(0.0, 1.0)),
+                     vr.Camera.frame(vol, projection=projection), vr.Material(),
+                     (vr.AmbientLight(intensity=0.3), vr.DirectionalLight(direction=(-1, -1, -1))))
+    s = vr.RenderSettings(width=24, height=20, compositing="preintegrated", preintegration="faces")
+    on = vr.Renderer().render(scene, s)
+    off = vr.Renderer(Levers(empty_space_skipping=False)).render(scene, s)
+    assert np.array_equal(on, off)

@@ -197,7 +197,8 @@ def test_sparse_brick_leaping_changes_nothing():
     assert out["sparse", True][0][..., 3].max() > 0.1
 
 
-@pytest.mark.parametrize("kw", [dict(compositing="preintegrated"), dict(compositing="paper")])
+@pytest.mark.parametrize("kw", [dict(compositing="preintegrated"), dict(compositing="paper"),
+                                dict(compositing="preintegrated", preintegration="faces")])
 def test_sparse_other_compositing_and_orthographic(kw):
     dense, sparse = _pair(_blob())
     tf = vr.TransferFunction.from_colormap("viridis", value_range=(0.0, 1.0))

@@ -513,6 +513,13 @@ def advance_func(dtype, grid_kind: str = GRID_UNIFORM, skip_empty: bool = True, 
                 return False
         if plane == rays.plane_range[pixel][0]:
             return True
+        if wp.static(face_split):
+            # the pieces' values lie on the faces crossed: with the two cells apart on at most two axes each
+            # crossed face is one of theirs (a third axis would cross a face of two other cells)
+            moved = wp.where(prev[0] != cell[0], 1, 0) + wp.where(prev[1] != cell[1], 1, 0) + wp.where(
+                prev[2] != cell[2], 1, 0)
+            if moved > 2:
+                return False
         return prev[0] >= 0 and wp.abs(prev[0] - cell[0]) <= 1 and wp.abs(prev[1] - cell[1]) <= 1 and wp.abs(
             prev[2] - cell[2]) <= 1
 
