@@ -9,6 +9,8 @@ the compiled variant.
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 
 from .kernels.keys import (GRID_RECTILINEAR_SEARCH, GRID_RECTILINEAR_TABLE, GRID_UNIFORM,  # noqa: F401 (re-exported)
@@ -61,8 +63,7 @@ def effect_set(scene: Scene, settings: RenderSettings) -> EffectSet:
     gradient_opacity = scene.transfer.has_gradient_opacity
     directional = bool(lights["directional"]) and lit
     gradient = settings.gradient if (lit or gradient_opacity) else "paper"
-    node_gradients = (lit or gradient_opacity) and (gradient == "paper" or settings.interpolation == "nearest")
-    return EffectSet(
+    return _with_storage(EffectSet(
         precision=settings.precision,
         grid=_grid_key(scene, settings),
         interpolation=settings.interpolation,
@@ -84,9 +85,16 @@ def effect_set(scene: Scene, settings: RenderSettings) -> EffectSet:
         shading_table=settings.shading == "table" and directional,
         transfer_table=settings.transfer_table is not None,
         face_split=settings.compositing == "preintegrated" and settings.preintegration == "faces",
-        gradient_storage=settings.gradient_storage if node_gradients else "exact",
         value_type=scene.volume.stored_type,
-    )
+    ), settings)
+
+
+def _with_storage(effects: EffectSet, settings: RenderSettings) -> EffectSet:
+    """``effects`` with RenderSettings.gradient_storage keyed where the variant reads node gradients (else the
+    exact variant is reused)."""
+    if settings.gradient_storage == "exact" or not effects.node_gradients:
+        return effects
+    return dataclasses.replace(effects, gradient_storage=settings.gradient_storage)
 
 
 def _grid_key(scene: Scene, settings: RenderSettings) -> str:
@@ -104,7 +112,7 @@ def _blend_effect_set(scene: Scene, settings: RenderSettings) -> EffectSet:
     does not apply (keyed as physical, so the compositing mode compiles no extra blend variant).
     Gradients only for gradient opacity."""
     gradient_opacity = scene.transfer.has_gradient_opacity
-    return EffectSet(
+    return _with_storage(EffectSet(
         precision=settings.precision,
         grid=_grid_key(scene, settings),
         interpolation=settings.interpolation,
@@ -116,10 +124,8 @@ def _blend_effect_set(scene: Scene, settings: RenderSettings) -> EffectSet:
         gradient_opacity=gradient_opacity,
         clipping=_clipping(scene),
         color_field=scene.color_volume is not None,
-        gradient_storage=settings.gradient_storage if gradient_opacity and (
-            settings.gradient == "paper" or settings.interpolation == "nearest") else "exact",
         value_type=scene.volume.stored_type,
-    )
+    ), settings)
 
 
 def check_effects(scene: Scene, settings: RenderSettings) -> None:

@@ -68,11 +68,10 @@ class DeviceCache:
             per_volume = self._volumes.setdefault(volume, {})
             dv = per_volume.get(key)
             if dv is None or dv.version != volume.version:
-                build = build_sparse_device_volume if volume.sparse else build_device_volume
-                dv = per_volume[key] = build(volume, p, device) if volume.sparse else build(volume, p, device,
-                                                                                             keep_integers)
+                dv = per_volume[key] = (build_sparse_device_volume(volume, p, device) if volume.sparse
+                                        else build_device_volume(volume, p, device, keep_integers))
             if volume.sparse:  # no node-gradient volume: the kernels find them from lookups; only g_eps here
-                if need_gradients and dv.gradients is None and dv.g_eps == 0.0:
+                if need_gradients and dv.g_eps == 0.0:
                     dv.g_eps = sparse_g_eps(dv.values, dv.sparse, volume, p, device)
                 return dv
             stored = dv.nodes_half if gradient_storage == "float16" else dv.gradients
@@ -84,10 +83,11 @@ class DeviceCache:
         """(per cell, per bucket box) visibility of ``dv`` under ``tf``; rebuilt when the opacity knots change."""
         key = visibility_key(tf)
         with self._lock:
-            if dv.visible_key != key and dv.sparse is not None:  # per tile of the domain's tile grid
-                dv.visible, dv.visible_boxes = build_tile_visibility(dv.sparse, tf_arg, p, device), None
-            elif dv.visible_key != key:
-                dv.visible, dv.visible_boxes = build_visibility(dv, tf_arg, p, device)
+            if dv.visible_key != key:
+                if dv.sparse is not None:  # per tile of the domain's tile grid
+                    dv.visible, dv.visible_boxes = build_tile_visibility(dv.sparse, tf_arg, p, device), None
+                else:
+                    dv.visible, dv.visible_boxes = build_visibility(dv, tf_arg, p, device)
                 dv.visible_key = key
             return dv.visible, dv.visible_boxes
 

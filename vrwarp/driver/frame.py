@@ -114,8 +114,7 @@ def prepare(scene: Scene, settings: RenderSettings, general: bool, levers: Lever
     device = get_device(settings.device)
     p = precision_of(settings.precision)
     storage = getattr(effects, "gradient_storage", "exact")
-    dv = cache.volume(scene.volume, p, device, need_gradients=effects.gradients,
-                      gradient_storage=storage if effects.node_gradients else "exact")
+    dv = cache.volume(scene.volume, p, device, need_gradients=effects.gradients, gradient_storage=storage)
     # a sample of opacity 0 changes nothing (physical); a segment between empty cells neither (preintegrated);
     # a blend mode's v* may lie in empty space (then the pixel is the background), so it sees every sample
     skip_empty = (settings.compositing in ("physical", "preintegrated") and effects.blend == "composite"

@@ -178,19 +178,13 @@ def leap_funcs(dtype, sparse: bool = False):
         while kf <= kl:
             c = S.cell_uniform_at(S.sample_point(origin_grid, plane_depth[wp.max(kf, 0)], step_grid), lo,
                                   inv_spacing, node_count)
-            if wp.static(sparse):
-                if V.cell_shows(cells, grid, c):
-                    break
-            elif cells[c[0], c[1], c[2]] != wp.uint8(0):
+            if V.cell_shows(cells, grid, c):
                 break
             kf = kf + 1
         while kl >= kf:
             c = S.cell_uniform_at(S.sample_point(origin_grid, plane_depth[wp.max(kl, 0)], step_grid), lo,
                                   inv_spacing, node_count)
-            if wp.static(sparse):
-                if V.cell_shows(cells, grid, c):
-                    break
-            elif cells[c[0], c[1], c[2]] != wp.uint8(0):
+            if V.cell_shows(cells, grid, c):
                 break
             kl = kl - 1
         return wp.vec2i(kf, kl)
@@ -495,8 +489,7 @@ def advance_func(dtype, grid_kind: str = GRID_UNIFORM, skip_empty: bool = True, 
     T = types_for(dtype)
     f = sample_funcs(dtype, grid_kind)
     value_t = value_dtype(dtype, value_type)  # the volume's values: the precision's float or an integer type
-    V = value_funcs(dtype, value_type)
-    sparse = value_type == NANOVDB  # a wp.Volume: per-tile visibility (value_funcs.cell_shows)
+    V = value_funcs(dtype, value_type)  # its reads and its empty-space test (per tile for a wp.Volume)
     bucket_test = skip_empty and grid_kind != GRID_UNIFORM and not segments
     blend_sample = blend_sample_func(dtype, blend)
 
@@ -589,17 +582,11 @@ def advance_func(dtype, grid_kind: str = GRID_UNIFORM, skip_empty: bool = True, 
                         else:
                             if bound >= rays.color[pixel][0]:
                                 continue
-                if wp.static(skip_empty and segments and sparse):
+                if wp.static(skip_empty and segments):
                     if segment_empty(rays, pixel, plane, cell, not V.cell_shows(cell_visible, grid, cell)):
                         continue
-                elif wp.static(skip_empty and segments):
-                    if segment_empty(rays, pixel, plane, cell, cell_visible[cell[0], cell[1], cell[2]] == wp.uint8(0)):
-                        continue
-                elif wp.static(skip_empty and sparse):
-                    if not V.cell_shows(cell_visible, grid, cell):
-                        continue
                 elif wp.static(skip_empty):
-                    if cell_visible[cell[0], cell[1], cell[2]] == wp.uint8(0):
+                    if not V.cell_shows(cell_visible, grid, cell):
                         continue
             if wp.static(fused_blend):
                 u = f.fraction_in(p, cell, grid)
@@ -927,27 +914,27 @@ def shade_func(effects: EffectSet):
         c_seg = wp.vec3d(0.0, 0.0, 0.0)
         alpha_exit = wp.float64(-1.0)  # faces: the exit piece's (alpha, colour), when this is the last sample
         c_exit = wp.vec3d(0.0, 0.0, 0.0)
+        split = False  # faces: this sample's segment was split (else the segment, or half segment, of its ends)
         if wp.static(face_split):
             o = rays.origin_grid[pixel]
             if plane > r[0]:
                 alpha, c_seg = face_pieces(tf, grid, values, o + t_front * step_grid, o + t_plane * step_grid, front,
                                            back, ratio)
-            elif wp.static(face_bounds):  # from where the ray enters the domain to its first sample
-                t_enter, t_leave = domain_span(o, step_grid, grid)
-                dt_plane = plane_spacing(lists, plane)
-                t_in = wp.clamp(t_enter, t_plane - dt_plane, t_plane)
-                alpha, c_seg = boundary_piece(tf, grid, values, o, step_grid, t_in, t_plane, back, True, ratio,
-                                              dt_plane)
-            else:  # clipped: the ray's ends are not the domain's faces; half segments, as with "ends"
-                mean_h, c_seg = PI.segment(tf, front, back)
-                alpha = wp.float64(1.0) - PI.transparency(mean_h, ratio * length)
-            if wp.static(face_bounds) and plane == r[1]:  # and from its last sample to where it leaves
-                t_enter2, t_leave2 = domain_span(o, step_grid, grid)
-                dt_plane = plane_spacing(lists, plane)
-                t_out = wp.clamp(t_leave2, t_plane, t_plane + dt_plane)
-                alpha_exit, c_exit = boundary_piece(tf, grid, values, o, step_grid, t_plane, t_out, back, False,
-                                                    ratio, dt_plane)
-        else:
+                split = True
+            if wp.static(face_bounds):  # (with clipping the ray's ends are not the domain's faces: half segments)
+                if plane == r[0] or plane == r[1]:
+                    t_enter, t_leave = domain_span(o, step_grid, grid)
+                    dt_plane = plane_spacing(lists, plane)
+                    if plane == r[0]:  # from where the ray enters the domain to its first sample
+                        alpha, c_seg = boundary_piece(tf, grid, values, o, step_grid,
+                                                      wp.clamp(t_enter, t_plane - dt_plane, t_plane), t_plane, back,
+                                                      True, ratio, dt_plane)
+                        split = True
+                    if plane == r[1]:  # and from its last sample to where it leaves
+                        alpha_exit, c_exit = boundary_piece(tf, grid, values, o, step_grid, t_plane,
+                                                            wp.clamp(t_leave, t_plane, t_plane + dt_plane), back,
+                                                            False, ratio, dt_plane)
+        if not split:
             mean, c_seg = PI.segment(tf, front, back)
             alpha = wp.float64(1.0) - PI.transparency(mean, ratio * length)
         alpha_last = wp.float64(0.0)
