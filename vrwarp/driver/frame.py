@@ -155,11 +155,12 @@ def prepare(scene: Scene, settings: RenderSettings, general: bool, levers: Lever
             frame.cell_visible, boxes = cache.visibility(dv, scene.transfer, frame.tf, p, device)
             if boxes is not None:
                 frame.grid.bucket_visible = boxes  # this frame's own GridArg
+            frame.grid.cell_visible = frame.cell_visible  # faces: the pieces in empty cells are left out
             if not frame.cell_visible.numpy().any():  # no cell can show: say why the image is empty
                 _warn_empty_transfer(scene)
             if leap:
                 bricks = cache.bricks(frame.cell_visible, device, dv)
-                frame.grid.brick_visible, frame.grid.cell_visible = bricks, frame.cell_visible
+                frame.grid.brick_visible = bricks
                 # where nearly every brick shows, the walk costs process 1 what it spares process 2: no leap
                 leaping = cache.visible_share(bricks) <= LEAP_VISIBLE_MAX
                 # the walk's code alone slows the whole tile kernel (~6 % on silicon, gated off): a volume
@@ -238,7 +239,7 @@ def _kernels(effects: EffectSet, p: Precision, skip_empty: bool, fused: bool, le
     return (ray_setup_kernel(p.dtype, effects.clipping, leap), *entrant_kernels(p.dtype),
             advance_kernel(p.dtype, effects.grid, skip_empty, ortho, segments,
                            tuple(sorted(effects.advance_blend_keys().items()))),
-            shade_composite_kernel(effects), resolve_kernel(p.dtype, effects.blend, effects.gradient_opacity))
+            shade_composite_kernel(effects, skip_empty and effects.face_split), resolve_kernel(p.dtype, effects.blend, effects.gradient_opacity))
 
 
 # ----------------------------------------------------------------------------- tile state

@@ -111,11 +111,11 @@ def advance_kernel(dtype, grid_kind: str = GRID_UNIFORM, skip_empty: bool = True
 
 
 @functools.cache
-def shade_composite_kernel(effects: EffectSet):
+def shade_composite_kernel(effects: EffectSet, skip_empty: bool = False):
     """One plane of processes 2-4 as its own launch (GPUs; the CPU runs the whole sweep in one, see sweep.py)."""
     dtype = DTYPES[effects.precision]
     T = types_for(dtype)
-    shade_plane = shade_func(effects)
+    shade_plane = shade_func(effects, skip_empty)
     node_t = node_dtype(effects)
     value_t = value_dtype(dtype, getattr(effects, "value_type", ""))
 

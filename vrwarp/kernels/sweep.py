@@ -32,6 +32,10 @@ from .preintegrate import preintegrate_funcs
 from .transfer import transfer_funcs
 from .types import DTYPES, finite_func, types_for
 
+# pre-integrated segments: the most cells whose emptiness process 2 tests to leave out a segment between two
+# empty cells that share no node (a 4^3 box: a segment of about three cells a side, 24 samples across 48^3)
+SEGMENT_BOX_MAX = 64
+
 
 # ------------------------------------------------------------------ process 1: ray setup
 
@@ -494,7 +498,8 @@ def advance_func(dtype, grid_kind: str = GRID_UNIFORM, skip_empty: bool = True, 
     blend_sample = blend_sample_func(dtype, blend)
 
     @wp.func
-    def segment_empty(rays: T.RayArg, pixel: int, plane: int, cell: wp.vec3i, hidden: bool):
+    def segment_empty(rays: T.RayArg, pixel: int, plane: int, cell: wp.vec3i, hidden: bool,
+                      cell_visible: wp.array3d(dtype=wp.uint8), grid: T.GridArg):
         """Process 2's test with ``segments``; remembers the sample's cell when it is empty space."""
         prev = rays.prev_hidden[pixel]
         if not hidden:
@@ -506,15 +511,34 @@ def advance_func(dtype, grid_kind: str = GRID_UNIFORM, skip_empty: bool = True, 
                 return False
         if plane == rays.plane_range[pixel][0]:
             return True
+        if prev[0] < 0:
+            return False
+        lo = wp.vec3i(wp.min(prev[0], cell[0]), wp.min(prev[1], cell[1]), wp.min(prev[2], cell[2]))
+        hi = wp.vec3i(wp.max(prev[0], cell[0]), wp.max(prev[1], cell[1]), wp.max(prev[2], cell[2]))
+        span = (hi[0] - lo[0] + 1) * (hi[1] - lo[1] + 1) * (hi[2] - lo[2] + 1)
+        # cells sharing a node: their value ranges overlap, all of it at opacity 0
+        quick = hi[0] - lo[0] <= 1 and hi[1] - lo[1] <= 1 and hi[2] - lo[2] <= 1
         if wp.static(face_split):
             # the pieces' values lie on the faces crossed: with the two cells apart on at most two axes each
             # crossed face is one of theirs (a third axis would cross a face of two other cells)
             moved = wp.where(prev[0] != cell[0], 1, 0) + wp.where(prev[1] != cell[1], 1, 0) + wp.where(
                 prev[2] != cell[2], 1, 0)
-            if moved > 2:
-                return False
-        return prev[0] >= 0 and wp.abs(prev[0] - cell[0]) <= 1 and wp.abs(prev[1] - cell[1]) <= 1 and wp.abs(
-            prev[2] - cell[2]) <= 1
+            quick = quick and moved <= 2
+        if quick:
+            return True
+        if span > SEGMENT_BOX_MAX:
+            return False
+        # the segment runs inside the box of cells between its ends' (a line lies in its ends' bounding
+        # box), through a chain of cells each sharing a face with the next: with every cell of the box
+        # empty their ranges join into one interval at opacity 0, holding every value the segment (ends:
+        # linear between its two; faces: linear between its crossings) takes
+        empty = bool(True)
+        for i in range(lo[0], hi[0] + 1):
+            for j in range(lo[1], hi[1] + 1):
+                for k in range(lo[2], hi[2] + 1):
+                    if V.cell_shows(cell_visible, grid, wp.vec3i(i, j, k)):
+                        empty = False
+        return empty
 
     @wp.func
     def advance_plane(plane: int, worker: int, stride: int, grid: T.GridArg, rays: T.RayArg,
@@ -583,7 +607,8 @@ def advance_func(dtype, grid_kind: str = GRID_UNIFORM, skip_empty: bool = True, 
                             if bound >= rays.color[pixel][0]:
                                 continue
                 if wp.static(skip_empty and segments):
-                    if segment_empty(rays, pixel, plane, cell, not V.cell_shows(cell_visible, grid, cell)):
+                    if segment_empty(rays, pixel, plane, cell, not V.cell_shows(cell_visible, grid, cell),
+                                     cell_visible, grid):
                         continue
                 elif wp.static(skip_empty):
                     if not V.cell_shows(cell_visible, grid, cell):
@@ -632,8 +657,11 @@ def node_dtype(effects: EffectSet):
 
 
 @functools.cache
-def shade_func(effects: EffectSet):
+def shade_func(effects: EffectSet, skip_empty: bool = False):
     """The fused list work of one plane: processes 2 (reconstruction), 3 and 4.
+
+    ``skip_empty``: ``grid.cell_visible`` holds this frame's cell visibility, and preintegration="faces"
+    leaves out the pieces inside empty cells (exactly transparent, so only their cost goes).
 
     The live list of process 2 carries each sample's cell and fractions; empty space was
     already left out of it. A worker loop, as process 2's (worker w of ``stride`` takes list
@@ -662,6 +690,7 @@ def shade_func(effects: EffectSet):
     face_split = preint and getattr(effects, "face_split", False)  # RenderSettings.preintegration="faces"
     # ... whose first and last pieces run from the domain's faces (not with clipping: the ends are cut there)
     face_bounds = face_split and not getattr(effects, "clipping", False)
+    skip_pieces = face_split and skip_empty
     # RenderSettings(gradient_storage="float16"): the node gradients are vec4h over grid.gradient_scale, and the
     # value comes from the values (the fused fetch would round it)
     half_nodes = getattr(effects, "gradient_storage", "exact") == "float16"
@@ -766,6 +795,37 @@ def shade_func(effects: EffectSet):
         return grid.z[wp.max(i, 0)]
 
     @wp.func
+    def axis_walk(a: int, b: int):
+        """faces, on one axis from cell a to cell b: (the first node plane crossed, how many, which way)."""
+        if b > a:
+            return a + 1, b - a, 1
+        if b < a:
+            return a, a - b, -1
+        return 0, 0, 0
+
+    @wp.func
+    def next_crossing(grid: T.GridArg, axis: int, i: int, left: int, p_front: vec3, d: vec3):
+        """faces: the fraction of the segment p_front + s d at which it crosses node plane i of ``axis``
+        (3 when it crosses none more)."""
+        if left > 0:
+            return (node_coord(grid, axis, i) - p_front[axis]) / d[axis]
+        return dtype(3.0)
+
+    @wp.func
+    def piece_shows(grid: T.GridArg, cell: wp.vec3i):
+        """faces: False where the piece's cell is empty (only with the frame's cell visibility at hand)."""
+        if wp.static(skip_pieces):
+            return V.cell_shows(grid.cell_visible, grid, cell)
+        return True
+
+    @wp.func
+    def face_end(tf: T.TransferArg, grid: T.GridArg, values: wp.array3d(dtype=value_t), p: vec3):
+        """faces: the segment end (PI.end_at) of the trilinear value at a crossing point."""
+        cell = S.cell_of(p, grid)
+        return PI.end_at(tf, wp.float64(TF.lookup_position(tf, V.trilinear(values, cell, S.fraction_in(p, cell,
+                                                                                                         grid)))))
+
+    @wp.func
     def face_pieces(tf: T.TransferArg, grid: T.GridArg, values: wp.array3d(dtype=value_t), p_front: vec3,
                     p_back: vec3, front: wp.vec4d, back: wp.vec4d, ratio: wp.float64):
         """(alpha, colour) of a full segment split at the cell faces it crosses (preintegration="faces",
@@ -775,51 +835,77 @@ def shade_func(effects: EffectSet):
         c0 = S.cell_of(p_front, grid)
         c1 = S.cell_of(p_back, grid)
         d = p_back - p_front
-        nxt = wp.vec3i(0, 0, 0)  # per axis: the next node to cross, how many are left, and which way
-        left = wp.vec3i(0, 0, 0)
-        way = wp.vec3i(0, 0, 0)
-        for a in range(3):
-            if c1[a] > c0[a]:
-                nxt[a] = c0[a] + 1
-                left[a] = c1[a] - c0[a]
-                way[a] = 1
-            elif c1[a] < c0[a]:
-                nxt[a] = c0[a]
-                left[a] = c0[a] - c1[a]
-                way[a] = -1
-        if left[0] + left[1] + left[2] == 0:
+        # per axis (scalars: a vector indexed by a variable lives in memory): the next node to cross, the
+        # crossings left, which way, and the fraction of the segment at the next crossing (3: none left)
+        n0, l0, w0 = axis_walk(c0[0], c1[0])
+        n1, l1, w1 = axis_walk(c0[1], c1[1])
+        n2, l2, w2 = axis_walk(c0[2], c1[2])
+        count = l0 + l1 + l2
+        if count == 0:
             mean, c = PI.segment(tf, front, back)
             return wp.float64(1.0) - PI.transparency(mean, ratio), c
+        s0 = next_crossing(grid, 0, n0, l0, p_front, d)
+        s1 = next_crossing(grid, 1, n1, l1, p_front, d)
+        s2 = next_crossing(grid, 2, n2, l2, p_front, d)
+        h0 = c0[0]  # the cell the current piece lies in
+        h1 = c0[1]
+        h2 = c0[2]
         s_prev = zero
         e_prev = front
+        known = bool(True)  # e_prev is the value at s_prev (else it is found when a visible piece needs it)
         t_in = wp.float64(1.0)
         c_acc = wp.vec3d(0.0, 0.0, 0.0)
-        while left[0] + left[1] + left[2] > 0:
-            best = dtype(2.0)
+        c = wp.vec3d(0.0, 0.0, 0.0)
+        for piece in range(count + 1):  # the pieces: one a crossing, then the last one to the back end
+            last = piece == count
+            s_here = dtype(1.0)
             ax = int(0)
-            for a in range(3):
-                if left[a] > 0:
-                    s_a = (node_coord(grid, a, nxt[a]) - p_front[a]) / d[a]
-                    if s_a < best:
-                        best = s_a
-                        ax = a
-            s_here = wp.clamp(best, s_prev, dtype(1.0))  # rounding never takes a crossing backwards
-            p = p_front + s_here * d
-            cell = S.cell_of(p, grid)
-            e = PI.end_at(tf, wp.float64(TF.lookup_position(tf, V.trilinear(values, cell, S.fraction_in(p, cell,
-                                                                                                          grid)))))
-            mean, c = PI.segment(tf, e_prev, e)
-            a_piece = PI.transparency(mean, ratio * wp.float64(s_here - s_prev))
-            c_acc = c_acc + c * (t_in * (wp.float64(1.0) - a_piece))
-            t_in = t_in * a_piece
+            if not last:
+                best = dtype(2.0)  # the nearest crossing; (an axis with none left holds 3)
+                if s0 < best:
+                    best = s0
+                if s1 < best:
+                    best = s1
+                    ax = 1
+                if s2 < best:
+                    best = s2
+                    ax = 2
+                s_here = wp.clamp(best, s_prev, dtype(1.0))  # rounding never takes a crossing backwards
+            # a piece in an empty cell has both ends in the cell's (padded) value range, on which the
+            # opacity is 0: A = 1 exactly, so it is left out with its face values
+            if piece_shows(grid, wp.vec3i(h0, h1, h2)):
+                if not known:
+                    e_prev = face_end(tf, grid, values, p_front + s_prev * d)
+                e = back
+                if not last:
+                    e = face_end(tf, grid, values, p_front + s_here * d)
+                # both ends at u = 1 in one knot interval: u = 1 all along (A = 1 exactly), no integral
+                if e_prev[1] != wp.float64(1.0) or e[1] != wp.float64(1.0) or e_prev[3] != e[3]:
+                    mean, c = PI.segment(tf, e_prev, e)
+                    a_piece = PI.transparency(mean, ratio * wp.float64(s_here - s_prev))
+                    c_acc = c_acc + c * (t_in * (wp.float64(1.0) - a_piece))
+                    t_in = t_in * a_piece
+                e_prev = e
+                known = True
+            else:
+                known = False
             s_prev = s_here
-            e_prev = e
-            nxt[ax] = nxt[ax] + way[ax]
-            left[ax] = left[ax] - 1
-        mean, c = PI.segment(tf, e_prev, back)
-        a_piece = PI.transparency(mean, ratio * wp.float64(dtype(1.0) - s_prev))
-        c_acc = c_acc + c * (t_in * (wp.float64(1.0) - a_piece))
-        t_in = t_in * a_piece
+            if not last:  # only the axis crossed moves on: one division a crossing
+                if ax == 0:
+                    h0 = h0 + w0
+                    n0 = n0 + w0
+                    l0 = l0 - 1
+                    s0 = next_crossing(grid, 0, n0, l0, p_front, d)
+                elif ax == 1:
+                    h1 = h1 + w1
+                    n1 = n1 + w1
+                    l1 = l1 - 1
+                    s1 = next_crossing(grid, 1, n1, l1, p_front, d)
+                else:
+                    h2 = h2 + w2
+                    n2 = n2 + w2
+                    l2 = l2 - 1
+                    s2 = next_crossing(grid, 2, n2, l2, p_front, d)
         alpha = wp.float64(1.0) - t_in
         if alpha > wp.float64(0.0):
             return alpha, c_acc / alpha
@@ -846,26 +932,6 @@ def shade_func(effects: EffectSet):
             return dtype(0.0)
         k = wp.min(wp.max(plane, 1), n - 1)
         return lists.plane_depth[k] - lists.plane_depth[k - 1]
-
-    @wp.func
-    def boundary_piece(tf: T.TransferArg, grid: T.GridArg, values: wp.array3d(dtype=value_t), o: vec3, step: vec3,
-                       t_a: dtype, t_b: dtype, sample: wp.vec4d, entering: bool, ratio: wp.float64, dt: dtype):
-        """faces: the piece between the domain's face and the ray's first (``entering``) or last sample, over
-        its own share of LEN, split at the cell faces it crosses; the sample's end is ``sample``."""
-        if dt <= zero or t_b <= t_a:
-            mean0, c0 = PI.point(tf, sample)
-            return wp.float64(0.0), c0
-        t_face = t_b
-        if entering:
-            t_face = t_a
-        p_face = o + t_face * step
-        cell = S.cell_of(p_face, grid)
-        face = PI.end_at(tf, wp.float64(TF.lookup_position(tf, V.trilinear(values, cell, S.fraction_in(p_face, cell,
-                                                                                                          grid)))))
-        share = ratio * wp.float64((t_b - t_a) / dt)
-        if entering:
-            return face_pieces(tf, grid, values, p_face, o + t_b * step, face, sample, share)
-        return face_pieces(tf, grid, values, o + t_a * step, p_face, sample, face, share)
 
     @wp.func
     def shade_segments(plane: int, grid: T.GridArg, values: wp.array3d(dtype=value_t), nodes: wp.array3d(dtype=node_t),
@@ -917,23 +983,53 @@ def shade_func(effects: EffectSet):
         split = False  # faces: this sample's segment was split (else the segment, or half segment, of its ends)
         if wp.static(face_split):
             o = rays.origin_grid[pixel]
-            if plane > r[0]:
-                alpha, c_seg = face_pieces(tf, grid, values, o + t_front * step_grid, o + t_plane * step_grid, front,
-                                           back, ratio)
-                split = True
+            t_enter = zero
+            t_leave = zero
+            dt_plane = zero
             if wp.static(face_bounds):  # (with clipping the ray's ends are not the domain's faces: half segments)
                 if plane == r[0] or plane == r[1]:
                     t_enter, t_leave = domain_span(o, step_grid, grid)
                     dt_plane = plane_spacing(lists, plane)
-                    if plane == r[0]:  # from where the ray enters the domain to its first sample
-                        alpha, c_seg = boundary_piece(tf, grid, values, o, step_grid,
-                                                      wp.clamp(t_enter, t_plane - dt_plane, t_plane), t_plane, back,
-                                                      True, ratio, dt_plane)
+            # up to two runs of pieces, through one call (so that it is inlined): 0, the segment from the
+            # sample before, or at the ray's first sample the piece from where it enters the domain; 1, at its
+            # last sample the piece on to where it leaves; each over its share of LEN
+            for run in range(2):
+                t_a = t_front
+                t_b = t_plane
+                e_a = front
+                e_b = back
+                share = ratio
+                pieces = False
+                if run == 0:
+                    if plane > r[0]:
+                        pieces = True
                         split = True
-                    if plane == r[1]:  # and from its last sample to where it leaves
-                        alpha_exit, c_exit = boundary_piece(tf, grid, values, o, step_grid, t_plane,
-                                                            wp.clamp(t_leave, t_plane, t_plane + dt_plane), back,
-                                                            False, ratio, dt_plane)
+                    elif wp.static(face_bounds) and plane == r[0]:
+                        t_a = wp.clamp(t_enter, t_plane - dt_plane, t_plane)
+                        split = True
+                        pieces = dt_plane > zero and t_b > t_a
+                elif wp.static(face_bounds) and plane == r[1]:
+                    t_a = t_plane
+                    t_b = wp.clamp(t_leave, t_plane, t_plane + dt_plane)
+                    alpha_exit = wp.float64(0.0)
+                    pieces = dt_plane > zero and t_b > t_a
+                if pieces:
+                    p_a = o + t_a * step_grid
+                    p_b = o + t_b * step_grid
+                    if run == 0 and plane == r[0]:  # from the domain's face to the first sample
+                        e_a = face_end(tf, grid, values, p_a)
+                        share = ratio * wp.float64((t_b - t_a) / dt_plane)
+                    elif run == 1:  # from the last sample to the domain's face
+                        e_a = back
+                        e_b = face_end(tf, grid, values, p_b)
+                        share = ratio * wp.float64((t_b - t_a) / dt_plane)
+                    a_run, c_run = face_pieces(tf, grid, values, p_a, p_b, e_a, e_b, share)
+                    if run == 0:
+                        alpha = a_run
+                        c_seg = c_run
+                    else:
+                        alpha_exit = a_run
+                        c_exit = c_run
         if not split:
             mean, c_seg = PI.segment(tf, front, back)
             alpha = wp.float64(1.0) - PI.transparency(mean, ratio * length)
@@ -1257,7 +1353,7 @@ def tile_kernel(effects: EffectSet, skip_empty: bool, leap: bool = False):
     fused_blend = effects.fused_blend
     advance_plane = advance_func(dtype, effects.grid, skip_empty, effects.projection == "orthographic", serial=True,
                                  segments=segments, **effects.advance_blend_keys())
-    shade_plane = shade_func(effects)
+    shade_plane = shade_func(effects, skip_empty and effects.face_split)
     node_t = node_dtype(effects)
     value_t = value_dtype(dtype, getattr(effects, "value_type", ""))
     # and C = 0, T = 1 for the next frame that keeps the rays
