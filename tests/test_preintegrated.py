@@ -248,6 +248,49 @@ def test_faces_converge_and_beat_the_ends_at_few_samples():
         assert err < 0.5 * rms(_settings(samples_per_ray=n)), (n, err)
 
 
+def test_faces_light_each_piece_and_converge_shaded():
+    """Lit, each piece takes the light at its middle: the shaded blob converges too, and at few samples it is
+    far closer to the converged image than the ends' segment lit once at its middle."""
+    scene = _blob_scene(shading=True)
+    truth = vr.render(scene, _settings(samples_per_ray=1600, compositing="physical"))
+
+    def rms(settings):
+        return float(np.sqrt(np.mean((vr.render(scene, settings) - truth) ** 2)))
+    faces = [rms(_faces(samples_per_ray=n)) for n in (10, 20, 40, 80)]
+    assert all(b < a for a, b in zip(faces, faces[1:])), faces
+    for n, err in zip((10, 20), faces):
+        assert err < 0.5 * rms(_settings(samples_per_ray=n)), (n, err)
+
+
+def test_faces_lit_ramp_is_the_unshaded_image_times_its_light():
+    """A field linear along z has one gradient everywhere: every piece's normal is the same, so with ambient
+    and a diffuse directional light (no specular) the lit image is the unshaded one times
+    ka * ambient + kd * max(N.L, 0), the same factor physical compositing gives, at 4 and at 9 planes."""
+    nz = 11
+    zs = np.linspace(0.0, 1.0, nz)
+    values = np.broadcast_to(zs, (3, 3, nz)).copy()
+    grid = vr.UniformGrid(origin=(-1, -1, 0), spacing=(1.0, 1.0, 0.1))
+    tf = vr.TransferFunction([0.0, 0.5, 1.0], [(0.9, 0.3, 0.2), (0.2, 0.8, 0.4), (0.3, 0.3, 0.9)],
+                             [0.0, 0.4, 0.6, 1.0], [0.1, 0.7, 0.2, 0.5], unit_distance=0.5)
+    cam = vr.Camera.look_at((0.2, 0.1, 5.0), (0.0, 0.0, 0.5), projection="perspective")
+    lights = (vr.AmbientLight(intensity=0.5), vr.DirectionalLight(direction=(0.3, -0.2, -1.0), intensity=0.8))
+    lit = vr.Material(ka=0.4, kd=0.6, ks=0.0)
+    scene = vr.Scene(volume=vr.Volume(values, grid), transfer=tf, camera=cam, lights=lights, material=lit)
+    flat = scene.replace(material=vr.Material(shading=False))
+    d = np.array([0.3, -0.2, -1.0]) / np.linalg.norm([0.3, -0.2, -1.0])
+    n = np.array([0.0, 0.0, 1.0])  # -grad v / |grad v| is -z; flipped to face the viewer at +z
+    factor = 0.4 * 0.5 + 0.6 * 0.8 * max(float(n @ -d), 0.0)
+    for planes in (4, 9):
+        s = _faces(samples_per_ray=planes, width=6, height=6, early_termination=0.0)
+        shaded, unshaded = vr.render(scene, s), vr.render(flat, s)
+        seen = unshaded[..., 3] > 0.01
+        assert seen.sum() >= 4
+        # FACES_RAMP: the pieces' float32 crossings; the factor multiplies C exactly otherwise
+        np.testing.assert_allclose(shaded[..., :3][seen], factor * unshaded[..., :3][seen], rtol=FACES_RAMP,
+                                   atol=1e-6)
+        np.testing.assert_array_equal(shaded[..., 3], unshaded[..., 3])
+
+
 @pytest.mark.parametrize("grid_kind", ["uniform", "rectilinear"])
 def test_faces_bit_identical_across_tiles_and_threads(grid_kind):
     scene = _blob_scene(grid_kind=grid_kind)

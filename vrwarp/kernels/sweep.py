@@ -819,19 +819,24 @@ def shade_func(effects: EffectSet, skip_empty: bool = False):
         return True
 
     @wp.func
-    def face_end(tf: T.TransferArg, grid: T.GridArg, values: wp.array3d(dtype=value_t), p: vec3):
-        """faces: the segment end (PI.end_at) of the trilinear value at a crossing point."""
-        cell = S.cell_of(p, grid)
-        return PI.end_at(tf, wp.float64(TF.lookup_position(tf, V.trilinear(values, cell, S.fraction_in(p, cell,
-                                                                                                         grid)))))
+    def face_sample(tf: T.TransferArg, grid: T.GridArg, values: wp.array3d(dtype=value_t),
+                    nodes: wp.array3d(dtype=node_t), p: vec3):
+        """faces: the segment end (PI.end_at) and the gradient of the trilinear field at a crossing point."""
+        v, g = sample_at(grid, values, nodes, p)
+        return PI.end_at(tf, wp.float64(TF.lookup_position(tf, v))), g
 
     @wp.func
-    def face_pieces(tf: T.TransferArg, grid: T.GridArg, values: wp.array3d(dtype=value_t), p_front: vec3,
-                    p_back: vec3, front: wp.vec4d, back: wp.vec4d, ratio: wp.float64):
-        """(alpha, colour) of a full segment split at the cell faces it crosses (preintegration="faces",
-        rendering model §12): the trilinear field's value at each crossing, linear between crossings, each
-        piece pre-integrated over its share of LEN and the pieces composited front to back; the colour is
-        their opacity-weighted mean. A segment inside one cell is the unsplit segment, exactly."""
+    def face_pieces(tf: T.TransferArg, grid: T.GridArg, values: wp.array3d(dtype=value_t),
+                    nodes: wp.array3d(dtype=node_t), lights: T.LightsArg, shade: T.ShadeArg,
+                    shadow: wp.array4d(dtype=dtype), view_dir: vec3, o_world: vec3, step_world: vec3, t_a: dtype,
+                    t_b: dtype, p_front: vec3, p_back: vec3, front: wp.vec4d, back: wp.vec4d, g_front: vec3,
+                    g_back: vec3, ratio: wp.float64):
+        """(alpha, intensity) of a run of the ray from depth t_a (grid point p_front, segment end ``front``,
+        gradient g_front) to t_b, split at the cell faces it crosses (preintegration="faces", rendering model
+        §12): the trilinear field's value and gradient at each crossing, the value linear between crossings,
+        each piece pre-integrated over its share of LEN (``ratio`` for the whole run) and lit at its middle
+        with the mean of its two ends' gradients, the pieces composited front to back. A run inside one
+        cell is the unsplit segment, lit at its middle."""
         c0 = S.cell_of(p_front, grid)
         c1 = S.cell_of(p_back, grid)
         d = p_back - p_front
@@ -841,9 +846,6 @@ def shade_func(effects: EffectSet, skip_empty: bool = False):
         n1, l1, w1 = axis_walk(c0[1], c1[1])
         n2, l2, w2 = axis_walk(c0[2], c1[2])
         count = l0 + l1 + l2
-        if count == 0:
-            mean, c = PI.segment(tf, front, back)
-            return wp.float64(1.0) - PI.transparency(mean, ratio), c
         s0 = next_crossing(grid, 0, n0, l0, p_front, d)
         s1 = next_crossing(grid, 1, n1, l1, p_front, d)
         s2 = next_crossing(grid, 2, n2, l2, p_front, d)
@@ -852,10 +854,10 @@ def shade_func(effects: EffectSet, skip_empty: bool = False):
         h2 = c0[2]
         s_prev = zero
         e_prev = front
-        known = bool(True)  # e_prev is the value at s_prev (else it is found when a visible piece needs it)
+        g_prev = g_front
+        known = bool(True)  # e_prev, g_prev are at s_prev (else found when a visible piece needs them)
         t_in = wp.float64(1.0)
-        c_acc = wp.vec3d(0.0, 0.0, 0.0)
-        c = wp.vec3d(0.0, 0.0, 0.0)
+        i_acc = wp.vec3d(0.0, 0.0, 0.0)
         for piece in range(count + 1):  # the pieces: one a crossing, then the last one to the back end
             last = piece == count
             s_here = dtype(1.0)
@@ -871,21 +873,36 @@ def shade_func(effects: EffectSet, skip_empty: bool = False):
                     best = s2
                     ax = 2
                 s_here = wp.clamp(best, s_prev, dtype(1.0))  # rounding never takes a crossing backwards
+            here = wp.vec3i(h0, h1, h2)
             # a piece in an empty cell has both ends in the cell's (padded) value range, on which the
             # opacity is 0: A = 1 exactly, so it is left out with its face values
-            if piece_shows(grid, wp.vec3i(h0, h1, h2)):
+            if piece_shows(grid, here):
                 if not known:
-                    e_prev = face_end(tf, grid, values, p_front + s_prev * d)
+                    e_prev, g_prev = face_sample(tf, grid, values, nodes, p_front + s_prev * d)
                 e = back
+                g = g_back
                 if not last:
-                    e = face_end(tf, grid, values, p_front + s_here * d)
+                    e, g = face_sample(tf, grid, values, nodes, p_front + s_here * d)
                 # both ends at u = 1 in one knot interval: u = 1 all along (A = 1 exactly), no integral
                 if e_prev[1] != wp.float64(1.0) or e[1] != wp.float64(1.0) or e_prev[3] != e[3]:
                     mean, c = PI.segment(tf, e_prev, e)
                     a_piece = PI.transparency(mean, ratio * wp.float64(s_here - s_prev))
-                    c_acc = c_acc + c * (t_in * (wp.float64(1.0) - a_piece))
-                    t_in = t_in * a_piece
+                    if a_piece < wp.float64(1.0):
+                        s_mid = dtype(0.5) * (s_prev + s_here)
+                        n = vec3(zero, zero, zero)
+                        if wp.static(normals):
+                            n = shading_normal(dtype(0.5) * (g_prev + g), view_dir, shade)
+                        cell_mid = here
+                        if count == 0:
+                            cell_mid = S.cell_of(p_front + s_mid * d, grid)
+                        lit = shade_sample(vec3(dtype(c[0]), dtype(c[1]), dtype(c[2])),
+                                           o_world + (t_a + s_mid * (t_b - t_a)) * step_world, n, view_dir, lights,
+                                           shade, shadow, cell_mid, S.fraction_in(p_front + s_mid * d, cell_mid, grid))
+                        i_acc = i_acc + wp.vec3d(wp.float64(lit[0]), wp.float64(lit[1]), wp.float64(lit[2])) * (
+                            t_in * (wp.float64(1.0) - a_piece))
+                        t_in = t_in * a_piece
                 e_prev = e
+                g_prev = g
                 known = True
             else:
                 known = False
@@ -908,8 +925,8 @@ def shade_func(effects: EffectSet, skip_empty: bool = False):
                     s2 = next_crossing(grid, 2, n2, l2, p_front, d)
         alpha = wp.float64(1.0) - t_in
         if alpha > wp.float64(0.0):
-            return alpha, c_acc / alpha
-        return alpha, c
+            return alpha, i_acc / alpha
+        return alpha, i_acc
 
     @wp.func
     def domain_span(o: vec3, step: vec3, grid: T.GridArg):
@@ -934,6 +951,76 @@ def shade_func(effects: EffectSet, skip_empty: bool = False):
         return lists.plane_depth[k] - lists.plane_depth[k - 1]
 
     @wp.func
+    def face_runs(plane: int, grid: T.GridArg, values: wp.array3d(dtype=value_t), nodes: wp.array3d(dtype=node_t),
+                  tf: T.TransferArg, lights: T.LightsArg, shade: T.ShadeArg, shadow: wp.array4d(dtype=dtype),
+                  rays: T.RayArg, lists: T.ListArg, pixel: int, t_front: dtype, t_plane: dtype, front: wp.vec4d,
+                  back: wp.vec4d, g_front: vec3, g_back: vec3, step_grid: vec3, view_dir: vec3, step_world: vec3,
+                  ratio: wp.float64):
+        """faces: (alpha, intensity) of the sample's segment, or of the piece from where the ray enters the domain;
+        (alpha, intensity) of the piece on to where it leaves, at its last sample (alpha -1 where there is
+        none); and whether the segment was split (else the half segment of §12's ends)."""
+        r = rays.plane_range[pixel]
+        alpha = wp.float64(0.0)
+        c_seg = wp.vec3d(0.0, 0.0, 0.0)
+        alpha_exit = wp.float64(-1.0)
+        c_exit = wp.vec3d(0.0, 0.0, 0.0)
+        split = False
+        o = rays.origin_grid[pixel]
+        t_enter = zero
+        t_leave = zero
+        dt_plane = zero
+        if wp.static(face_bounds):  # (with clipping the ray's ends are not the domain's faces: half segments)
+            if plane == r[0] or plane == r[1]:
+                t_enter, t_leave = domain_span(o, step_grid, grid)
+                dt_plane = plane_spacing(lists, plane)
+        # up to two runs of pieces, through one call (so that it is inlined): 0, the segment from the
+        # sample before, or at the ray's first sample the piece from where it enters the domain; 1, at its
+        # last sample the piece on to where it leaves; each over its share of LEN
+        for run in range(2):
+            t_a = t_front
+            t_b = t_plane
+            e_a = front
+            e_b = back
+            share = ratio
+            pieces = False
+            if run == 0:
+                if plane > r[0]:
+                    pieces = True
+                    split = True
+                elif wp.static(face_bounds) and plane == r[0]:
+                    t_a = wp.clamp(t_enter, t_plane - dt_plane, t_plane)
+                    split = True
+                    pieces = dt_plane > zero and t_b > t_a
+            elif wp.static(face_bounds) and plane == r[1]:
+                t_a = t_plane
+                t_b = wp.clamp(t_leave, t_plane, t_plane + dt_plane)
+                alpha_exit = wp.float64(0.0)
+                pieces = dt_plane > zero and t_b > t_a
+            if pieces:
+                p_a = o + t_a * step_grid
+                p_b = o + t_b * step_grid
+                g_a = g_front
+                g_b = g_back
+                if run == 0 and plane == r[0]:  # from the domain's face to the first sample
+                    e_a, g_a = face_sample(tf, grid, values, nodes, p_a)
+                    share = ratio * wp.float64((t_b - t_a) / dt_plane)
+                elif run == 1:  # from the last sample to the domain's face
+                    e_a = back
+                    g_a = g_back
+                    e_b, g_b = face_sample(tf, grid, values, nodes, p_b)
+                    share = ratio * wp.float64((t_b - t_a) / dt_plane)
+                a_run, i_run = face_pieces(tf, grid, values, nodes, lights, shade, shadow, view_dir,
+                                           rays.origin_world[pixel], step_world, t_a, t_b, p_a, p_b, e_a, e_b,
+                                           g_a, g_b, share)
+                if run == 0:
+                    alpha = a_run
+                    c_seg = i_run
+                else:
+                    alpha_exit = a_run
+                    c_exit = i_run
+        return alpha, c_seg, alpha_exit, c_exit, split
+
+    @wp.func
     def shade_segments(plane: int, grid: T.GridArg, values: wp.array3d(dtype=value_t), nodes: wp.array3d(dtype=node_t),
                        tf: T.TransferArg, lights: T.LightsArg, shade: T.ShadeArg, rays: T.RayArg, lists: T.ListArg,
                        pixel: int, value: dtype, color_values: wp.array3d(dtype=dtype), cell: wp.vec3i, u: vec3,
@@ -955,9 +1042,16 @@ def shade_func(effects: EffectSet, skip_empty: bool = False):
         back = PI.end_at(tf, wp.float64(TF.lookup_position(tf, value)))
         front = back
         g_seg = g_back
+        g_front = g_back
         t_seg = t_plane
         length = wp.float64(0.5)  # of LEN
         t_front = t_plane
+        view_dir = view_same
+        if wp.static(not ortho):
+            view_dir = rays.view_dir[pixel]
+        step_world = step_world_same
+        if wp.static(not ortho):
+            step_world = rays.step_world[pixel]
         if plane > r[0]:
             length = wp.float64(1.0)
             t_front = lists.plane_depth[plane - 1]
@@ -982,54 +1076,10 @@ def shade_func(effects: EffectSet, skip_empty: bool = False):
         c_exit = wp.vec3d(0.0, 0.0, 0.0)
         split = False  # faces: this sample's segment was split (else the segment, or half segment, of its ends)
         if wp.static(face_split):
-            o = rays.origin_grid[pixel]
-            t_enter = zero
-            t_leave = zero
-            dt_plane = zero
-            if wp.static(face_bounds):  # (with clipping the ray's ends are not the domain's faces: half segments)
-                if plane == r[0] or plane == r[1]:
-                    t_enter, t_leave = domain_span(o, step_grid, grid)
-                    dt_plane = plane_spacing(lists, plane)
-            # up to two runs of pieces, through one call (so that it is inlined): 0, the segment from the
-            # sample before, or at the ray's first sample the piece from where it enters the domain; 1, at its
-            # last sample the piece on to where it leaves; each over its share of LEN
-            for run in range(2):
-                t_a = t_front
-                t_b = t_plane
-                e_a = front
-                e_b = back
-                share = ratio
-                pieces = False
-                if run == 0:
-                    if plane > r[0]:
-                        pieces = True
-                        split = True
-                    elif wp.static(face_bounds) and plane == r[0]:
-                        t_a = wp.clamp(t_enter, t_plane - dt_plane, t_plane)
-                        split = True
-                        pieces = dt_plane > zero and t_b > t_a
-                elif wp.static(face_bounds) and plane == r[1]:
-                    t_a = t_plane
-                    t_b = wp.clamp(t_leave, t_plane, t_plane + dt_plane)
-                    alpha_exit = wp.float64(0.0)
-                    pieces = dt_plane > zero and t_b > t_a
-                if pieces:
-                    p_a = o + t_a * step_grid
-                    p_b = o + t_b * step_grid
-                    if run == 0 and plane == r[0]:  # from the domain's face to the first sample
-                        e_a = face_end(tf, grid, values, p_a)
-                        share = ratio * wp.float64((t_b - t_a) / dt_plane)
-                    elif run == 1:  # from the last sample to the domain's face
-                        e_a = back
-                        e_b = face_end(tf, grid, values, p_b)
-                        share = ratio * wp.float64((t_b - t_a) / dt_plane)
-                    a_run, c_run = face_pieces(tf, grid, values, p_a, p_b, e_a, e_b, share)
-                    if run == 0:
-                        alpha = a_run
-                        c_seg = c_run
-                    else:
-                        alpha_exit = a_run
-                        c_exit = c_run
+            alpha, c_seg, alpha_exit, c_exit, split = face_runs(plane, grid, values, nodes, tf, lights, shade, shadow,
+                                                                rays, lists, pixel, t_front, t_plane, front, back,
+                                                                g_front, g_back, step_grid, view_dir, step_world,
+                                                                ratio)
         if not split:
             mean, c_seg = PI.segment(tf, front, back)
             alpha = wp.float64(1.0) - PI.transparency(mean, ratio * length)
@@ -1050,29 +1100,27 @@ def shade_func(effects: EffectSet, skip_empty: bool = False):
             alpha = alpha * wp.float64(gradient_factor(tf, g_seg))
             alpha_last = alpha_last * wp.float64(gradient_factor(tf, g_back))
         if alpha > wp.float64(0.0) or alpha_last > wp.float64(0.0):
-            view_dir = view_same
-            if wp.static(not ortho):
-                view_dir = rays.view_dir[pixel]
-            step_world = step_world_same
-            if wp.static(not ortho):
-                step_world = rays.step_world[pixel]
             t_new = rays.transmittance[pixel]
             if alpha > wp.float64(0.0):
                 c = vec3(dtype(c_seg[0]), dtype(c_seg[1]), dtype(c_seg[2]))
-                n = vec3(zero, zero, zero)
-                if wp.static(normals):
-                    n = shading_normal(g_seg, view_dir, shade)
-                p_seg = rays.origin_world[pixel] + t_seg * step_world
-                intensity = shade_sample(c, p_seg, n, view_dir, lights, shade, shadow, cell, u)
+                intensity = c  # faces: the pieces' runs come lit
+                if not split:
+                    n = vec3(zero, zero, zero)
+                    if wp.static(normals):
+                        n = shading_normal(g_seg, view_dir, shade)
+                    p_seg = rays.origin_world[pixel] + t_seg * step_world
+                    intensity = shade_sample(c, p_seg, n, view_dir, lights, shade, shadow, cell, u)
                 t_new = composite_segment(rays, pixel, alpha, intensity)
             if alpha_last > wp.float64(0.0):
                 c = vec3(dtype(c_last[0]), dtype(c_last[1]), dtype(c_last[2]))
-                n = vec3(zero, zero, zero)
-                if wp.static(normals):
-                    n = shading_normal(g_back, view_dir, shade)
-                p_world = rays.origin_world[pixel] + t_plane * step_world
-                t_new = composite_segment(rays, pixel, alpha_last, shade_sample(c, p_world, n, view_dir, lights,
-                                                                                shade, shadow, cell, u))
+                intensity = c
+                if alpha_exit < wp.float64(0.0):
+                    n = vec3(zero, zero, zero)
+                    if wp.static(normals):
+                        n = shading_normal(g_back, view_dir, shade)
+                    p_world = rays.origin_world[pixel] + t_plane * step_world
+                    intensity = shade_sample(c, p_world, n, view_dir, lights, shade, shadow, cell, u)
+                t_new = composite_segment(rays, pixel, alpha_last, intensity)
             if t_new < wp.float64(shade.eps_t):
                 end_ray(rays, pixel, plane)
 
