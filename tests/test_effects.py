@@ -138,6 +138,25 @@ def test_empty_space_skipping_changes_nothing(precision, grid):
     assert np.array_equal(vr.render(scene, st), _render_without("empty_space_skipping", scene, st))
 
 
+@pytest.mark.parametrize("lever", ["packed_nodes", "unrolled_search", "packed_list"])
+@pytest.mark.parametrize("grid", ["uniform", "search"])
+@pytest.mark.parametrize("precision", ["float32", "float64"])
+def test_code_path_levers_change_nothing(lever, grid, precision):
+    """The kernels' code-path levers (CodePaths: packed vec4 trilinear, unrolled knot and cell search, the
+    live list as records) keep the image bit for bit, on the CPU sweep and on the per-plane launches."""
+    scene = _scene(transfer=vr.TransferFunction(np.linspace(0.0, 1.0, 7), np.random.default_rng(5).random((7, 3)),
+                                                np.linspace(0.1, 0.95, 19), np.linspace(0.0, 0.8, 19) ** 2))
+    lookup = "table"
+    if grid == "search":
+        axes = [a[0] + (a - a[0]) * (1 + 0.4 * np.linspace(0, 1, a.size)) for a in
+                scene.volume.grid.axes(scene.volume.shape)]
+        scene, lookup = scene.replace(volume=vr.Volume(scene.volume.values, vr.RectilinearGrid(*axes))), "search"
+    st = vr.RenderSettings(width=21, height=15, precision=precision, cell_lookup=lookup)
+    assert np.array_equal(vr.render(scene, st), _render_without(lever, scene, st))
+    if lever == "packed_list":
+        assert np.array_equal(vr.render(scene, st), _render_without(lever, scene, st, fused_sweep=False))
+
+
 @pytest.mark.parametrize("compositing", ["physical", "paper"])
 def test_fused_cpu_sweep_equals_one_launch_per_plane(compositing):
     """The CPU's one-launch sweep and the per-plane launches (the GPU path) give the same image, bit for bit."""

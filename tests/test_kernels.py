@@ -12,6 +12,7 @@ import pytest
 import vrwarp as vr
 import device_helpers as dev  # tests/device_helpers.py
 from vrwarp.effects import EffectSet, active_lights
+from vrwarp.kernels.keys import CodePaths
 from vrwarp.kernels.launches import advance_kernel, entrant_kernels, ray_setup_kernel
 from vrwarp.kernels.types import DTYPES, types_for
 from vrwarp.driver.plan import plan_slabs
@@ -169,10 +170,12 @@ def test_plane_range_is_exactly_the_inside_samples(projection, precision):
 # ----------------------------------------------------------------------------- process 2
 
 
-def test_compaction_lists_exactly_the_live_pixels():
+@pytest.mark.parametrize("packed_list", [True, False])
+def test_compaction_lists_exactly_the_live_pixels(packed_list):
     """Plane by plane, the live list holds exactly the pixels whose sample is inside the domain
     and not past their last plane; the active list keeps the pixels not yet past it. (Process 4
-    moves a pixel's last plane up where its T falls below eps_T: here some pixels end early.)"""
+    moves a pixel's last plane up where its T falls below eps_T: here some pixels end early.)
+    ``packed_list``: the list as records or as three arrays (CodePaths.packed_list)."""
     wp = pytest.importorskip("warp")
     volume = _anisotropic_volume(values=np.random.default_rng(9).random((13, 11, 15)))
     camera = vr.Camera.look_at((3.0, 4.0, 7.0), (0.0, 1.2, 3.0), projection="perspective",
@@ -216,18 +219,22 @@ def test_compaction_lists_exactly_the_live_pixels():
     lists.entrants_start = wp.array(starts.astype(np.int32))
     lists.active = wp.empty(2 * n_pix, dtype=wp.int32)
     lists.counts = wp.zeros((plan.plane_count, 2), dtype=wp.int32)
-    lists.live_cell = wp.empty(n_pix, dtype=wp.vec3i)
-    lists.live_fraction = wp.empty(n_pix, dtype=wp.vec3d)
+    lists.live_cell = wp.empty(1 if packed_list else n_pix, dtype=wp.vec3i)
+    lists.live_fraction = wp.empty(1 if packed_list else n_pix, dtype=wp.vec3d)
+    no_entries = wp.zeros(n_pix if packed_list else 1, dtype=T.LiveEntry).numpy()
+    no_entries["pixel"] = -1
     lo, hi = volume.bounds()
     x, y, z = volume.axes()
     checked = 0
     placeholder = wp.zeros((1, 1, 1), dtype=wp.float64, device="cpu")  # cell bounds, values: not read here
     for k in range(plan.plane_count):
         t = plan.plane_depth(k)
-        lists.live = wp.full(n_pix, -1, dtype=wp.int32)
+        lists.live = wp.full(1 if packed_list else n_pix, -1, dtype=wp.int32)
+        lists.live_entry = wp.array(no_entries, dtype=T.LiveEntry)
         # a worker loop: one worker (the CPU's launch) on even planes, one per pixel (a GPU's) on odd ones
         stride = 1 if k % 2 == 0 else n_pix
-        wp.launch(advance_kernel(wp.float64, "uniform", skip_empty=False), dim=stride,
+        wp.launch(advance_kernel(wp.float64, "uniform", skip_empty=False, code=CodePaths(packed_list=packed_list)),
+                  dim=stride,
                   inputs=[k, stride, grid, rays, dev.dummy_visibility("cpu"), placeholder, placeholder, placeholder,
                           types_for(wp.float64).ShadeArg()], outputs=[lists], device="cpu")
         if k < plan.plane_count - 1:  # process 4's early ends, set after the pixels entered
@@ -240,15 +247,18 @@ def test_compaction_lists_exactly_the_live_pixels():
         in_range = (prange[:, 0] <= k) & (k <= np.where(prange[:, 0] < k, last, prange[:, 1]))
         expected = np.all((p >= lo) & (p <= hi), axis=1) & in_range
         assert n_active == np.count_nonzero(in_range), f"active pixels after plane {k}"
-        got = lists.live.numpy()
+        entries = lists.live_entry.numpy()
+        got = entries["pixel"] if packed_list else lists.live.numpy()
+        cells = entries["cell"] if packed_list else lists.live_cell.numpy()
+        fractions = entries["fraction"] if packed_list else lists.live_fraction.numpy()
         np.testing.assert_array_equal(np.sort(got[:n_live]), np.nonzero(expected)[0], err_msg=f"live list of plane {k}")
         assert len(set(got[:n_live])) == n_live, "each pixel at most once a plane"
         assert np.all(got[n_live:] == -1), "nothing written past the count"
         q = p[got[:n_live]]
         for axis, coords in enumerate((x, y, z)):  # each live sample carries its SPEC 2 cell and fraction
             i, u = ref.find_cell(coords, q[:, axis])
-            np.testing.assert_array_equal(lists.live_cell.numpy()[:n_live, axis], i, err_msg=f"cells, axis {axis}")
-            np.testing.assert_allclose(lists.live_fraction.numpy()[:n_live, axis], u, rtol=0, atol=1e-12)
+            np.testing.assert_array_equal(cells[:n_live, axis], i, err_msg=f"cells, axis {axis}")
+            np.testing.assert_allclose(fractions[:n_live, axis], u, rtol=0, atol=1e-12)
         checked += n_live
     assert checked > 50
 
@@ -519,3 +529,59 @@ def test_merged_knots_give_both_transfer_functions(interpolation):
                                atol=1e-12)
     np.testing.assert_allclose(merged(t), 1 - ref.tf_eval(tf.opacity_positions, tf.opacities, v, interpolation),
                                atol=1e-12)
+
+
+def _search_probe(wp, dtype):
+    """A kernel giving, for each value, search_cell and knot_interval as the loop and as the unrolled search."""
+    from vrwarp.kernels.search import cell_search_func
+    from vrwarp.kernels.transfer import transfer_funcs
+
+    loop, unrolled = cell_search_func(dtype, False), cell_search_func(dtype, True)
+    tf_loop, tf_unrolled = transfer_funcs(dtype, False), transfer_funcs(dtype, True)
+
+    @wp.kernel(enable_backward=False, module="unique")
+    def search_probe(x: wp.array(dtype=dtype), inv: wp.array(dtype=dtype), top: int, constant: int,
+                     v: wp.array(dtype=dtype), out_i: wp.array2d(dtype=int), out_w: wp.array2d(dtype=dtype)):
+        t = wp.tid()
+        out_i[t, 0] = loop(x, top, v[t])
+        out_i[t, 1] = unrolled(x, top, v[t])
+        i0, w0 = tf_loop.knot_interval(x, inv, constant, top, v[t])
+        i1, w1 = tf_unrolled.knot_interval(x, inv, constant, top, v[t])
+        out_i[t, 2] = i0
+        out_i[t, 3] = i1
+        out_w[t, 0] = w0
+        out_w[t, 1] = w1
+
+    return search_probe
+
+
+@pytest.mark.parametrize("precision", ["float32", "float64"])
+def test_unrolled_search_is_the_loop(precision):
+    """CodePaths.unrolled_search: the same interval and weight as the loop for every value (at, between, just
+    off, below and above the knots, infinities, NaN), every knot count up to a deep search, both TF kinds."""
+    wp = pytest.importorskip("warp")
+    from vrwarp.device.args import search_step
+
+    np_t = np.float32 if precision == "float32" else np.float64
+    kernel = _search_probe(wp, DTYPES[precision])
+    rng = np.random.default_rng(20)
+    for n in (1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 15, 16, 17, 18, 33, 34, 63, 64, 65, 66, 100, 257, 1025, 70000):
+        x = np.unique(rng.normal(size=n).astype(np_t))
+        while x.size < n:  # normal draws are distinct in practice; pad if not
+            x = np.unique(np.concatenate([x, rng.normal(size=n - x.size).astype(np_t)]))
+        below, above = np.nextafter(x, np_t(-np.inf)), np.nextafter(x, np_t(np.inf))
+        v = np.concatenate([x, below, above, (x[:-1] + x[1:]) / 2, rng.uniform(x[0] - 1, x[-1] + 1, 300),
+                            [-np.inf, np.inf, np.nan, x[0] - 1e3, x[-1] + 1e3]]).astype(np_t)
+        inv = np.ones(1, np_t) if n < 2 else (1.0 / np.diff(x.astype(np.float64))).astype(np_t)
+        expect = np.clip(np.searchsorted(x, v, side="right") - 1, 0, max(n - 2, 0))
+        expect[np.isnan(v)] = 0  # every probe of NaN fails: the first cell
+        for constant in (0, 1):
+            out_i = wp.zeros((v.size, 4), dtype=int)
+            out_w = wp.zeros((v.size, 2), dtype=DTYPES[precision])
+            wp.launch(kernel, dim=v.size, inputs=[wp.array(x), wp.array(inv), search_step(n), constant, wp.array(v)],
+                      outputs=[out_i, out_w], device="cpu")
+            got_i, got_w = out_i.numpy(), out_w.numpy()
+            np.testing.assert_array_equal(got_i[:, 0], expect, err_msg=f"loop search, n={n}")
+            np.testing.assert_array_equal(got_i[:, 1], got_i[:, 0], err_msg=f"unrolled search, n={n}")
+            np.testing.assert_array_equal(got_i[:, 3], got_i[:, 2], err_msg=f"knot interval, n={n}")
+            np.testing.assert_array_equal(got_w[:, 1], got_w[:, 0], err_msg=f"knot weight, n={n}")

@@ -20,7 +20,7 @@ from __future__ import annotations
 import threading
 import warnings
 import weakref
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 import warp as wp
@@ -33,7 +33,7 @@ from ..effects import EffectSet, active_lights, blend_warnings, effect_set, gene
 from ..errors import BlendLightsWarning
 from ..scene import Scene, check_precision
 from ..settings import RenderSettings
-from ..kernels.keys import GRID_UNIFORM
+from ..kernels.keys import GRID_UNIFORM, CodePaths
 from ..kernels.launches import advance_kernel, entrant_kernels, ray_setup_kernel, resolve_kernel, shade_composite_kernel
 from ..kernels.sweep import tile_kernel
 from .levers import Levers
@@ -72,6 +72,7 @@ class Frame:
     # what process 1 depends on: (camera, volume) weak references, image size, plan, device, precision,
     # jitter, crop box and, when it leaps, the brick visibility (a weak reference: a TF edit makes a new one)
     ray_inputs: tuple | None = None
+    code: CodePaths = CodePaths()  # the kernels' code paths (Levers): the live list's layout follows it
 
     @property
     def dtype(self):
@@ -172,7 +173,8 @@ def prepare(scene: Scene, settings: RenderSettings, general: bool, levers: Lever
                 frame.ray_inputs = frame.ray_inputs + (weakref.ref(bricks) if frame.grid.leap else None,)
         else:
             frame.cell_visible = cache.no_visibility(device)
-        frame.kernels = _kernels(effects, p, skip_empty, device.is_cpu and levers.fused_sweep, leap)
+        frame.code = levers.code_paths()
+        frame.kernels = _kernels(effects, p, skip_empty, device.is_cpu and levers.fused_sweep, leap, frame.code)
         if effects.shading_table:  # this frame's lights and view: rebuilt with every prepared frame
             fill_shading_table(frame.shade, frame.lights, scene.camera, effects.diffuse, effects.specular, p, device)
         frame.shadow = cache.no_shadow(p, device)
@@ -228,17 +230,18 @@ def _value_range(dv) -> tuple:
     return dv.value_range
 
 
-def _kernels(effects: EffectSet, p: Precision, skip_empty: bool, fused: bool, leap: bool = False) -> tuple:
+def _kernels(effects: EffectSet, p: Precision, skip_empty: bool, fused: bool, leap: bool = False,
+             code: CodePaths = CodePaths()) -> tuple:
     """(tile_kernel,) for the CPU's one launch per tile, else
     (ray setup, count entrants, scatter entrants, advance, shade, resolve)."""
     if fused:
-        return (tile_kernel(effects, skip_empty, leap),)
+        return (tile_kernel(effects, skip_empty, leap, code),)
     ortho = effects.projection == "orthographic"
     segments = effects.compositing == "preintegrated"
     return (ray_setup_kernel(p.dtype, effects.clipping, leap), *entrant_kernels(p.dtype),
             advance_kernel(p.dtype, effects.grid, skip_empty, ortho, segments,
-                           tuple(sorted(effects.advance_blend_keys().items()))),
-            shade_composite_kernel(effects), resolve_kernel(p.dtype, effects.blend, effects.gradient_opacity))
+                           tuple(sorted(effects.advance_blend_keys().items())), code),
+            shade_composite_kernel(effects, replace(code, packed_nodes=False)), resolve_kernel(p.dtype, effects.blend, effects.gradient_opacity))
 
 
 # ----------------------------------------------------------------------------- tile state
@@ -266,9 +269,12 @@ class TileBuffers:
         self.prev_gradient = wp.empty(pixels, dtype=T.vec3, device=dev)
         self.prev_plane = wp.empty(pixels, dtype=wp.int32, device=dev)
         self.prev_hidden = wp.empty(pixels, dtype=wp.vec3i, device=dev)
-        self.live = wp.empty(pixels, dtype=wp.int32, device=dev)
-        self.live_cell = wp.empty(pixels, dtype=wp.vec3i, device=dev)  # each live sample's cell and fractions
-        self.live_fraction = wp.empty(pixels, dtype=T.vec3, device=dev)
+        # each live sample's pixel, cell and fractions: as records or as three arrays (the other layout 1 long)
+        packed = frame.code.packed_list
+        self.live_entry = wp.empty(pixels if packed else 1, dtype=T.LiveEntry, device=dev)
+        self.live = wp.empty(1 if packed else pixels, dtype=wp.int32, device=dev)
+        self.live_cell = wp.empty(1 if packed else pixels, dtype=wp.vec3i, device=dev)
+        self.live_fraction = wp.empty(1 if packed else pixels, dtype=T.vec3, device=dev)
         self.active = wp.empty(2 * pixels, dtype=wp.int32, device=dev)  # two halves: even and odd planes
         self.entrants = wp.empty(pixels, dtype=wp.int32, device=dev)  # pixels sorted by first plane
         self.clamp_flag = wp.zeros(1, dtype=wp.int32, device=dev)
@@ -293,6 +299,7 @@ class TileBuffers:
         lists.plane_depth, lists.entrants, lists.entrants_start = self.plane_depth, self.entrants, self.entrants_start
         lists.active, lists.counts = self.active, self.counts
         lists.live, lists.live_cell, lists.live_fraction = self.live, self.live_cell, self.live_fraction
+        lists.live_entry = self.live_entry
         lists.clamp_flag = self.clamp_flag
 
     def rays_ready(self, frame: Frame, tile: Tile) -> bool:
@@ -331,7 +338,7 @@ class BufferPool:
 
     @staticmethod
     def _key(frame: Frame, pixels: int) -> tuple:
-        return frame.precision.name, str(frame.device), pixels, frame.plan.plane_count
+        return frame.precision.name, str(frame.device), pixels, frame.plan.plane_count, frame.code.packed_list
 
     def take(self, frame: Frame, pixels: int, tile: Tile | None = None) -> TileBuffers:
         """A worker's tile state: reused from the last frame of the same shape (the one holding ``tile``'s

@@ -48,9 +48,37 @@ def value_type_of(values) -> str:
     return next((name for name, t in VALUE_TYPES.items() if values.dtype == t), "")
 
 
+def _packed_trilinear_snippet(scalar: str) -> str:
+    """C++ of sample_funcs' trilinear_packed: clang vector types, one statement an operation (no contraction
+    to FMA), the cell's indices >= 0 (the caller clamps them), node (i, j, k) at data + i s0 + j s1 + k s2."""
+    return f"""
+    typedef {scalar} lanes __attribute__((ext_vector_type(4)));
+    const int i = cell[0], j = cell[1], k = cell[2];
+    const char* base = (const char*)nodes.data;
+    const size_t s0 = nodes.strides[0], s1 = nodes.strides[1], s2 = nodes.strides[2];
+    lanes n[8];
+    for (int c = 0; c < 8; ++c) {{
+        const size_t at = size_t(i + (c & 1)) * s0 + size_t(j + ((c >> 1) & 1)) * s1 + size_t(k + (c >> 2)) * s2;
+        __builtin_memcpy(&n[c], base + at, sizeof(lanes));
+    }}
+    const {scalar} one = {scalar}(1.0);
+    const {scalar} w0 = one - u[0], w1 = one - u[1], w2 = one - u[2];
+    lanes a, b;
+    a = n[0] * w0; b = n[1] * u[0]; const lanes c00 = a + b;
+    a = n[2] * w0; b = n[3] * u[0]; const lanes c10 = a + b;
+    a = n[4] * w0; b = n[5] * u[0]; const lanes c01 = a + b;
+    a = n[6] * w0; b = n[7] * u[0]; const lanes c11 = a + b;
+    a = c00 * w1; b = c10 * u[1]; const lanes c0 = a + b;
+    a = c01 * w1; b = c11 * u[1]; const lanes c1 = a + b;
+    a = c0 * w2; b = c1 * u[2]; const lanes r = a + b;
+    return wp::vec_t<4, {scalar}>(r[0], r[1], r[2], r[3]);
+    """
+
+
 @functools.cache
-def sample_funcs(dtype, grid_kind: str = GRID_UNIFORM):
-    """@wp.func building blocks for ``dtype`` and a grid kind (cell lookup differs per kind)."""
+def sample_funcs(dtype, grid_kind: str = GRID_UNIFORM, unrolled_search: bool = True):
+    """@wp.func building blocks for ``dtype`` and a grid kind (cell lookup differs per kind);
+    ``unrolled_search``: CodePaths.unrolled_search (search.py)."""
     T = types_for(dtype)
     vec3 = T.vec3
     zero = dtype(0.0)
@@ -89,7 +117,7 @@ def sample_funcs(dtype, grid_kind: str = GRID_UNIFORM):
         return vec3(wp.clamp(f[0] - dtype(cell[0]), zero, one), wp.clamp(f[1] - dtype(cell[1]), zero, one),
                     wp.clamp(f[2] - dtype(cell[2]), zero, one))
 
-    search_axis = cell_search_func(dtype)  # the paper's search
+    search_axis = cell_search_func(dtype, unrolled_search)  # the paper's search
 
     @wp.func
     def buckets_of(p: vec3, grid: T.GridArg):
@@ -199,6 +227,16 @@ def sample_funcs(dtype, grid_kind: str = GRID_UNIFORM):
         c1 = c01 * (one - u[1]) + c11 * u[1]
         return c0 * (one - u[2]) + c1 * u[2]
 
+    @wp.func_native(_packed_trilinear_snippet("wp::float32" if dtype is wp.float32 else "wp::float64"))
+    def trilinear_packed(nodes: wp.array3d(dtype=T.vec4), cell: wp.vec3i, u: vec3) -> T.vec4:
+        """``trilinear`` of vec4 nodes, the 4 lanes in one SIMD vector (CodePaths.packed_nodes; CPU only).
+
+        Warp's code is scalar per lane, and LLVM's SLP vectorizer (depth 4 in Warp's flags) does not pack
+        the 7-deep lerp tree: it interpolates the value alone and sinks the gradient lanes, scalar, into the
+        a > 0 branch (docs/performance.md). The same operations per lane, in the same order: bit-identical.
+        """
+        ...
+
     @wp.func
     def nearest_node(cell: wp.vec3i, u: vec3):
         """The nearest node of the cell; ties go to the lower index."""
@@ -216,7 +254,7 @@ def sample_funcs(dtype, grid_kind: str = GRID_UNIFORM):
     return SimpleNamespace(sample_point=sample_point, inside_domain=inside_domain, locate=locate, cell_of=cell_of,
                            cell_uniform_at=cell_uniform_at, fraction_in=fraction_in,
                            maybe_visible=maybe_visible, buckets_of=buckets_of, cell_of_buckets=cell_of_buckets,
-                           trilinear=trilinear, trilinear_vec4=trilinear_vec4, trilinear_value=trilinear_value,
+                           trilinear=trilinear, trilinear_vec4=trilinear_vec4, trilinear_packed=trilinear_packed, trilinear_value=trilinear_value,
                            nearest_node=nearest_node)
 
 

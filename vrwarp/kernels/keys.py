@@ -26,6 +26,17 @@ GRID_RECTILINEAR_TABLE = GridKey.RECTILINEAR_TABLE
 
 
 @dataclass(frozen=True)
+class CodePaths:
+    """Kernel code paths kept side by side so that each can be measured (``Levers``; docs/performance.md's
+    levers 2, 3 and 5). Part of the compile key as an EffectSet is, but a renderer's choice, never a scene's;
+    True is the newer path, and every choice gives the same image bit for bit."""
+
+    packed_nodes: bool = True  # CPU tile kernel: the vec4 node trilinear as packed SIMD (interp.trilinear_packed)
+    unrolled_search: bool = True  # knot and cell search unrolled to a fixed depth, no short-circuit branch
+    packed_list: bool = True  # the live list as one array of (pixel, cell, fraction) records (types.LiveEntry)
+
+
+@dataclass(frozen=True)
 class EffectSet:
     precision: str = "float32"
     grid: str = GRID_UNIFORM

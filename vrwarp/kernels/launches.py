@@ -8,10 +8,11 @@ with the exclusive prefix sum between them on the host side.
 
 
 import functools
+from dataclasses import replace
 
 import warp as wp
 
-from .keys import GRID_UNIFORM, EffectSet
+from .keys import GRID_UNIFORM, CodePaths, EffectSet
 from .interp import value_dtype
 from .sweep import advance_func, node_dtype, ray_setup_func, resolve_func, shade_func
 from .types import DTYPES, types_for
@@ -84,10 +85,11 @@ def entrant_kernels(dtype):
 
 @functools.cache
 def advance_kernel(dtype, grid_kind: str = GRID_UNIFORM, skip_empty: bool = True, orthographic: bool = False,
-                   segments: bool = False, blend_keys: tuple = ()):
+                   segments: bool = False, blend_keys: tuple = (), code: CodePaths = CodePaths()):
     """One plane of process 2 as its own launch (GPUs; the CPU runs the whole sweep in one, see sweep.py)."""
     T = types_for(dtype)
-    advance_plane = advance_func(dtype, grid_kind, skip_empty, orthographic, segments=segments, **dict(blend_keys))
+    advance_plane = advance_func(dtype, grid_kind, skip_empty, orthographic, segments=segments, **dict(blend_keys),
+                                 code=code)
     value_t = value_dtype(dtype, dict(blend_keys).get("value_type", ""))
 
     @wp.kernel(enable_backward=False, module="unique")
@@ -111,11 +113,12 @@ def advance_kernel(dtype, grid_kind: str = GRID_UNIFORM, skip_empty: bool = True
 
 
 @functools.cache
-def shade_composite_kernel(effects: EffectSet):
-    """One plane of processes 2-4 as its own launch (GPUs; the CPU runs the whole sweep in one, see sweep.py)."""
+def shade_composite_kernel(effects: EffectSet, code: CodePaths = CodePaths(packed_nodes=False)):
+    """One plane of processes 2-4 as its own launch (GPUs; the CPU runs the whole sweep in one, see sweep.py);
+    ``code``: CodePaths, without packed_nodes (a CPU snippet)."""
     dtype = DTYPES[effects.precision]
     T = types_for(dtype)
-    shade_plane = shade_func(effects)
+    shade_plane = shade_func(effects, replace(code, packed_nodes=False))
     node_t = node_dtype(effects)
     value_t = value_dtype(dtype, getattr(effects, "value_type", ""))
 

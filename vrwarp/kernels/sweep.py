@@ -26,7 +26,7 @@ import warp as wp
 from .empty_space import BRICK_CELLS
 from .gradient import normal_funcs, sample_gradient_func
 from .interp import NANOVDB, sample_funcs, value_dtype, value_funcs
-from .keys import GRID_UNIFORM, EffectSet
+from .keys import GRID_UNIFORM, CodePaths, EffectSet
 from .lighting import shade_funcs
 from .preintegrate import preintegrate_funcs
 from .transfer import transfer_funcs
@@ -458,7 +458,8 @@ def blend_sample_func(dtype, blend: str):
 @functools.cache
 def advance_func(dtype, grid_kind: str = GRID_UNIFORM, skip_empty: bool = True, orthographic: bool = False,
                  serial: bool = False, segments: bool = False, blend: str = "composite", fused_blend: bool = False,
-                 nearest: bool = False, color_field: bool = False, value_type: str = "", face_split: bool = False):
+                 nearest: bool = False, color_field: bool = False, value_type: str = "", face_split: bool = False,
+                 code: CodePaths = CodePaths()):
     """Process 2 for plane k: keep the active pixels, list the live samples (atomic slots) and their cells.
 
     Candidates are last plane's active pixels plus the entrants whose plane range starts
@@ -485,9 +486,11 @@ def advance_func(dtype, grid_kind: str = GRID_UNIFORM, skip_empty: bool = True, 
     ``fused_blend`` (a blend mode without gradient opacity): a live sample is not listed but taken at once,
     its value (``nearest`` node, or trilinear) and its ``color_field`` value into the ray's v*; the list
     pass then has nothing to do. The count of live samples is kept as the list's would be.
+    ``code``: CodePaths (the search and the list's layout).
     """
     T = types_for(dtype)
-    f = sample_funcs(dtype, grid_kind)
+    f = sample_funcs(dtype, grid_kind, code.unrolled_search)
+    packed_list = code.packed_list
     value_t = value_dtype(dtype, value_type)  # the volume's values: the precision's float or an integer type
     V = value_funcs(dtype, value_type)  # its reads and its empty-space test (per tile for a wp.Volume)
     bucket_test = skip_empty and grid_kind != GRID_UNIFORM and not segments
@@ -522,6 +525,8 @@ def advance_func(dtype, grid_kind: str = GRID_UNIFORM, skip_empty: bool = True, 
                       cell_bound: wp.array3d(dtype=dtype), values: wp.array3d(dtype=value_t),
                       color_values: wp.array3d(dtype=dtype), shade: T.ShadeArg):
         half = lists.live.shape[0]  # the active list's two halves: even planes read the first
+        if wp.static(packed_list):
+            half = lists.live_entry.shape[0]
         active_in = (plane % 2) * half
         active_out = half - active_in
         active_in_count = 0
@@ -611,9 +616,16 @@ def advance_func(dtype, grid_kind: str = GRID_UNIFORM, skip_empty: bool = True, 
                 n_live = n_live + 1
             else:
                 slot = wp.max(wp.atomic_add(lists.counts, plane, 0, 1), 0)
-            lists.live[slot] = pixel
-            lists.live_cell[slot] = cell
-            lists.live_fraction[slot] = f.fraction_in(p, cell, grid)  # only for samples that stay
+            if wp.static(packed_list):
+                entry = T.LiveEntry()
+                entry.pixel = pixel
+                entry.cell = cell
+                entry.fraction = f.fraction_in(p, cell, grid)
+                lists.live_entry[slot] = entry
+            else:
+                lists.live[slot] = pixel
+                lists.live_cell[slot] = cell
+                lists.live_fraction[slot] = f.fraction_in(p, cell, grid)  # only for samples that stay
         if wp.static(serial):
             lists.counts[plane, 0] = n_live
             lists.counts[plane, 1] = n_active
@@ -632,19 +644,20 @@ def node_dtype(effects: EffectSet):
 
 
 @functools.cache
-def shade_func(effects: EffectSet):
+def shade_func(effects: EffectSet, code: CodePaths = CodePaths(packed_nodes=False)):
     """The fused list work of one plane: processes 2 (reconstruction), 3 and 4.
 
     The live list of process 2 carries each sample's cell and fractions; empty space was
     already left out of it. A worker loop, as process 2's (worker w of ``stride`` takes list
-    entries w, w + stride, ...).
+    entries w, w + stride, ...). ``code``: CodePaths (packed_nodes only in the CPU tile kernel).
     """
     dtype = DTYPES[effects.precision]
     T = types_for(dtype)
     vec3 = T.vec3
     zero = dtype(0.0)
-    S = sample_funcs(dtype, effects.grid)
-    TF = transfer_funcs(dtype)
+    S = sample_funcs(dtype, effects.grid, code.unrolled_search)
+    TF = transfer_funcs(dtype, code.unrolled_search)
+    packed_list = code.packed_list
     shading_normal = normal_funcs(dtype)
     sample_gradient = sample_gradient_func(dtype, effects.grid, effects.gradient, getattr(effects, "value_type", ""))
     shade_sample = shade_funcs(effects)
@@ -658,6 +671,7 @@ def shade_func(effects: EffectSet):
     color_field = getattr(effects, "color_field", False)
     gradients = normals or gop
     fused_nodes = gradients and not nearest and effects.gradient == "paper"
+    packed_nodes = code.packed_nodes
     transfer_table = getattr(effects, "transfer_table", False)  # RenderSettings.transfer_table (point samples)
     face_split = preint and getattr(effects, "face_split", False)  # RenderSettings.preintegration="faces"
     # ... whose first and last pieces run from the domain's faces (not with clipping: the ends are cut there)
@@ -1050,10 +1064,19 @@ def shade_func(effects: EffectSet):
         step_grid_same = rays.step_grid[0]
         for entry in range(wp.max(worker, 0), lists.counts[plane, 0], stride):
             s = wp.max(entry, 0)  # max: the compiler drops negative-index wrapping (stride's sign is unknown)
-            pixel = wp.max(lists.live[s], 0)
-            c_in = lists.live_cell[s]
+            pixel = int(0)
+            c_in = wp.vec3i(0, 0, 0)
+            u = vec3(zero, zero, zero)
+            if wp.static(packed_list):
+                record = lists.live_entry[s]
+                pixel = wp.max(record.pixel, 0)
+                c_in = record.cell
+                u = record.fraction
+            else:
+                pixel = wp.max(lists.live[s], 0)
+                c_in = lists.live_cell[s]
+                u = lists.live_fraction[s]
             cell = wp.vec3i(wp.max(c_in[0], 0), wp.max(c_in[1], 0), wp.max(c_in[2], 0))  # as pixel above
-            u = lists.live_fraction[s]
             node = wp.vec3i(0, 0, 0)
             q = T.vec4(zero, zero, zero, zero)
             if wp.static(nearest):
@@ -1065,6 +1088,9 @@ def shade_func(effects: EffectSet):
             elif wp.static(fused_nodes and half_nodes):
                 q = S.trilinear_vec4(nodes, cell, u)  # the float16 node gradients, widened
                 value = S.trilinear_value(values, cell, u)
+            elif wp.static(fused_nodes and packed_nodes):
+                q = S.trilinear_packed(nodes, cell, u)  # as below, the 4 lanes in one SIMD register
+                value = q[3]
             elif wp.static(fused_nodes):
                 q = S.trilinear(nodes, cell, u)  # value and paper gradient from one fetch of 8 nodes
                 value = q[3]
@@ -1246,9 +1272,9 @@ def resolve_func(dtype, reset: bool = False, blend: str = "composite", gop: bool
 # ------------------------------------------------------------------ a whole tile in one CPU launch
 
 @functools.cache
-def tile_kernel(effects: EffectSet, skip_empty: bool, leap: bool = False):
+def tile_kernel(effects: EffectSet, skip_empty: bool, leap: bool = False, code: CodePaths = CodePaths()):
     """Processes 1-4 for every plane of one tile, and its final pixels, in one launch (the CPU path).
-    ``leap``: process 1 cuts each ray's range to its visible bricks (``leap_funcs``)."""
+    ``leap``: process 1 cuts each ray's range to its visible bricks (``leap_funcs``); ``code``: CodePaths."""
     dtype = DTYPES[effects.precision]
     T = types_for(dtype)
     setup_pixels = ray_setup_func(dtype, getattr(effects, "clipping", False), leap,
@@ -1256,8 +1282,8 @@ def tile_kernel(effects: EffectSet, skip_empty: bool, leap: bool = False):
     segments = effects.compositing == "preintegrated"
     fused_blend = effects.fused_blend
     advance_plane = advance_func(dtype, effects.grid, skip_empty, effects.projection == "orthographic", serial=True,
-                                 segments=segments, **effects.advance_blend_keys())
-    shade_plane = shade_func(effects)
+                                 segments=segments, **effects.advance_blend_keys(), code=code)
+    shade_plane = shade_func(effects, code)
     node_t = node_dtype(effects)
     value_t = value_dtype(dtype, getattr(effects, "value_type", ""))
     # and C = 0, T = 1 for the next frame that keeps the rays

@@ -11,14 +11,15 @@ from .types import finite_func, types_for
 
 
 @functools.cache
-def transfer_funcs(dtype):
+def transfer_funcs(dtype, unrolled_search: bool = True):
+    """The transfer function's @wp.funcs; ``unrolled_search``: CodePaths.unrolled_search (search.py)."""
     T = types_for(dtype)
     one = dtype(1.0)
     half = dtype(0.5)
     below_all = dtype(-1e30 if dtype is wp.float32 else -1e300)  # log10 of a value <= 0
 
     finite = finite_func(dtype)
-    search_cell = cell_search_func(dtype)
+    search_cell = cell_search_func(dtype, unrolled_search)
 
     @wp.func
     def lookup_position(tf: T.TransferArg, v: dtype):
@@ -48,6 +49,7 @@ def transfer_funcs(dtype):
         num = v - x[i]
         inv = inv_width[i]  # 1 / (x[i+1] - x[i]) formed in float64; 0 where not a normal float
         w = num * inv
+        # the rare cases keep their short-circuit ``or``: joined as integers they cost 10 instructions more
         if inv == dtype(0.0) or not finite(num):  # knots near the float range's ends: divide, halved if need be
             den = x[i + 1] - x[i]
             if not (finite(num) and finite(den)):

@@ -24,9 +24,9 @@ def types_for(dtype) -> SimpleNamespace:
     ViewArg = _view_struct(dtype, vec3, mat33)
     TransferArg = _transfer_struct(dtype, vec3, vec4)
     LightsArg, ShadeArg = _lighting_structs(dtype, vec3, mat33)
-    RayArg, ListArg = _tile_structs(dtype, vec3)
+    RayArg, ListArg, LiveEntry = _tile_structs(dtype, vec3)
     return SimpleNamespace(dtype=dtype, vec3=vec3, vec4=vec4, mat33=mat33, RayArg=RayArg, ListArg=ListArg, GridArg=GridArg, ViewArg=ViewArg,
-                           TransferArg=TransferArg, LightsArg=LightsArg, ShadeArg=ShadeArg)
+                           LiveEntry=LiveEntry, TransferArg=TransferArg, LightsArg=LightsArg, ShadeArg=ShadeArg)
 
 
 # The struct builders below are called once per dtype, by types_for only (a second call would make
@@ -236,6 +236,14 @@ def _tile_structs(dtype, vec3):
         prev_hidden: wp.array(dtype=wp.vec3i)
 
     @wp.struct
+    class LiveEntry:
+        """One live sample of the list (CodePaths.packed_list): one record, so one base and stride to read."""
+
+        pixel: wp.int32
+        cell: wp.vec3i
+        fraction: vec3  # rendering model §2
+
+    @wp.struct
     class ListArg:
         """A tile's per-plane lists (process 2). Counts stay on the device: no host read per plane."""
 
@@ -247,9 +255,10 @@ def _tile_structs(dtype, vec3):
         live: wp.array(dtype=wp.int32)  # the live samples' pixels,
         live_cell: wp.array(dtype=wp.vec3i)  # their cells
         live_fraction: wp.array(dtype=vec3)  # and fractions (rendering model §2)
+        live_entry: wp.array(dtype=LiveEntry)  # or the three as records (CodePaths.packed_list; the others 1 long)
         clamp_flag: wp.array(dtype=wp.int32)  # paper compositing: set when T was clamped
 
-    return RayArg, ListArg
+    return RayArg, ListArg, LiveEntry
 
 
 @functools.cache
