@@ -51,7 +51,8 @@ class RenderSettings:
     "preintegrated" (each segment between two planes integrated exactly for a linear value, §12).
     ``preintegration`` (with ``compositing="preintegrated"``): "ends" (the value linear between a segment's
     two samples, SPEC 11.2) or "faces" (also split at every cell face the segment crosses, where the
-    trilinear field's value is taken: far more accurate at few samples, a piece's cost per face; §12).
+    trilinear field's value and gradient are taken, each piece lit at its middle: far more accurate at few
+    samples, a piece's cost per face; §12).
     ``jitter``: each pixel's planes shifted by a fixed offset in [-dt/2, dt/2) from a hash of the pixel
     (rings become fine noise; still the same image for every split and thread count).
     ``blend``: "composite" (front-to-back compositing), or one value per ray: "mip" (the largest

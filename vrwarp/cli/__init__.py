@@ -75,7 +75,8 @@ def _parser() -> argparse.ArgumentParser:
                         "or paper (default: the scene's, physical)")
     r.add_argument("--preintegration", choices=("ends", "faces"),
                    help="with --compositing preintegrated: faces also splits each segment at the cell faces it "
-                        "crosses (far more accurate at few samples per ray; default: the scene's, ends)")
+                        "crosses and lights each piece (far more accurate at few samples per ray, a cost per face; "
+                        "default: the scene's, ends)")
     r.add_argument("--jitter", action="store_const", const=True, default=None,
                    help="shift each pixel's planes by a fixed hash offset: rings of coarse sampling become fine noise")
     r.add_argument("--blend", metavar="MODE",
