@@ -234,24 +234,12 @@ def test_faces_on_a_linear_ramp_is_exact_too():
 FACES_RAMP = 2e-6  # float32 crossing fractions and depths enter the pieces' lengths
 
 
-def test_faces_converge_and_beat_the_ends_at_few_samples():
+@pytest.mark.parametrize("shading", [False, True])
+def test_faces_converge_and_beat_the_ends_at_few_samples(shading):
     """The blob's rays cross several cells a segment at 10-20 samples: following the field through the faces
-    gets far closer to the converged image than the value linear between the ends, and still converges."""
-    scene = _blob_scene(shading=False)
-    truth = vr.render(scene, _settings(samples_per_ray=1600, compositing="physical"))
-
-    def rms(settings):
-        return float(np.sqrt(np.mean((vr.render(scene, settings) - truth) ** 2)))
-    faces = [rms(_faces(samples_per_ray=n)) for n in (10, 20, 40, 80)]
-    assert all(b < a for a, b in zip(faces, faces[1:])), faces
-    for n, err in zip((10, 20), faces):
-        assert err < 0.5 * rms(_settings(samples_per_ray=n)), (n, err)
-
-
-def test_faces_light_each_piece_and_converge_shaded():
-    """Lit, each piece takes the light at its middle: the shaded blob converges too, and at few samples it is
-    far closer to the converged image than the ends' segment lit once at its middle."""
-    scene = _blob_scene(shading=True)
+    gets far closer to the converged image than the value linear between the ends, and still converges;
+    lit, each piece takes the light at its middle, and the same holds against the ends lit once a segment."""
+    scene = _blob_scene(shading=shading)
     truth = vr.render(scene, _settings(samples_per_ray=1600, compositing="physical"))
 
     def rms(settings):

@@ -1035,6 +1035,19 @@ def shade_func(effects: EffectSet, code: CodePaths = CodePaths(packed_nodes=Fals
         return alpha, c_seg, alpha_exit, c_exit, split
 
     @wp.func
+    def lit_at(c64: wp.vec3d, light: bool, g: vec3, t: dtype, rays: T.RayArg, pixel: int, view_dir: vec3,
+               step_world: vec3, lights: T.LightsArg, shade: T.ShadeArg, shadow: wp.array4d(dtype=dtype),
+               cell: wp.vec3i, u: vec3):
+        """A segment's colour lit at depth t with the normal of gradient g (``light``), or as it is."""
+        c = vec3(dtype(c64[0]), dtype(c64[1]), dtype(c64[2]))
+        if not light:
+            return c
+        n = vec3(zero, zero, zero)
+        if wp.static(normals):
+            n = shading_normal(g, view_dir, shade)
+        return shade_sample(c, rays.origin_world[pixel] + t * step_world, n, view_dir, lights, shade, shadow, cell, u)
+
+    @wp.func
     def shade_segments(plane: int, grid: T.GridArg, values: wp.array3d(dtype=value_t), nodes: wp.array3d(dtype=node_t),
                        tf: T.TransferArg, lights: T.LightsArg, shade: T.ShadeArg, rays: T.RayArg, lists: T.ListArg,
                        pixel: int, value: dtype, color_values: wp.array3d(dtype=dtype), cell: wp.vec3i, u: vec3,
@@ -1115,26 +1128,15 @@ def shade_func(effects: EffectSet, code: CodePaths = CodePaths(packed_nodes=Fals
             alpha_last = alpha_last * wp.float64(gradient_factor(tf, g_back))
         if alpha > wp.float64(0.0) or alpha_last > wp.float64(0.0):
             t_new = rays.transmittance[pixel]
-            if alpha > wp.float64(0.0):
-                c = vec3(dtype(c_seg[0]), dtype(c_seg[1]), dtype(c_seg[2]))
-                intensity = c  # faces: the pieces' runs come lit
-                if not split:
-                    n = vec3(zero, zero, zero)
-                    if wp.static(normals):
-                        n = shading_normal(g_seg, view_dir, shade)
-                    p_seg = rays.origin_world[pixel] + t_seg * step_world
-                    intensity = shade_sample(c, p_seg, n, view_dir, lights, shade, shadow, cell, u)
-                t_new = composite_segment(rays, pixel, alpha, intensity)
+            if alpha > wp.float64(0.0):  # (faces: the pieces' runs come lit)
+                t_new = composite_segment(rays, pixel, alpha, lit_at(c_seg, not split, g_seg, t_seg, rays, pixel,
+                                                                     view_dir, step_world, lights, shade, shadow,
+                                                                     cell, u))
             if alpha_last > wp.float64(0.0):
-                c = vec3(dtype(c_last[0]), dtype(c_last[1]), dtype(c_last[2]))
-                intensity = c
-                if alpha_exit < wp.float64(0.0):
-                    n = vec3(zero, zero, zero)
-                    if wp.static(normals):
-                        n = shading_normal(g_back, view_dir, shade)
-                    p_world = rays.origin_world[pixel] + t_plane * step_world
-                    intensity = shade_sample(c, p_world, n, view_dir, lights, shade, shadow, cell, u)
-                t_new = composite_segment(rays, pixel, alpha_last, intensity)
+                t_new = composite_segment(rays, pixel, alpha_last, lit_at(c_last, alpha_exit < wp.float64(0.0),
+                                                                          g_back, t_plane, rays, pixel, view_dir,
+                                                                          step_world, lights, shade, shadow, cell,
+                                                                          u))
             if t_new < wp.float64(shade.eps_t):
                 end_ray(rays, pixel, plane)
 
