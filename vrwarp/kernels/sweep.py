@@ -548,9 +548,7 @@ def advance_func(dtype, grid_kind: str = GRID_UNIFORM, skip_empty: bool = True, 
                       cell_visible: wp.array3d(dtype=wp.uint8), lists: T.ListArg,
                       cell_bound: wp.array3d(dtype=dtype), values: wp.array3d(dtype=value_t),
                       color_values: wp.array3d(dtype=dtype), shade: T.ShadeArg):
-        half = lists.live.shape[0]  # the active list's two halves: even planes read the first
-        if wp.static(packed_list):
-            half = lists.live_entry.shape[0]
+        half = lists.active.shape[0] / 2  # the active list's two halves: even planes read the first
         active_in = (plane % 2) * half
         active_out = half - active_in
         active_in_count = 0
@@ -840,6 +838,18 @@ def shade_func(effects: EffectSet, code: CodePaths = CodePaths(packed_nodes=Fals
         return PI.end_at(tf, wp.float64(TF.lookup_position(tf, v))), g
 
     @wp.func
+    def lit_at(c64: wp.vec3d, light: bool, g: vec3, p_world: vec3, view_dir: vec3, lights: T.LightsArg,
+               shade: T.ShadeArg, shadow: wp.array4d(dtype=dtype), cell: wp.vec3i, u: vec3):
+        """A colour lit at p_world with the normal of gradient g (``light``), or as it is."""
+        c = vec3(dtype(c64[0]), dtype(c64[1]), dtype(c64[2]))
+        if not light:
+            return c
+        n = vec3(zero, zero, zero)
+        if wp.static(normals):
+            n = shading_normal(g, view_dir, shade)
+        return shade_sample(c, p_world, n, view_dir, lights, shade, shadow, cell, u)
+
+    @wp.func
     def face_pieces(tf: T.TransferArg, grid: T.GridArg, values: wp.array3d(dtype=value_t),
                     nodes: wp.array3d(dtype=node_t), lights: T.LightsArg, shade: T.ShadeArg,
                     shadow: wp.array4d(dtype=dtype), view_dir: vec3, o_world: vec3, step_world: vec3, t_a: dtype,
@@ -903,15 +913,9 @@ def shade_func(effects: EffectSet, code: CodePaths = CodePaths(packed_nodes=Fals
                     a_piece = PI.transparency(mean, ratio * wp.float64(s_here - s_prev))
                     if a_piece < wp.float64(1.0):
                         s_mid = dtype(0.5) * (s_prev + s_here)
-                        n = vec3(zero, zero, zero)
-                        if wp.static(normals):
-                            n = shading_normal(dtype(0.5) * (g_prev + g), view_dir, shade)
-                        cell_mid = here
-                        if count == 0:
-                            cell_mid = S.cell_of(p_front + s_mid * d, grid)
-                        lit = shade_sample(vec3(dtype(c[0]), dtype(c[1]), dtype(c[2])),
-                                           o_world + (t_a + s_mid * (t_b - t_a)) * step_world, n, view_dir, lights,
-                                           shade, shadow, cell_mid, S.fraction_in(p_front + s_mid * d, cell_mid, grid))
+                        lit = lit_at(c, True, dtype(0.5) * (g_prev + g),
+                                     o_world + (t_a + s_mid * (t_b - t_a)) * step_world, view_dir, lights, shade,
+                                     shadow, here, S.fraction_in(p_front + s_mid * d, here, grid))
                         i_acc = i_acc + wp.vec3d(wp.float64(lit[0]), wp.float64(lit[1]), wp.float64(lit[2])) * (
                             t_in * (wp.float64(1.0) - a_piece))
                         t_in = t_in * a_piece
@@ -1035,19 +1039,6 @@ def shade_func(effects: EffectSet, code: CodePaths = CodePaths(packed_nodes=Fals
         return alpha, c_seg, alpha_exit, c_exit, split
 
     @wp.func
-    def lit_at(c64: wp.vec3d, light: bool, g: vec3, t: dtype, rays: T.RayArg, pixel: int, view_dir: vec3,
-               step_world: vec3, lights: T.LightsArg, shade: T.ShadeArg, shadow: wp.array4d(dtype=dtype),
-               cell: wp.vec3i, u: vec3):
-        """A segment's colour lit at depth t with the normal of gradient g (``light``), or as it is."""
-        c = vec3(dtype(c64[0]), dtype(c64[1]), dtype(c64[2]))
-        if not light:
-            return c
-        n = vec3(zero, zero, zero)
-        if wp.static(normals):
-            n = shading_normal(g, view_dir, shade)
-        return shade_sample(c, rays.origin_world[pixel] + t * step_world, n, view_dir, lights, shade, shadow, cell, u)
-
-    @wp.func
     def shade_segments(plane: int, grid: T.GridArg, values: wp.array3d(dtype=value_t), nodes: wp.array3d(dtype=node_t),
                        tf: T.TransferArg, lights: T.LightsArg, shade: T.ShadeArg, rays: T.RayArg, lists: T.ListArg,
                        pixel: int, value: dtype, color_values: wp.array3d(dtype=dtype), cell: wp.vec3i, u: vec3,
@@ -1129,14 +1120,13 @@ def shade_func(effects: EffectSet, code: CodePaths = CodePaths(packed_nodes=Fals
         if alpha > wp.float64(0.0) or alpha_last > wp.float64(0.0):
             t_new = rays.transmittance[pixel]
             if alpha > wp.float64(0.0):  # (faces: the pieces' runs come lit)
-                t_new = composite_segment(rays, pixel, alpha, lit_at(c_seg, not split, g_seg, t_seg, rays, pixel,
-                                                                     view_dir, step_world, lights, shade, shadow,
-                                                                     cell, u))
+                t_new = composite_segment(rays, pixel, alpha, lit_at(
+                    c_seg, not split, g_seg, rays.origin_world[pixel] + t_seg * step_world, view_dir, lights, shade,
+                    shadow, cell, u))
             if alpha_last > wp.float64(0.0):
-                t_new = composite_segment(rays, pixel, alpha_last, lit_at(c_last, alpha_exit < wp.float64(0.0),
-                                                                          g_back, t_plane, rays, pixel, view_dir,
-                                                                          step_world, lights, shade, shadow, cell,
-                                                                          u))
+                t_new = composite_segment(rays, pixel, alpha_last, lit_at(
+                    c_last, alpha_exit < wp.float64(0.0), g_back, rays.origin_world[pixel] + t_plane * step_world,
+                    view_dir, lights, shade, shadow, cell, u))
             if t_new < wp.float64(shade.eps_t):
                 end_ray(rays, pixel, plane)
 
