@@ -157,6 +157,58 @@ def test_code_path_levers_change_nothing(lever, grid, precision):
         assert np.array_equal(vr.render(scene, st), _render_without(lever, scene, st, fused_sweep=False))
 
 
+def _batched_scene(knots: int, lights, values=None):
+    """An orthographic scene the batched list pass takes (kernels/batched.py), with its hard cases: opacity
+    above 1/2 (1 - a from the knots) and below 1e-3 (faint media, float64 pow), a constant block (zero
+    gradients: no normal, the generic body's), and ``knots`` merged knots (few: counted; many: searched)."""
+    rng = np.random.default_rng(11)
+    if values is None:
+        values = rng.random((14, 12, 16)) ** 2
+        values[2:7, 3:8, 4:9] = 0.55  # zero gradients inside
+    x = np.linspace(0.0, 1.0, knots)
+    opacity = np.clip(np.sin(np.linspace(0.0, 3.0, knots)) ** 2, 0.0, 0.97)
+    opacity[knots // 3] = 5e-4
+    tf = vr.TransferFunction(x, rng.random((knots, 3)), x, opacity, unit_distance=0.37)
+    cam = vr.Camera.look_at((3.0, 2.2, 4.0), (0.7, 0.6, 0.8), projection="orthographic")
+    return _scene(volume=vr.Volume(values, vr.UniformGrid(spacing=(0.1, 0.11, 0.09))), transfer=tf, camera=cam,
+                  lights=lights, material=vr.Material(ka=0.3, kd=0.8, ks=0.5, shininess=12.0))
+
+
+@pytest.mark.parametrize("knots", [5, 40])
+@pytest.mark.parametrize("lights", ["ambient+two directional", "one directional"])
+@pytest.mark.parametrize("threads", [1, 2])
+def test_batched_shading_changes_nothing(knots, lights, threads):
+    """CodePaths.batched_shading: the list work in batches (its lanes vectorized, the uncommon ones left to
+    the generic body) gives the generic body's image bit for bit."""
+    from vrwarp.kernels.batched import batched_eligible
+    from vrwarp.kernels.keys import CodePaths
+
+    kinds = {"ambient+two directional": [vr.AmbientLight(intensity=0.7), vr.DirectionalLight((-1, -1, -1)),
+                                         vr.DirectionalLight((0.3, -1, 0.2), intensity=0.6)],
+             "one directional": [vr.DirectionalLight((1, -0.5, -1), intensity=1.4)]}
+    scene = _batched_scene(knots, kinds[lights])
+    st = vr.RenderSettings(width=37, height=29, samples_per_ray=45, threads=threads)
+    assert batched_eligible(vr.effect_set(scene, st), CodePaths())
+    img = vr.render(scene, st)
+    assert img[..., 3].max() > 0.5 and np.all(np.isfinite(img))
+    assert np.array_equal(img, _render_without("batched_shading", scene, st))
+
+
+def test_batched_shading_leaves_other_frames_to_the_generic_body():
+    """A whole-number shininess, a linear TF and a scalar normal matrix are the frame's to have: a frame
+    without them (a fractional shininess, a log-scale TF) renders through the generic body, the same image."""
+    scene = _batched_scene(6, [vr.AmbientLight(), vr.DirectionalLight((-1, -1, -1))])
+    st = vr.RenderSettings(width=19, height=17, samples_per_ray=30)
+    fractional = scene.replace(material=vr.Material(ka=0.3, kd=0.8, ks=0.5, shininess=7.5))
+    assert np.array_equal(vr.render(fractional, st), _render_without("batched_shading", fractional, st))
+    tf = scene.transfer
+    logscale = scene.replace(volume=vr.Volume(scene.volume.values + 0.01, scene.volume.grid), transfer=dataclasses.replace(
+        tf, color_positions=np.linspace(-1.5, 0.0, len(tf.color_positions)),
+        opacity_positions=np.linspace(-1.5, 0.0, len(tf.opacity_positions)),
+        scale="log10"))
+    assert np.array_equal(vr.render(logscale, st), _render_without("batched_shading", logscale, st))
+
+
 @pytest.mark.parametrize("compositing", ["physical", "paper"])
 def test_fused_cpu_sweep_equals_one_launch_per_plane(compositing):
     """The CPU's one-launch sweep and the per-plane launches (the GPU path) give the same image, bit for bit."""

@@ -48,29 +48,40 @@ def value_type_of(values) -> str:
     return next((name for name, t in VALUE_TYPES.items() if values.dtype == t), "")
 
 
-def _packed_trilinear_snippet(scalar: str) -> str:
-    """C++ of sample_funcs' trilinear_packed: clang vector types, one statement an operation (no contraction
-    to FMA), the cell's indices >= 0 (the caller clamps them), node (i, j, k) at data + i s0 + j s1 + k s2."""
+def packed_trilinear_lines(scalar: str, nodes: str, cell: str, u: str, out: str) -> str:
+    """C++ statements of the packed vec4 node trilinear (clang vector types, one statement an operation: no
+    contraction to FMA) that declare ``out`` (4 lanes) from the array ``nodes``, the cell ``cell`` (indices
+    >= 0, the caller clamps them) and fractions ``u``; node (i, j, k) lies at data + i s0 + j s1 + k s2.
+    Shared by trilinear_packed and kernels/batched.py, so both give the same bits."""
     return f"""
     typedef {scalar} lanes __attribute__((ext_vector_type(4)));
-    const int i = cell[0], j = cell[1], k = cell[2];
-    const char* base = (const char*)nodes.data;
-    const size_t s0 = nodes.strides[0], s1 = nodes.strides[1], s2 = nodes.strides[2];
+    lanes {out};
+    {{
+    const int i = {cell}[0], j = {cell}[1], k = {cell}[2];
+    const char* base = (const char*){nodes}.data;
+    const size_t s0 = {nodes}.strides[0], s1 = {nodes}.strides[1], s2 = {nodes}.strides[2];
     lanes n[8];
     for (int c = 0; c < 8; ++c) {{
         const size_t at = size_t(i + (c & 1)) * s0 + size_t(j + ((c >> 1) & 1)) * s1 + size_t(k + (c >> 2)) * s2;
         __builtin_memcpy(&n[c], base + at, sizeof(lanes));
     }}
     const {scalar} one = {scalar}(1.0);
-    const {scalar} w0 = one - u[0], w1 = one - u[1], w2 = one - u[2];
+    const {scalar} w0 = one - {u}[0], w1 = one - {u}[1], w2 = one - {u}[2];
     lanes a, b;
-    a = n[0] * w0; b = n[1] * u[0]; const lanes c00 = a + b;
-    a = n[2] * w0; b = n[3] * u[0]; const lanes c10 = a + b;
-    a = n[4] * w0; b = n[5] * u[0]; const lanes c01 = a + b;
-    a = n[6] * w0; b = n[7] * u[0]; const lanes c11 = a + b;
-    a = c00 * w1; b = c10 * u[1]; const lanes c0 = a + b;
-    a = c01 * w1; b = c11 * u[1]; const lanes c1 = a + b;
-    a = c0 * w2; b = c1 * u[2]; const lanes r = a + b;
+    a = n[0] * w0; b = n[1] * {u}[0]; const lanes c00 = a + b;
+    a = n[2] * w0; b = n[3] * {u}[0]; const lanes c10 = a + b;
+    a = n[4] * w0; b = n[5] * {u}[0]; const lanes c01 = a + b;
+    a = n[6] * w0; b = n[7] * {u}[0]; const lanes c11 = a + b;
+    a = c00 * w1; b = c10 * {u}[1]; const lanes c0 = a + b;
+    a = c01 * w1; b = c11 * {u}[1]; const lanes c1 = a + b;
+    a = c0 * w2; b = c1 * {u}[2]; {out} = a + b;
+    }}
+    """
+
+
+def _packed_trilinear_snippet(scalar: str) -> str:
+    """C++ of sample_funcs' trilinear_packed (packed_trilinear_lines)."""
+    return packed_trilinear_lines(scalar, "nodes", "cell", "u", "r") + f"""
     return wp::vec_t<4, {scalar}>(r[0], r[1], r[2], r[3]);
     """
 

@@ -34,6 +34,7 @@ class CodePaths:
     packed_nodes: bool = True  # CPU tile kernel: the vec4 node trilinear as packed SIMD (interp.trilinear_packed)
     unrolled_search: bool = True  # knot and cell search unrolled to a fixed depth, no short-circuit branch
     packed_list: bool = True  # the live list as one array of (pixel, cell, fraction) records (types.LiveEntry)
+    batched_shading: bool = True  # CPU tile kernel: the plane's list work in batches of short stages (batched.py)
 
 
 @dataclass(frozen=True)

@@ -23,6 +23,7 @@ from types import SimpleNamespace
 
 import warp as wp
 
+from .batched import batched_eligible, batched_plane_func
 from .empty_space import BRICK_CELLS
 from .gradient import normal_funcs, sample_gradient_func
 from .interp import NANOVDB, sample_funcs, value_dtype, value_funcs
@@ -713,6 +714,9 @@ def shade_func(effects: EffectSet, code: CodePaths = CodePaths(packed_nodes=Fals
     ortho = effects.projection == "orthographic"
     single = dtype is wp.float32
     blend_sample = blend_sample_func(dtype, blend)
+    batched = batched_eligible(effects, code)  # the common entries in batches first (batched.py)
+    batched_plane = batched_plane_func(dtype, effects.ambient, effects.directional, effects.diffuse,
+                                       effects.specular) if batched else None
 
     @wp.func
     def end_ray(rays: T.RayArg, pixel: int, plane: int):
@@ -1198,7 +1202,10 @@ def shade_func(effects: EffectSet, code: CodePaths = CodePaths(packed_nodes=Fals
         ratio_same = rays.segment_ratio[0]
         step_world_same = rays.step_world[0]
         step_grid_same = rays.step_grid[0]
-        for entry in range(wp.max(worker, 0), lists.counts[plane, 0], stride):
+        count = lists.counts[plane, 0]
+        if wp.static(batched):  # serial (the tile kernel): what it leaves is at the list's front
+            count = batched_plane(plane, nodes, tf, lights, shade, rays, lists)
+        for entry in range(wp.max(worker, 0), count, stride):
             s = wp.max(entry, 0)  # max: the compiler drops negative-index wrapping (stride's sign is unknown)
             pixel = int(0)
             c_in = wp.vec3i(0, 0, 0)

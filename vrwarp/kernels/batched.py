@@ -1,0 +1,322 @@
+"""A plane's list work in batches (CodePaths.batched_shading; CPU tile kernel only; docs/performance.md).
+
+The fused per-sample body of ``sweep.shade_func`` is one dependency chain of ~420 instructions, longer
+than the core's reorder window: consecutive samples barely overlap. Here the same work runs over
+batches of BATCH list entries in short stages (reconstruct and transfer function; normal and lights;
+composite), each a loop over the batch's lanes whose iterations are independent, so the core runs
+several samples at once. Only the common case is taken: a lane that would leave it (a knot interval
+that is not a finite normal width, a gradient whose square overflows or underflows) is written back to
+the front of the live list, and the generic body then renders those entries. Every operation is the
+generic body's, in its order, on Warp's own inline functions: the image is the same bit for bit.
+
+Taken by: float32, orthographic, point-sampled physical compositing, trilinear with the paper's fused
+node gradients (vec4 nodes, kept packed), ambient and directional Phong lights only, no effect beyond
+the paper. The frame must also have a linear, non-log transfer function with 2 or more merged knots, a
+normal matrix that is a positive multiple of the identity, and a whole-number shininess; otherwise
+every entry goes to the generic body.
+"""
+
+import functools
+
+import warp as wp
+
+from .interp import packed_trilinear_lines
+from .types import types_for
+
+BATCH = 16  # list entries a batch: enough independent lanes to fill the reorder window, few enough for L1
+COUNTED_KNOTS = 16  # up to this many inner merged knots the interval is counted, not searched
+
+
+def batched_eligible(effects, code) -> bool:
+    """Whether ``effects`` (a keys.EffectSet) with ``code`` (keys.CodePaths) has the batched list pass."""
+    e = effects
+    return (code.batched_shading and code.packed_nodes and code.packed_list and e.precision == "float32"
+            and e.projection == "orthographic" and e.compositing == "physical" and e.interpolation == "trilinear"
+            and e.gradient == "paper" and e.shading and e.normals and e.blend == "composite"
+            and not (e.point or e.spot or e.shadows or e.gradient_opacity or e.color_field or e.shading_table
+                     or e.transfer_table or e.face_split) and e.gradient_storage == "exact"
+            and e.value_type != "nanovdb")
+
+
+# The C++ of the pass, stage by stage (str.format fields: record_type, BATCH, COUNTED_KNOTS, trilinear).
+
+_PRELUDE = """
+    typedef wp::float32 f32;
+    typedef wp::float64 f64;
+    typedef wp::vec_t<3, f32> v3;
+    typedef wp::vec_t<3, f64> v3d;
+    const int count = wp::index(lists.counts, plane, 0);
+    const int n_knots = static_cast<int>(tf.merged_x.shape[0]);
+    if (count <= 0 || shade.normal_map_scalar == 0 || tf.log10 != 0 || tf.constant != 0 || n_knots < 2
+        || (SPECULAR && shade.shininess_int < 0) || tf.merged_x.strides[0] != sizeof(f32)
+        || tf.merged_inv_width.strides[0] != sizeof(f32) || tf.merged_a.strides[0] != sizeof(f32)
+        || tf.merged_t.strides[0] != sizeof(f32) || tf.merged_rgb.strides[0] != sizeof(v3)
+        || tf.merged_a.shape[0] != n_knots || tf.merged_t.shape[0] != n_knots || tf.merged_rgb.shape[0] != n_knots
+        || tf.merged_inv_width.shape[0] < n_knots - 1 || lists.live_entry.strides[0] != sizeof({record_type}))
+        return count;  // every entry to the generic body
+    const f32 zero = f32(0.0), one = f32(1.0), half = f32(0.5), two = f32(2.0);
+    const f32 big = f32(3.4028234663852886e38), tiny = f32(1e-30), huge = f32(1e30);
+    const v3 view = wp::index(rays.view_dir, 0);  // orthographic: pixel 0's for every ray
+    const f32 segment_ratio = wp::index(rays.segment_ratio, 0);
+    const f64 ratio = f64(segment_ratio);
+    const f64 eps_t = f64(shade.eps_t);
+    const int last = n_knots - 2;
+    const int top_step = tf.merged_step;
+    const {record_type}* entries = lists.live_entry.data;  // contiguous (checked above)
+    // the merged knots (contiguous, n_knots long: checked above)
+    const f32* knot_x = tf.merged_x.data;
+    const f32* knot_inv = tf.merged_inv_width.data;
+    const f32* knot_a = tf.merged_a.data;
+    const f32* knot_t = tf.merged_t.data;
+    const v3* knot_rgb = tf.merged_rgb.data;
+    auto probe = [&](int j, f32 v) -> int {{  // search.py probe
+        const int c = wp::max(wp::min(j, last), 0);
+        return (j <= last ? 1 : 0) & (knot_x[c] <= v ? 1 : 0);
+    }};
+    auto at_knots = [&](const f32* y, int j, f32 w) -> f32 {{  // transfer.py at_knots, j in [0, n - 2]
+        const f32 lo = wp::mul(y[j], wp::sub(one, w));
+        const f32 hi = wp::mul(y[wp::min(j + 1, n_knots - 1)], w);
+        return wp::add(lo, hi);
+    }};
+
+"""
+
+_BATCH_START = """
+    // entries for the generic body: at each batch's end they move to the list's front, in order (a target slot
+    // is never past its source, and every source is this batch's, so none is overwritten before it is read)
+    int deferred = 0;
+    constexpr int B = {BATCH};
+    constexpr int COUNTED_KNOTS = {COUNTED_KNOTS};
+    // the lanes' data, structure of arrays; zeroed once, so that a short batch's spare lanes hold finite values
+    // (the lane loops run over all B lanes: no remainder loop)
+    int pixel_of[B] = {{}}, knot_of[B] = {{}};
+    f32 a_of[B] = {{}}, gx_of[B] = {{}}, gy_of[B] = {{}}, gz_of[B] = {{}}, cr_of[B] = {{}}, cg_of[B] = {{}}, cb_of[B] = {{}};
+    f32 v_of[B] = {{}}, qx_of[B] = {{}}, qy_of[B] = {{}}, qz_of[B] = {{}}, w_of[B] = {{}}, lane_a[B] = {{}};
+    f32 nx[B] = {{}}, ny[B] = {{}}, nz[B] = {{}}, out_r[B] = {{}}, out_g[B] = {{}}, out_b[B] = {{}};
+    f32 sum_r[B] = {{}}, sum_g[B] = {{}}, sum_b[B] = {{}}, ndl_of[B] = {{}}, rv_of[B] = {{}}, pw[B] = {{}}, pb[B] = {{}};
+    f64 tr_of[B] = {{}}, lane_tr[B] = {{}};
+    bool keep[B] = {{}}, rare[B] = {{}};
+    for (int start = 0; start < count; start += B) {{
+        const int nb = count - start < B ? count - start : B;
+        int lit = 0;  // the batch's lanes with opacity a > 0, compacted
+"""
+
+_NODES = """
+        // stage 1: the entries, and their value and gradient from the 8 nodes
+        int pixel_all[B];
+        bool deferred_lane[B];
+        int n_defer = 0;
+        for (int b = 0; b < nb; ++b) {{
+            const auto& record = entries[start + b];
+            pixel_all[b] = wp::max(record.pixel, 0);
+            deferred_lane[b] = false;
+            const wp::vec_t<3, int> cell(wp::max(record.cell[0], 0), wp::max(record.cell[1], 0),
+                                         wp::max(record.cell[2], 0));
+            const v3 u = record.fraction;
+{trilinear}
+            qx_of[b] = q4[0];
+            qy_of[b] = q4[1];
+            qz_of[b] = q4[2];
+            v_of[b] = q4[3];
+        }}
+"""
+
+_TRANSFER = """
+        // stage 2: the transfer function, lane by lane (search.py search_unrolled, transfer.py knot_interval)
+        for (int b = 0; b < B; ++b) knot_of[b] = 0;
+        if (last <= COUNTED_KNOTS) {{
+            // few knots: the interval is the number of knots 1..last at or below v (the knots are sorted, so
+            // this is search_cell's largest i with x[i] <= v), each knot a broadcast compare over the lanes
+            for (int k = 1; k <= last; ++k) {{
+                const f32 xk = knot_x[k];
+#pragma clang loop vectorize(enable)
+                for (int b = 0; b < B; ++b) knot_of[b] += v_of[b] >= xk ? 1 : 0;
+            }}
+        }} else {{
+            int step = top_step;
+            for (; step >= 2; step = (step / 2) / 2) {{
+                const int h = step / 2;
+                for (int b = 0; b < nb; ++b) {{
+                    const int i = knot_of[b];
+                    const f32 v = v_of[b];
+                    knot_of[b] = i + h * (probe(i + h, v) + probe(i + step, v) + probe(i + step + h, v));
+                }}
+            }}
+            if (step == 1)
+                for (int b = 0; b < nb; ++b) knot_of[b] = knot_of[b] + probe(knot_of[b] + 1, v_of[b]);
+        }}
+        // each lane's interval, weight, opacity and 1 - opacity, without a branch (a = 0 at one lane in five)
+#pragma clang loop vectorize(enable)
+        for (int b = 0; b < B; ++b) {{
+            const int i = wp::max(knot_of[b], 0);
+            knot_of[b] = i;
+            const f32 num = wp::sub(v_of[b], knot_x[i]);
+            const f32 inv = knot_inv[i];
+            rare[b] = inv == zero || !(wp::abs(num) <= big);  // knot_interval's division: the generic body's
+            const f32 w = wp::clamp(wp::mul(num, inv), zero, one);
+            const f32 a = at_knots(knot_a, i, w);
+            const f64 tr_t = f64(at_knots(knot_t, i, w));  // 1 - a formed in float64 at the knots
+            w_of[b] = w;
+            lane_a[b] = a;
+            lane_tr[b] = a > half ? tr_t : wp::sub(f64(1.0), f64(a));
+        }}
+        int lane_of[B];  // the lit lanes (a > 0), compacted without a branch
+        for (int b = 0; b < nb; ++b) {{
+            if (rare[b]) {{ deferred_lane[b] = true; n_defer += 1; continue; }}
+            lane_of[lit] = b;
+            lit += lane_a[b] > zero ? 1 : 0;
+        }}
+        for (int m = 0; m < lit; ++m) {{
+            const int b = lane_of[m];
+            const int i = knot_of[b];
+            const f32 w = w_of[b];
+            pixel_of[m] = pixel_all[b];
+            a_of[m] = lane_a[b];
+            tr_of[m] = lane_tr[b];
+            gx_of[m] = qx_of[b];
+            gy_of[m] = qy_of[b];
+            gz_of[m] = qz_of[b];
+            const v3 c = wp::add(wp::mul(knot_rgb[i], wp::sub(one, w)),  // at_knots of the colours
+                                 wp::mul(knot_rgb[wp::min(i + 1, n_knots - 1)], w));
+            cr_of[m] = c[0];
+            cg_of[m] = c[1];
+            cb_of[m] = c[2];
+        }}
+"""
+
+_LIGHTS = """
+        // stage 2, loops over the lit lanes in structure-of-arrays form, which the compiler vectorizes: normal
+        // (gradient.py shading_normal's common case), ambient and directional Phong (lighting.py), each
+        // operation and its order as there; min/max are Warp's (selects)
+#pragma clang loop vectorize(enable)
+        for (int m = 0; m < B; ++m) {{
+            const f32 gx = gx_of[m], gy = gy_of[m], gz = gz_of[m];
+            const f32 l2 = gx * gx + gy * gy + gz * gz;  // wp::dot
+            keep[m] = l2 > tiny && l2 < huge;
+            const f32 side = (gx * view[0] + gy * view[1] + gz * view[2]) > zero ? one : -one;
+            const f32 f = side / wp::sqrt(l2);
+            const bool none = l2 <= shade.g_eps_sq;  // |g| <= g_eps: no normal
+            nx[m] = none ? zero : gx * f;
+            ny[m] = none ? zero : gy * f;
+            nz[m] = none ? zero : gz * f;
+            out_r[m] = AMBIENT ? shade.ka * (cr_of[m] * lights.ambient_e[0]) : zero;
+            out_g[m] = AMBIENT ? shade.ka * (cg_of[m] * lights.ambient_e[1]) : zero;
+            out_b[m] = AMBIENT ? shade.ka * (cb_of[m] * lights.ambient_e[2]) : zero;
+        }}
+        if (DIRECTIONAL) {{
+            for (int m = 0; m < B; ++m) {{ sum_r[m] = zero; sum_g[m] = zero; sum_b[m] = zero; }}
+            for (int light = 0; light < lights.dir_count; ++light) {{
+                const int l = wp::max(light, 0);
+                const v3 to_light = wp::index(lights.dir_to_light, l);
+                const v3 e = wp::index(lights.dir_e, l);
+                const f32 kd_k = wp::min(wp::mul(shade.kd, wp::index(lights.dir_kd, l)), big);
+                const f32 ks_k = wp::min(wp::mul(shade.ks, wp::index(lights.dir_ks, l)), big);
+#pragma clang loop vectorize(enable)
+                for (int m = 0; m < B; ++m) {{
+                    const f32 ndl = nx[m] * to_light[0] + ny[m] * to_light[1] + nz[m] * to_light[2];
+                    const f32 t = two * ndl;
+                    const f32 dx = t * nx[m] - to_light[0], dy = t * ny[m] - to_light[1], dz = t * nz[m] - to_light[2];
+                    const f32 rv = dx * view[0] + dy * view[1] + dz * view[2];
+                    ndl_of[m] = ndl;
+                    rv_of[m] = rv;
+                    pw[m] = one;  // power(max(rv, 0)): lighting.py power, by repeated squaring
+                    pb[m] = wp::max(rv, zero);
+                }}
+                if (SPECULAR) {{
+                    for (int e_bits = shade.shininess_int; e_bits > 0; e_bits = e_bits / 2) {{
+                        const bool odd = e_bits % 2 == 1;
+#pragma clang loop vectorize(enable)
+                        for (int m = 0; m < B; ++m) {{
+                            const f32 b = pb[m];
+                            pw[m] = odd ? pw[m] * b : pw[m];
+                            pb[m] = b * b;
+                        }}
+                    }}
+                }}
+#pragma clang loop vectorize(enable)
+                for (int m = 0; m < B; ++m) {{
+                    const f32 ndl = ndl_of[m];
+                    f32 r = zero, g = zero, b = zero;
+                    if (DIFFUSE) {{
+                        const f32 k = kd_k * ndl;
+                        r = wp::min(k * cr_of[m], big);
+                        g = wp::min(k * cg_of[m], big);
+                        b = wp::min(k * cb_of[m], big);
+                    }}
+                    if (SPECULAR) {{
+                        const f32 spec = wp::min(ks_k * pw[m], big);
+                        const bool on = rv_of[m] > zero || shade.shininess == zero;
+                        r = on ? wp::min(r + spec, big) : r;
+                        g = on ? wp::min(g + spec, big) : g;
+                        b = on ? wp::min(b + spec, big) : b;
+                    }}
+                    const bool lit_side = ndl > zero;
+                    sum_r[m] = sum_r[m] + (lit_side ? wp::min(r * e[0], big) : zero);
+                    sum_g[m] = sum_g[m] + (lit_side ? wp::min(g * e[1], big) : zero);
+                    sum_b[m] = sum_b[m] + (lit_side ? wp::min(b * e[2], big) : zero);
+                }}
+            }}
+            for (int m = 0; m < B; ++m) {{
+                out_r[m] = out_r[m] + sum_r[m];
+                out_g[m] = out_g[m] + sum_g[m];
+                out_b[m] = out_b[m] + sum_b[m];
+            }}
+        }}
+"""
+
+_COMPOSITE = """
+        // stage 3: opacity correction (sweep.py corrected_transparency; calls only), then compositing (float64)
+        f64 big_a_of[B];
+        for (int m = 0; m < lit; ++m) {{
+            const f32 a = a_of[m];
+            if (a > f32(1e-3)) big_a_of[m] = f64(wp::pow(f32(tr_of[m]), segment_ratio));
+            else big_a_of[m] = wp::pow(tr_of[m], ratio);
+        }}
+        for (int m = 0; m < lit; ++m) {{
+            if (!keep[m]) {{ deferred_lane[lane_of[m]] = true; n_defer += 1; continue; }}
+            const int pixel = pixel_of[m];
+            const f64 big_a = big_a_of[m];
+            const f64 t_old = wp::index(rays.transmittance, pixel);
+            const v3d i64 = v3d(static_cast<f64>(wp::min(out_r[m], big)), static_cast<f64>(wp::min(out_g[m], big)),
+                                static_cast<f64>(wp::min(out_b[m], big)));  // lighting.py saturate
+            wp::index(rays.color, pixel) = wp::add(wp::index(rays.color, pixel),
+                                                   wp::mul(i64, wp::mul(wp::sub(f64(1.0), big_a), t_old)));
+            const f64 t_new = wp::mul(t_old, big_a);
+            wp::index(rays.transmittance, pixel) = t_new;
+            if (t_new < eps_t) wp::index(rays.last_plane, pixel) = plane;  // sweep.py end_ray
+        }}
+        if (n_defer > 0)
+            for (int b = 0; b < nb; ++b)
+                if (deferred_lane[b]) {{
+                    wp::index(lists.live_entry, deferred) = wp::index(lists.live_entry, start + b);
+                    deferred += 1;
+                }}
+    }}
+    return deferred;
+"""
+
+def _snippet(record_type: str, ambient: bool, directional: bool, diffuse: bool, specular: bool) -> str:
+    """C++ of the batched pass (``record_type``: the C++ name of types.LiveEntry); the light terms that exist
+    in the variant are compile-time constants."""
+    flags = "".join(f"    constexpr bool {name} = {'true' if on else 'false'};\n" for name, on in
+                    (("AMBIENT", ambient), ("DIRECTIONAL", directional), ("DIFFUSE", diffuse),
+                     ("SPECULAR", specular)))
+    trilinear = packed_trilinear_lines("wp::float32", "nodes", "cell", "u", "q4")
+    return "#pragma clang fp contract(off)\n" + flags + "".join(
+        (_PRELUDE, _BATCH_START, _NODES, _TRANSFER, _LIGHTS, _COMPOSITE)).format(
+        record_type=record_type, BATCH=BATCH, COUNTED_KNOTS=COUNTED_KNOTS, trilinear=trilinear)
+
+
+@functools.cache
+def batched_plane_func(dtype, ambient: bool, directional: bool, diffuse: bool, specular: bool):
+    """``batched_plane(plane, nodes, tf, lights, shade, rays, lists) -> int``: the plane's list work for the
+    entries it takes; returns how many entries it left, at the front of ``lists.live_entry``, for the
+    generic body (all of them, untouched, where the frame is not one it takes)."""
+    T = types_for(dtype)
+
+    @wp.func_native(_snippet(T.LiveEntry.native_name, ambient, directional, diffuse, specular))
+    def batched_plane(plane: int, nodes: wp.array3d(dtype=T.vec4), tf: T.TransferArg, lights: T.LightsArg,
+                      shade: T.ShadeArg, rays: T.RayArg, lists: T.ListArg) -> int:
+        ...
+
+    return batched_plane
