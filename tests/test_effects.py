@@ -174,12 +174,14 @@ def _batched_scene(knots: int, lights, values=None):
                   lights=lights, material=vr.Material(ka=0.3, kd=0.8, ks=0.5, shininess=12.0))
 
 
+@pytest.mark.parametrize("lever", ["batched_shading", "batched_candidates"])
 @pytest.mark.parametrize("knots", [5, 40])
 @pytest.mark.parametrize("lights", ["ambient+two directional", "one directional"])
 @pytest.mark.parametrize("threads", [1, 2])
-def test_batched_shading_changes_nothing(knots, lights, threads):
-    """CodePaths.batched_shading: the list work in batches (its lanes vectorized, the uncommon ones left to
-    the generic body) gives the generic body's image bit for bit."""
+def test_batched_levers_change_nothing(lever, knots, lights, threads):
+    """CodePaths.batched_shading (the list work in batches, its lanes vectorized, the uncommon ones left to
+    the generic body) and batched_candidates (process 2's candidates in batches, without a branch) give the
+    generic loops' image bit for bit."""
     from vrwarp.kernels.batched import batched_eligible
     from vrwarp.kernels.keys import CodePaths
 
@@ -191,7 +193,20 @@ def test_batched_shading_changes_nothing(knots, lights, threads):
     assert batched_eligible(vr.effect_set(scene, st), CodePaths())
     img = vr.render(scene, st)
     assert img[..., 3].max() > 0.5 and np.all(np.isfinite(img))
-    assert np.array_equal(img, _render_without("batched_shading", scene, st))
+    assert np.array_equal(img, _render_without(lever, scene, st))
+
+
+@pytest.mark.parametrize("shaded", [True, False])
+def test_batched_candidates_in_perspective(shaded):
+    """batched_candidates with each ray's own step (a perspective camera), shaded and unshaded: bit for bit."""
+    scene = _batched_scene(7, [vr.AmbientLight(), vr.DirectionalLight((-1, -1, -1)), vr.PointLight((2, 2, 2))])
+    scene = scene.replace(camera=vr.Camera.look_at((3.0, 2.2, 4.0), (0.7, 0.6, 0.8)))
+    if not shaded:
+        scene = scene.replace(material=vr.Material(shading=False), lights=())
+    st = vr.RenderSettings(width=33, height=26, samples_per_ray=40)
+    img = vr.render(scene, st)
+    assert img[..., 3].max() > 0.5
+    assert np.array_equal(img, _render_without("batched_candidates", scene, st))
 
 
 def test_batched_shading_leaves_other_frames_to_the_generic_body():

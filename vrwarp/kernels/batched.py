@@ -320,3 +320,106 @@ def batched_plane_func(dtype, ambient: bool, directional: bool, diffuse: bool, s
         ...
 
     return batched_plane
+
+
+# ------------------------------------------------------------------ process 2's candidates, in batches
+
+def candidates_eligible(grid_kind: str, skip_empty: bool, segments: bool, blend: str, fused_blend: bool,
+                        value_type: str, serial: bool, code) -> bool:
+    """Whether sweep.advance_func's variant has the batched candidate loop (CodePaths.batched_candidates)."""
+    return (code.batched_candidates and code.packed_list and serial and grid_kind == "uniform"
+            and skip_empty and not segments and blend == "composite" and not fused_blend
+            and value_type != "nanovdb")
+
+
+_CANDIDATES = """
+    constexpr bool ORTHOGRAPHIC = {orthographic};
+    typedef wp::float32 f32;
+    typedef wp::vec_t<3, f32> v3;
+    constexpr int B = {BATCH};
+    int n_live = 0, n_active = 0;
+    if (candidates <= 0) return wp::vec_t<2, int>(0, 0);
+    const int* active = lists.active.data;  // contiguous 1D arrays (Warp's own, made by the driver)
+    int* active_w = lists.active.data;
+    const int* last_plane = rays.last_plane.data;
+    const v3* origin = rays.origin_grid.data;
+    const v3* steps = rays.step_grid.data;
+    {record_type}* live = lists.live_entry.data;
+    const char* visible = (const char*)cell_visible.data;
+    const size_t s0 = cell_visible.strides[0], s1 = cell_visible.strides[1], s2 = cell_visible.strides[2];
+    const v3 lo = grid.lo, inv = grid.inv_spacing;
+    const int top_i = grid.node_count[0] - 2, top_j = grid.node_count[1] - 2, top_k = grid.node_count[2] - 2;
+    const f32 zero = f32(0.0), one = f32(1.0);
+    // the lanes' data, zeroed once (the vectorized loop runs over all B lanes, a short batch's spare ones too)
+    int pixel_of[B] = {{}}, ci[B] = {{}}, cj[B] = {{}}, ck[B] = {{}};
+    f32 fu[B] = {{}}, fv[B] = {{}}, fw[B] = {{}}, ox[B] = {{}}, oy[B] = {{}}, oz[B] = {{}};
+    f32 sx[B], sy[B], sz[B];
+    for (int b = 0; b < B; ++b) {{ sx[b] = step[0]; sy[b] = step[1]; sz[b] = step[2]; }}
+    bool alive[B] = {{}}, shows[B] = {{}};
+    size_t at[B] = {{}};
+    for (int c0 = 0; c0 < candidates; c0 += B) {{
+        const int nb = candidates - c0 < B ? candidates - c0 : B;
+        for (int b = 0; b < nb; ++b) {{  // the lanes' pixels and origins (loads)
+            const int pixel = wp::max(active[active_in + c0 + b], 0);
+            pixel_of[b] = pixel;
+            alive[b] = !(plane > last_plane[pixel]);  // else done for good (its range's end, or T < eps_T)
+            const v3 o = origin[pixel];
+            ox[b] = o[0];
+            oy[b] = o[1];
+            oz[b] = o[2];
+            if (!ORTHOGRAPHIC) {{  // (orthographic: every ray has ``step``)
+                const v3 s = steps[pixel];
+                sx[b] = s[0];
+                sy[b] = s[1];
+                sz[b] = s[2];
+            }}
+        }}
+        // interp.py sample_point, cell_uniform_at and fraction_uniform, for every lane (vectorized)
+#pragma clang loop vectorize(enable)
+        for (int b = 0; b < B; ++b) {{
+            const f32 px = ox[b] + t_plane * sx[b], py = oy[b] + t_plane * sy[b], pz = oz[b] + t_plane * sz[b];
+            const f32 f0 = (px - lo[0]) * inv[0], f1 = (py - lo[1]) * inv[1], f2 = (pz - lo[2]) * inv[2];
+            const int i = wp::max(wp::min(static_cast<int>(wp::floor(f0)), top_i), 0);
+            const int j = wp::max(wp::min(static_cast<int>(wp::floor(f1)), top_j), 0);
+            const int k = wp::max(wp::min(static_cast<int>(wp::floor(f2)), top_k), 0);
+            ci[b] = i;
+            cj[b] = j;
+            ck[b] = k;
+            fu[b] = wp::clamp(f0 - f32(i), zero, one);
+            fv[b] = wp::clamp(f1 - f32(j), zero, one);
+            fw[b] = wp::clamp(f2 - f32(k), zero, one);
+            at[b] = size_t(i) * s0 + size_t(j) * s1 + size_t(k) * s2;
+        }}
+        for (int b = 0; b < nb; ++b) shows[b] = visible[at[b]] != 0;
+        // compaction without a branch: each lane is written at the next slot, which moves on only if it stays
+        for (int b = 0; b < nb; ++b) {{
+            active_w[active_out + n_active] = pixel_of[b];
+            n_active += alive[b] ? 1 : 0;
+            {record_type}& entry = live[n_live];
+            entry.pixel = pixel_of[b];
+            entry.cell = wp::vec_t<3, int>(ci[b], cj[b], ck[b]);
+            entry.fraction = v3(fu[b], fv[b], fw[b]);
+            n_live += alive[b] && shows[b] ? 1 : 0;
+        }}
+    }}
+    return wp::vec_t<2, int>(n_live, n_active);
+"""
+
+
+@functools.cache
+def batched_candidates_func(dtype, orthographic: bool):
+    """``batched_candidates(plane, active_in, active_out, candidates, t_plane, step, grid, rays, cell_visible,
+    lists) -> (live, active)``: process 2's candidate loop for sweep.advance_func's serial variant on a uniform
+    grid, in batches without a data-dependent branch (a cell shows at 4 candidates in 10 on the paper's
+    scene), the cell and fractions of every lane in one vectorized loop. ``step``: every ray's where
+    ``orthographic``, else each ray's own is read."""
+    T = types_for(dtype)
+
+    @wp.func_native(_CANDIDATES.format(BATCH=BATCH, record_type=T.LiveEntry.native_name,
+                                       orthographic='true' if orthographic else 'false'))
+    def batched_candidates(plane: int, active_in: int, active_out: int, candidates: int, t_plane: dtype,
+                           step: T.vec3, grid: T.GridArg, rays: T.RayArg, cell_visible: wp.array3d(dtype=wp.uint8),
+                           lists: T.ListArg) -> wp.vec2i:
+        ...
+
+    return batched_candidates

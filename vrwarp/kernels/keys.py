@@ -35,6 +35,7 @@ class CodePaths:
     unrolled_search: bool = True  # knot and cell search unrolled to a fixed depth, no short-circuit branch
     packed_list: bool = True  # the live list as one array of (pixel, cell, fraction) records (types.LiveEntry)
     batched_shading: bool = True  # CPU tile kernel: the plane's list work in batches of short stages (batched.py)
+    batched_candidates: bool = True  # CPU tile kernel: process 2's candidates in batches, without a branch
 
 
 @dataclass(frozen=True)

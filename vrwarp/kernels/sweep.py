@@ -23,7 +23,7 @@ from types import SimpleNamespace
 
 import warp as wp
 
-from .batched import batched_eligible, batched_plane_func
+from .batched import batched_candidates_func, batched_eligible, batched_plane_func, candidates_eligible
 from .empty_space import BRICK_CELLS
 from .gradient import normal_funcs, sample_gradient_func
 from .interp import NANOVDB, sample_funcs, value_dtype, value_funcs
@@ -500,6 +500,9 @@ def advance_func(dtype, grid_kind: str = GRID_UNIFORM, skip_empty: bool = True, 
     V = value_funcs(dtype, value_type)  # its reads and its empty-space test (per tile for a wp.Volume)
     bucket_test = skip_empty and grid_kind != GRID_UNIFORM and not segments
     blend_sample = blend_sample_func(dtype, blend)
+    batched = dtype is wp.float32 and candidates_eligible(grid_kind, skip_empty, segments, blend, fused_blend,
+                                                          value_type, serial, code)
+    batched_candidates = batched_candidates_func(dtype, orthographic) if batched else None
 
     @wp.func
     def segment_empty(rays: T.RayArg, pixel: int, plane: int, cell: wp.vec3i, hidden: bool,
@@ -567,6 +570,12 @@ def advance_func(dtype, grid_kind: str = GRID_UNIFORM, skip_empty: bool = True, 
                 pixel = wp.max(lists.entrants[wp.max(entrants_start + e, 0)], 0)
                 lists.active[wp.max(active_in + active_in_count + e, 0)] = pixel
                 rays.last_plane[pixel] = rays.plane_range[pixel][1]
+        if wp.static(batched):  # the same loop in batches (batched.py)
+            counted = batched_candidates(plane, active_in, active_out, candidates, t_plane, step_same, grid, rays,
+                                         cell_visible, lists)
+            n_live = counted[0]
+            n_active = counted[1]
+            candidates = 0
         for c in range(worker, candidates, stride):
             pixel = int(0)
             # max(., 0): indices the compiler can see are >= 0 need no negative-index wrapping
