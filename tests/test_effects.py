@@ -176,19 +176,25 @@ def _batched_scene(knots: int, lights, values=None):
 
 @pytest.mark.parametrize("lever", ["batched_shading", "batched_candidates"])
 @pytest.mark.parametrize("knots", [5, 40])
-@pytest.mark.parametrize("lights", ["ambient+two directional", "one directional"])
+@pytest.mark.parametrize("lights", ["ambient+two directional, orthographic", "every other kind, perspective"])
 @pytest.mark.parametrize("threads", [1, 2])
 def test_batched_levers_change_nothing(lever, knots, lights, threads):
     """CodePaths.batched_shading (the list work in batches, its lanes vectorized, the uncommon ones left to
     the generic body) and batched_candidates (process 2's candidates in batches, without a branch) give the
-    generic loops' image bit for bit."""
+    generic loops' image bit for bit: every light kind, with and without ambient, either projection."""
     from vrwarp.kernels.batched import batched_eligible
     from vrwarp.kernels.keys import CodePaths
 
-    kinds = {"ambient+two directional": [vr.AmbientLight(intensity=0.7), vr.DirectionalLight((-1, -1, -1)),
-                                         vr.DirectionalLight((0.3, -1, 0.2), intensity=0.6)],
-             "one directional": [vr.DirectionalLight((1, -0.5, -1), intensity=1.4)]}
+    kinds = {"ambient+two directional, orthographic": [vr.AmbientLight(intensity=0.7),
+                                                       vr.DirectionalLight((-1, -1, -1)),
+                                                       vr.DirectionalLight((0.3, -1, 0.2), intensity=0.6)],
+             "every other kind, perspective": [  # a spot whose soft edge and focus cross the volume
+                 vr.DirectionalLight((1, -0.5, -1), intensity=1.4), vr.PointLight((1.5, 1.8, 1.2), intensity=3),
+                 vr.SpotLight((0.7, 2.5, 0.8), axis=(0, -1, 0), cone_angle=20, softness=0.5, focus=2.0,
+                              intensity=9)]}
     scene = _batched_scene(knots, kinds[lights])
+    if "perspective" in lights:
+        scene = scene.replace(camera=vr.Camera.look_at((3.0, 2.2, 4.0), (0.7, 0.6, 0.8)))
     st = vr.RenderSettings(width=37, height=29, samples_per_ray=45, threads=threads)
     assert batched_eligible(vr.effect_set(scene, st), CodePaths())
     img = vr.render(scene, st)

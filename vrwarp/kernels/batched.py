@@ -1,19 +1,22 @@
-"""A plane's list work in batches (CodePaths.batched_shading; CPU tile kernel only; docs/performance.md).
+"""Process 2's candidates and the plane's list work in batches (CodePaths.batched_candidates and
+batched_shading; CPU tile kernel only; docs/performance.md, "Batches").
 
-The fused per-sample body of ``sweep.shade_func`` is one dependency chain of ~420 instructions, longer
-than the core's reorder window: consecutive samples barely overlap. Here the same work runs over
-batches of BATCH list entries in short stages (reconstruct and transfer function; normal and lights;
-composite), each a loop over the batch's lanes whose iterations are independent, so the core runs
-several samples at once. Only the common case is taken: a lane that would leave it (a knot interval
-that is not a finite normal width, a gradient whose square overflows or underflows) is written back to
-the front of the live list, and the generic body then renders those entries. Every operation is the
-generic body's, in its order, on Warp's own inline functions: the image is the same bit for bit.
+The fused per-sample body of ``sweep.shade_func`` is one dependency chain of ~420 instructions with
+data-dependent branches, and Warp's loops do not vectorize. Here the same work runs over batches of
+BATCH list entries in short stages, each a loop over the batch's lanes in structure-of-arrays form:
+the nodes (one packed trilinear a lane); the transfer function (the interval counted over few knots,
+no branch); the lit lanes compacted; the normal and each light's Phong terms (vectorized by the
+compiler); the opacity correction (calls); compositing. A lane that leaves the common case (a knot
+interval that is not a finite normal width, a gradient whose square overflows or underflows) is
+written back to the front of the live list, and the generic body then renders those entries. Every
+operation is the generic body's, in its order, on Warp's own inline functions, with no contraction to
+FMA: the image is the same bit for bit.
 
-Taken by: float32, orthographic, point-sampled physical compositing, trilinear with the paper's fused
-node gradients (vec4 nodes, kept packed), ambient and directional Phong lights only, no effect beyond
-the paper. The frame must also have a linear, non-log transfer function with 2 or more merged knots, a
-normal matrix that is a positive multiple of the identity, and a whole-number shininess; otherwise
-every entry goes to the generic body.
+Taken by: float32, point-sampled physical compositing, trilinear with the paper's fused node gradients
+(vec4 nodes), normals, any light kinds without shadows, no effect beyond the paper. The frame must
+also have a linear, non-log transfer function with 2 or more merged knots, a normal matrix that is a
+positive multiple of the identity, and a whole-number shininess; otherwise every entry goes to the
+generic body. Process 2's batches are taken on uniform grids without blend modes or segments.
 """
 
 import functools
@@ -31,9 +34,9 @@ def batched_eligible(effects, code) -> bool:
     """Whether ``effects`` (a keys.EffectSet) with ``code`` (keys.CodePaths) has the batched list pass."""
     e = effects
     return (code.batched_shading and code.packed_nodes and code.packed_list and e.precision == "float32"
-            and e.projection == "orthographic" and e.compositing == "physical" and e.interpolation == "trilinear"
+            and e.compositing == "physical" and e.interpolation == "trilinear"
             and e.gradient == "paper" and e.shading and e.normals and e.blend == "composite"
-            and not (e.point or e.spot or e.shadows or e.gradient_opacity or e.color_field or e.shading_table
+            and not (e.shadows or e.gradient_opacity or e.color_field or e.shading_table
                      or e.transfer_table or e.face_split) and e.gradient_storage == "exact"
             and e.value_type != "nanovdb")
 
@@ -56,9 +59,11 @@ _PRELUDE = """
         return count;  // every entry to the generic body
     const f32 zero = f32(0.0), one = f32(1.0), half = f32(0.5), two = f32(2.0);
     const f32 big = f32(3.4028234663852886e38), tiny = f32(1e-30), huge = f32(1e30);
-    const v3 view = wp::index(rays.view_dir, 0);  // orthographic: pixel 0's for every ray
-    const f32 segment_ratio = wp::index(rays.segment_ratio, 0);
-    const f64 ratio = f64(segment_ratio);
+    // orthographic: every ray has pixel 0's view direction, step and segment ratio
+    const v3 view = wp::index(rays.view_dir, 0);
+    const v3 step_world_same = wp::index(rays.step_world, 0);
+    const f32 segment_ratio_same = wp::index(rays.segment_ratio, 0);
+    const f32 t_plane = wp::index(lists.plane_depth, plane);
     const f64 eps_t = f64(shade.eps_t);
     const int last = n_knots - 2;
     const int top_step = tf.merged_step;
@@ -94,8 +99,13 @@ _BATCH_START = """
     f32 v_of[B] = {{}}, qx_of[B] = {{}}, qy_of[B] = {{}}, qz_of[B] = {{}}, w_of[B] = {{}}, lane_a[B] = {{}};
     f32 nx[B] = {{}}, ny[B] = {{}}, nz[B] = {{}}, out_r[B] = {{}}, out_g[B] = {{}}, out_b[B] = {{}};
     f32 sum_r[B] = {{}}, sum_g[B] = {{}}, sum_b[B] = {{}}, ndl_of[B] = {{}}, rv_of[B] = {{}}, pw[B] = {{}}, pb[B] = {{}};
+    f32 tl_x[B] = {{}}, tl_y[B] = {{}}, tl_z[B] = {{}}, e_r[B] = {{}}, e_g[B] = {{}}, e_b[B] = {{}};
+    f32 px_of[B] = {{}}, py_of[B] = {{}}, pz_of[B] = {{}}, vx_of[B], vy_of[B], vz_of[B], ratio_of[B];
+    for (int m = 0; m < B; ++m) {{
+        vx_of[m] = view[0]; vy_of[m] = view[1]; vz_of[m] = view[2]; ratio_of[m] = segment_ratio_same;
+    }}
     f64 tr_of[B] = {{}}, lane_tr[B] = {{}};
-    bool keep[B] = {{}}, rare[B] = {{}};
+    bool keep[B] = {{}}, rare[B] = {{}}, on_of[B] = {{}};
     for (int start = 0; start < count; start += B) {{
         const int nb = count - start < B ? count - start : B;
         int lit = 0;  // the batch's lanes with opacity a > 0, compacted
@@ -181,19 +191,30 @@ _TRANSFER = """
             cr_of[m] = c[0];
             cg_of[m] = c[1];
             cb_of[m] = c[2];
+            const int pixel = pixel_all[b];
+            if (!ORTHOGRAPHIC) {{  // each ray's own view direction and segment ratio
+                const v3 v = wp::index(rays.view_dir, pixel);
+                vx_of[m] = v[0]; vy_of[m] = v[1]; vz_of[m] = v[2];
+                ratio_of[m] = wp::index(rays.segment_ratio, pixel);
+            }}
+            if (POINT || SPOT) {{  // the sample's world point (sweep.py: origin + t step)
+                const v3 step_world = ORTHOGRAPHIC ? step_world_same : wp::index(rays.step_world, pixel);
+                const v3 pw = wp::add(wp::index(rays.origin_world, pixel), wp::mul(t_plane, step_world));
+                px_of[m] = pw[0]; py_of[m] = pw[1]; pz_of[m] = pw[2];
+            }}
         }}
 """
 
 _LIGHTS = """
-        // stage 2, loops over the lit lanes in structure-of-arrays form, which the compiler vectorizes: normal
-        // (gradient.py shading_normal's common case), ambient and directional Phong (lighting.py), each
-        // operation and its order as there; min/max are Warp's (selects)
+        // stage 3, loops over the lit lanes in structure-of-arrays form, which the compiler vectorizes: normal
+        // (gradient.py shading_normal's common case), ambient, then each light's Phong terms (lighting.py
+        // shade_sample), each operation and its order as there; min/max are Warp's (selects)
 #pragma clang loop vectorize(enable)
         for (int m = 0; m < B; ++m) {{
             const f32 gx = gx_of[m], gy = gy_of[m], gz = gz_of[m];
             const f32 l2 = gx * gx + gy * gy + gz * gz;  // wp::dot
             keep[m] = l2 > tiny && l2 < huge;
-            const f32 side = (gx * view[0] + gy * view[1] + gz * view[2]) > zero ? one : -one;
+            const f32 side = (gx * vx_of[m] + gy * vy_of[m] + gz * vz_of[m]) > zero ? one : -one;
             const f32 f = side / wp::sqrt(l2);
             const bool none = l2 <= shade.g_eps_sq;  // |g| <= g_eps: no normal
             nx[m] = none ? zero : gx * f;
@@ -203,74 +224,160 @@ _LIGHTS = """
             out_g[m] = AMBIENT ? shade.ka * (cg_of[m] * lights.ambient_e[1]) : zero;
             out_b[m] = AMBIENT ? shade.ka * (cb_of[m] * lights.ambient_e[2]) : zero;
         }}
-        if (DIRECTIONAL) {{
-            for (int m = 0; m < B; ++m) {{ sum_r[m] = zero; sum_g[m] = zero; sum_b[m] = zero; }}
-            for (int light = 0; light < lights.dir_count; ++light) {{
-                const int l = wp::max(light, 0);
-                const v3 to_light = wp::index(lights.dir_to_light, l);
-                const v3 e = wp::index(lights.dir_e, l);
-                const f32 kd_k = wp::min(wp::mul(shade.kd, wp::index(lights.dir_kd, l)), big);
-                const f32 ks_k = wp::min(wp::mul(shade.ks, wp::index(lights.dir_ks, l)), big);
+        // one light's E * (kd kd_l c max(N.L, 0) + ks ks_l max(R.V, 0)^n) at every lane (lighting.py phong), from
+        // its direction (tl_*) and E (e_*) there, added to sum_* where on_of (a spot light that reaches the lane)
+        auto phong_pass = [&](f32 kd_l, f32 ks_l) {{
+            const f32 kd_k = wp::min(wp::mul(shade.kd, kd_l), big);
+            const f32 ks_k = wp::min(wp::mul(shade.ks, ks_l), big);
 #pragma clang loop vectorize(enable)
-                for (int m = 0; m < B; ++m) {{
-                    const f32 ndl = nx[m] * to_light[0] + ny[m] * to_light[1] + nz[m] * to_light[2];
-                    const f32 t = two * ndl;
-                    const f32 dx = t * nx[m] - to_light[0], dy = t * ny[m] - to_light[1], dz = t * nz[m] - to_light[2];
-                    const f32 rv = dx * view[0] + dy * view[1] + dz * view[2];
-                    ndl_of[m] = ndl;
-                    rv_of[m] = rv;
-                    pw[m] = one;  // power(max(rv, 0)): lighting.py power, by repeated squaring
-                    pb[m] = wp::max(rv, zero);
-                }}
-                if (SPECULAR) {{
-                    for (int e_bits = shade.shininess_int; e_bits > 0; e_bits = e_bits / 2) {{
-                        const bool odd = e_bits % 2 == 1;
+            for (int m = 0; m < B; ++m) {{
+                const f32 ndl = nx[m] * tl_x[m] + ny[m] * tl_y[m] + nz[m] * tl_z[m];
+                const f32 t = two * ndl;
+                const f32 dx = t * nx[m] - tl_x[m], dy = t * ny[m] - tl_y[m], dz = t * nz[m] - tl_z[m];
+                const f32 rv = dx * vx_of[m] + dy * vy_of[m] + dz * vz_of[m];
+                ndl_of[m] = ndl;
+                rv_of[m] = rv;
+                pw[m] = one;  // power(max(rv, 0)): lighting.py power, by repeated squaring
+                pb[m] = wp::max(rv, zero);
+            }}
+            if (SPECULAR) {{
+                for (int e_bits = shade.shininess_int; e_bits > 0; e_bits = e_bits / 2) {{
+                    const bool odd = e_bits % 2 == 1;
 #pragma clang loop vectorize(enable)
-                        for (int m = 0; m < B; ++m) {{
-                            const f32 b = pb[m];
-                            pw[m] = odd ? pw[m] * b : pw[m];
-                            pb[m] = b * b;
-                        }}
+                    for (int m = 0; m < B; ++m) {{
+                        const f32 b = pb[m];
+                        pw[m] = odd ? pw[m] * b : pw[m];
+                        pb[m] = b * b;
                     }}
-                }}
-#pragma clang loop vectorize(enable)
-                for (int m = 0; m < B; ++m) {{
-                    const f32 ndl = ndl_of[m];
-                    f32 r = zero, g = zero, b = zero;
-                    if (DIFFUSE) {{
-                        const f32 k = kd_k * ndl;
-                        r = wp::min(k * cr_of[m], big);
-                        g = wp::min(k * cg_of[m], big);
-                        b = wp::min(k * cb_of[m], big);
-                    }}
-                    if (SPECULAR) {{
-                        const f32 spec = wp::min(ks_k * pw[m], big);
-                        const bool on = rv_of[m] > zero || shade.shininess == zero;
-                        r = on ? wp::min(r + spec, big) : r;
-                        g = on ? wp::min(g + spec, big) : g;
-                        b = on ? wp::min(b + spec, big) : b;
-                    }}
-                    const bool lit_side = ndl > zero;
-                    sum_r[m] = sum_r[m] + (lit_side ? wp::min(r * e[0], big) : zero);
-                    sum_g[m] = sum_g[m] + (lit_side ? wp::min(g * e[1], big) : zero);
-                    sum_b[m] = sum_b[m] + (lit_side ? wp::min(b * e[2], big) : zero);
                 }}
             }}
+#pragma clang loop vectorize(enable)
+            for (int m = 0; m < B; ++m) {{
+                const f32 ndl = ndl_of[m];
+                f32 r = zero, g = zero, b = zero;
+                if (DIFFUSE) {{
+                    const f32 k = kd_k * ndl;
+                    r = wp::min(k * cr_of[m], big);
+                    g = wp::min(k * cg_of[m], big);
+                    b = wp::min(k * cb_of[m], big);
+                }}
+                if (SPECULAR) {{
+                    const f32 spec = wp::min(ks_k * pw[m], big);
+                    const bool on = rv_of[m] > zero || shade.shininess == zero;
+                    r = on ? wp::min(r + spec, big) : r;
+                    g = on ? wp::min(g + spec, big) : g;
+                    b = on ? wp::min(b + spec, big) : b;
+                }}
+                const bool lit_side = ndl > zero && on_of[m];  // else phong's zero (or no call): + 0 exactly
+                sum_r[m] = sum_r[m] + (lit_side ? wp::min(r * e_r[m], big) : zero);
+                sum_g[m] = sum_g[m] + (lit_side ? wp::min(g * e_g[m], big) : zero);
+                sum_b[m] = sum_b[m] + (lit_side ? wp::min(b * e_b[m], big) : zero);
+            }}
+        }};
+        auto add_sums = [&]() {{  // out = out + (the kind's sum over its lights), as shade_sample adds them
             for (int m = 0; m < B; ++m) {{
                 out_r[m] = out_r[m] + sum_r[m];
                 out_g[m] = out_g[m] + sum_g[m];
                 out_b[m] = out_b[m] + sum_b[m];
+                sum_r[m] = zero;
+                sum_g[m] = zero;
+                sum_b[m] = zero;
             }}
+        }};
+        if (DIRECTIONAL) {{
+            for (int light = 0; light < lights.dir_count; ++light) {{
+                const int l = wp::max(light, 0);
+                const v3 to_light = wp::index(lights.dir_to_light, l);
+                const v3 e = wp::index(lights.dir_e, l);
+                for (int m = 0; m < B; ++m) {{
+                    tl_x[m] = to_light[0]; tl_y[m] = to_light[1]; tl_z[m] = to_light[2];
+                    e_r[m] = e[0]; e_g[m] = e[1]; e_b[m] = e[2];
+                    on_of[m] = true;
+                }}
+                phong_pass(wp::index(lights.dir_kd, l), wp::index(lights.dir_ks, l));
+            }}
+            add_sums();
+        }}
+        if (POINT) {{  // lighting.py point_lights
+            for (int light = 0; light < lights.point_count; ++light) {{
+                const int l = wp::max(light, 0);
+                const v3 pos = wp::index(lights.point_pos, l);
+                const v3 pe = wp::index(lights.point_e, l);
+                const f32 r_min = wp::index(lights.point_rmin, l);
+#pragma clang loop vectorize(enable)
+                for (int m = 0; m < B; ++m) {{
+                    const f32 dx = pos[0] - px_of[m], dy = pos[1] - py_of[m], dz = pos[2] - pz_of[m];
+                    const f32 r = wp::sqrt(dx * dx + dy * dy + dz * dz);  // wp::length
+                    const bool away = r > zero;
+                    tl_x[m] = away ? dx / r : zero;
+                    tl_y[m] = away ? dy / r : zero;
+                    tl_z[m] = away ? dz / r : zero;
+                    const f32 rr = wp::max(r, r_min);
+                    const f32 rr2 = rr * rr;
+                    e_r[m] = wp::min(pe[0] / rr2, big);
+                    e_g[m] = wp::min(pe[1] / rr2, big);
+                    e_b[m] = wp::min(pe[2] / rr2, big);
+                    on_of[m] = true;
+                }}
+                phong_pass(wp::index(lights.point_kd, l), wp::index(lights.point_ks, l));
+            }}
+            add_sums();
+        }}
+        if (SPOT) {{  // lighting.py spot_lights and spot_factor, lane by lane (acos and pow where they are needed)
+            for (int light = 0; light < lights.spot_count; ++light) {{
+                const int l = wp::max(light, 0);
+                const v3 pos = wp::index(lights.spot_pos, l);
+                const v3 se = wp::index(lights.spot_e, l);
+                const v3 axis = wp::index(lights.spot_axis, l), tint = wp::index(lights.spot_tint, l);
+                const f32 cone = wp::index(lights.spot_cone, l), softness = wp::index(lights.spot_softness, l);
+                const f32 focus = wp::index(lights.spot_focus, l), r_min = wp::index(lights.spot_rmin, l);
+                const f32 cos_cone = wp::index(lights.spot_cos_cone, l), cos_inner = wp::index(lights.spot_cos_inner, l);
+                for (int m = 0; m < B; ++m) {{
+                    const v3 d = wp::sub(pos, v3(px_of[m], py_of[m], pz_of[m]));
+                    const f32 r = wp::length(d);
+                    on_of[m] = false;
+                    tl_x[m] = zero; tl_y[m] = zero; tl_z[m] = zero;
+                    if (!(r > zero)) continue;  // L = 0: no diffuse or specular
+                    const v3 to_light = wp::div(d, r);
+                    if (!(wp::dot(v3(nx[m], ny[m], nz[m]), to_light) > zero)) continue;
+                    const f32 cos_t = wp::clamp(wp::dot(wp::neg(to_light), axis), -one, one);
+                    v3 s(zero, zero, zero);
+                    if (!(cos_t < cos_cone)) {{
+                        f32 cone_f = one;
+                        if (cos_t < cos_inner) {{  // the soft edge: smoothstep(cone (1 - softness), cone, theta)
+                            const f32 e0 = wp::mul(cone, wp::sub(one, softness)), x = wp::acos(cos_t);
+                            f32 step_v;
+                            if (e0 == cone) step_v = x <= e0 ? zero : one;
+                            else {{
+                                const f32 t = wp::clamp(wp::div(wp::sub(x, e0), wp::sub(cone, e0)), zero, one);
+                                step_v = wp::mul(wp::mul(t, t), wp::sub(f32(3.0), wp::mul(two, t)));
+                            }}
+                            cone_f = wp::sub(one, step_v);
+                        }}
+                        f32 fo = one;
+                        if (focus != zero) fo = wp::pow(wp::max(cos_t, zero), focus);
+                        s = wp::mul(cone_f, wp::add(tint, wp::mul(wp::sub(v3(one, one, one), tint), fo)));
+                    }}
+                    const f32 rr = wp::max(r, r_min);
+                    const v3 e = wp::div(wp::cw_mul(se, s), wp::mul(rr, rr));
+                    e_r[m] = wp::min(e[0], big); e_g[m] = wp::min(e[1], big); e_b[m] = wp::min(e[2], big);
+                    tl_x[m] = to_light[0]; tl_y[m] = to_light[1]; tl_z[m] = to_light[2];
+                    on_of[m] = true;
+                }}
+                phong_pass(wp::index(lights.spot_kd, l), wp::index(lights.spot_ks, l));
+            }}
+            add_sums();
         }}
 """
 
+
 _COMPOSITE = """
-        // stage 3: opacity correction (sweep.py corrected_transparency; calls only), then compositing (float64)
+        // stage 4: opacity correction (sweep.py corrected_transparency; calls only), then compositing (float64)
         f64 big_a_of[B];
         for (int m = 0; m < lit; ++m) {{
             const f32 a = a_of[m];
-            if (a > f32(1e-3)) big_a_of[m] = f64(wp::pow(f32(tr_of[m]), segment_ratio));
-            else big_a_of[m] = wp::pow(tr_of[m], ratio);
+            if (a > f32(1e-3)) big_a_of[m] = f64(wp::pow(f32(tr_of[m]), ratio_of[m]));
+            else big_a_of[m] = wp::pow(tr_of[m], f64(ratio_of[m]));
         }}
         for (int m = 0; m < lit; ++m) {{
             if (!keep[m]) {{ deferred_lane[lane_of[m]] = true; n_defer += 1; continue; }}
@@ -295,12 +402,13 @@ _COMPOSITE = """
     return deferred;
 """
 
-def _snippet(record_type: str, ambient: bool, directional: bool, diffuse: bool, specular: bool) -> str:
+def _snippet(record_type: str, orthographic: bool, ambient: bool, directional: bool, point: bool, spot: bool,
+             diffuse: bool, specular: bool) -> str:
     """C++ of the batched pass (``record_type``: the C++ name of types.LiveEntry); the light terms that exist
     in the variant are compile-time constants."""
     flags = "".join(f"    constexpr bool {name} = {'true' if on else 'false'};\n" for name, on in
-                    (("AMBIENT", ambient), ("DIRECTIONAL", directional), ("DIFFUSE", diffuse),
-                     ("SPECULAR", specular)))
+                    (("ORTHOGRAPHIC", orthographic), ("AMBIENT", ambient), ("DIRECTIONAL", directional),
+                     ("POINT", point), ("SPOT", spot), ("DIFFUSE", diffuse), ("SPECULAR", specular)))
     trilinear = packed_trilinear_lines("wp::float32", "nodes", "cell", "u", "q4")
     return "#pragma clang fp contract(off)\n" + flags + "".join(
         (_PRELUDE, _BATCH_START, _NODES, _TRANSFER, _LIGHTS, _COMPOSITE)).format(
@@ -308,13 +416,15 @@ def _snippet(record_type: str, ambient: bool, directional: bool, diffuse: bool, 
 
 
 @functools.cache
-def batched_plane_func(dtype, ambient: bool, directional: bool, diffuse: bool, specular: bool):
+def batched_plane_func(dtype, orthographic: bool, ambient: bool, directional: bool, point: bool, spot: bool,
+                       diffuse: bool, specular: bool):
     """``batched_plane(plane, nodes, tf, lights, shade, rays, lists) -> int``: the plane's list work for the
     entries it takes; returns how many entries it left, at the front of ``lists.live_entry``, for the
     generic body (all of them, untouched, where the frame is not one it takes)."""
     T = types_for(dtype)
 
-    @wp.func_native(_snippet(T.LiveEntry.native_name, ambient, directional, diffuse, specular))
+    @wp.func_native(_snippet(T.LiveEntry.native_name, orthographic, ambient, directional, point, spot, diffuse,
+                             specular))
     def batched_plane(plane: int, nodes: wp.array3d(dtype=T.vec4), tf: T.TransferArg, lights: T.LightsArg,
                       shade: T.ShadeArg, rays: T.RayArg, lists: T.ListArg) -> int:
         ...
