@@ -26,7 +26,7 @@ import warp as wp
 from .interp import packed_trilinear_lines
 from .types import types_for
 
-BATCH = 16  # list entries a batch: enough independent lanes to fill the reorder window, few enough for L1
+BATCH = 64  # list entries a batch: enough independent lanes to fill the reorder window, few enough for L1
 COUNTED_KNOTS = 16  # up to this many inner merged knots the interval is counted, not searched
 
 
@@ -456,7 +456,9 @@ _CANDIDATES = """
     const v3* steps = rays.step_grid.data;
     {record_type}* live = lists.live_entry.data;
     const char* visible = (const char*)cell_visible.data;
-    const size_t s0 = cell_visible.strides[0], s1 = cell_visible.strides[1], s2 = cell_visible.strides[2];
+    // byte offsets in 32 bits (one vector multiply a lane): the visibility array is far below 2 GB
+    const int s0 = static_cast<int>(cell_visible.strides[0]), s1 = static_cast<int>(cell_visible.strides[1]);
+    const int s2 = static_cast<int>(cell_visible.strides[2]);
     const v3 lo = grid.lo, inv = grid.inv_spacing;
     const int top_i = grid.node_count[0] - 2, top_j = grid.node_count[1] - 2, top_k = grid.node_count[2] - 2;
     const f32 zero = f32(0.0), one = f32(1.0);
@@ -465,8 +467,8 @@ _CANDIDATES = """
     f32 fu[B] = {{}}, fv[B] = {{}}, fw[B] = {{}}, ox[B] = {{}}, oy[B] = {{}}, oz[B] = {{}};
     f32 sx[B], sy[B], sz[B];
     for (int b = 0; b < B; ++b) {{ sx[b] = step[0]; sy[b] = step[1]; sz[b] = step[2]; }}
-    bool alive[B] = {{}}, shows[B] = {{}};
-    size_t at[B] = {{}};
+    bool alive[B] = {{}};
+    int at[B] = {{}}, listed[B];
     for (int c0 = 0; c0 < candidates; c0 += B) {{
         const int nb = candidates - c0 < B ? candidates - c0 : B;
         for (int b = 0; b < nb; ++b) {{  // the lanes' pixels and origins (loads)
@@ -498,19 +500,25 @@ _CANDIDATES = """
             fu[b] = wp::clamp(f0 - f32(i), zero, one);
             fv[b] = wp::clamp(f1 - f32(j), zero, one);
             fw[b] = wp::clamp(f2 - f32(k), zero, one);
-            at[b] = size_t(i) * s0 + size_t(j) * s1 + size_t(k) * s2;
+            at[b] = i * s0 + j * s1 + k * s2;
         }}
-        for (int b = 0; b < nb; ++b) shows[b] = visible[at[b]] != 0;
-        // compaction without a branch: each lane is written at the next slot, which moves on only if it stays
+        // compaction without a branch: each lane is written at the next slot, which moves on only if it stays;
+        // the listed lanes' indices first, then their records
+        int n_listed = 0;
         for (int b = 0; b < nb; ++b) {{
             active_w[active_out + n_active] = pixel_of[b];
             n_active += alive[b] ? 1 : 0;
-            {record_type}& entry = live[n_live];
+            listed[n_listed] = b;
+            n_listed += alive[b] && visible[at[b]] != 0 ? 1 : 0;
+        }}
+        for (int m = 0; m < n_listed; ++m) {{
+            const int b = listed[m];
+            {record_type}& entry = live[n_live + m];
             entry.pixel = pixel_of[b];
             entry.cell = wp::vec_t<3, int>(ci[b], cj[b], ck[b]);
             entry.fraction = v3(fu[b], fv[b], fw[b]);
-            n_live += alive[b] && shows[b] ? 1 : 0;
         }}
+        n_live += n_listed;
     }}
     return wp::vec_t<2, int>(n_live, n_active);
 """
