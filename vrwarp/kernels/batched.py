@@ -68,6 +68,10 @@ _PRELUDE = """
     const int last = n_knots - 2;
     const int top_step = tf.merged_step;
     const {record_type}* entries = lists.live_entry.data;  // contiguous (checked above)
+    size_t corner[8];  // the cell's 8 nodes' byte offsets from its node (i, j, k)
+    for (int c = 0; c < 8; ++c)
+        corner[c] = size_t(c & 1) * nodes.strides[0] + size_t((c >> 1) & 1) * nodes.strides[1]
+                    + size_t(c >> 2) * nodes.strides[2];
     // the merged knots (contiguous, n_knots long: checked above)
     const f32* knot_x = tf.merged_x.data;
     const f32* knot_inv = tf.merged_inv_width.data;
@@ -94,9 +98,9 @@ _BATCH_START = """
     constexpr int COUNTED_KNOTS = {COUNTED_KNOTS};
     // the lanes' data, structure of arrays; zeroed once, so that a short batch's spare lanes hold finite values
     // (the lane loops run over all B lanes: no remainder loop)
-    int pixel_of[B] = {{}}, knot_of[B] = {{}};
-    f32 a_of[B] = {{}}, gx_of[B] = {{}}, gy_of[B] = {{}}, gz_of[B] = {{}}, cr_of[B] = {{}}, cg_of[B] = {{}}, cb_of[B] = {{}};
-    f32 v_of[B] = {{}}, qx_of[B] = {{}}, qy_of[B] = {{}}, qz_of[B] = {{}}, w_of[B] = {{}}, lane_a[B] = {{}};
+    int knot_of[B] = {{}}, pixel_all[B] = {{}};
+    f32 cr_of[B] = {{}}, cg_of[B] = {{}}, cb_of[B] = {{}};
+    f32 v_of[B] = {{}}, qx_of[B] = {{}}, qy_of[B] = {{}}, qz_of[B] = {{}}, lane_a[B] = {{}};
     f32 nx[B] = {{}}, ny[B] = {{}}, nz[B] = {{}}, out_r[B] = {{}}, out_g[B] = {{}}, out_b[B] = {{}};
     f32 sum_r[B] = {{}}, sum_g[B] = {{}}, sum_b[B] = {{}}, ndl_of[B] = {{}}, rv_of[B] = {{}}, pw[B] = {{}}, pb[B] = {{}};
     f32 tl_x[B] = {{}}, tl_y[B] = {{}}, tl_z[B] = {{}}, e_r[B] = {{}}, e_g[B] = {{}}, e_b[B] = {{}};
@@ -104,7 +108,7 @@ _BATCH_START = """
     for (int m = 0; m < B; ++m) {{
         vx_of[m] = view[0]; vy_of[m] = view[1]; vz_of[m] = view[2]; ratio_of[m] = segment_ratio_same;
     }}
-    f64 tr_of[B] = {{}}, lane_tr[B] = {{}};
+    f64 lane_tr[B] = {{}};
     bool keep[B] = {{}}, rare[B] = {{}}, on_of[B] = {{}};
     for (int start = 0; start < count; start += B) {{
         const int nb = count - start < B ? count - start : B;
@@ -113,7 +117,6 @@ _BATCH_START = """
 
 _NODES = """
         // stage 1: the entries, and their value and gradient from the 8 nodes
-        int pixel_all[B];
         bool deferred_lane[B];
         int n_defer = 0;
         for (int b = 0; b < nb; ++b) {{
@@ -128,6 +131,17 @@ _NODES = """
             qy_of[b] = q4[1];
             qz_of[b] = q4[2];
             v_of[b] = q4[3];
+            const int pixel = pixel_all[b];
+            if (!ORTHOGRAPHIC) {{  // each ray's own view direction and segment ratio
+                const v3 v = wp::index(rays.view_dir, pixel);
+                vx_of[b] = v[0]; vy_of[b] = v[1]; vz_of[b] = v[2];
+                ratio_of[b] = wp::index(rays.segment_ratio, pixel);
+            }}
+            if (POINT || SPOT) {{  // the sample's world point (sweep.py: origin + t step)
+                const v3 step_world = ORTHOGRAPHIC ? step_world_same : wp::index(rays.step_world, pixel);
+                const v3 pw = wp::add(wp::index(rays.origin_world, pixel), wp::mul(t_plane, step_world));
+                px_of[b] = pw[0]; py_of[b] = pw[1]; pz_of[b] = pw[2];
+            }}
         }}
 """
 
@@ -166,9 +180,13 @@ _TRANSFER = """
             const f32 w = wp::clamp(wp::mul(num, inv), zero, one);
             const f32 a = at_knots(knot_a, i, w);
             const f64 tr_t = f64(at_knots(knot_t, i, w));  // 1 - a formed in float64 at the knots
-            w_of[b] = w;
             lane_a[b] = a;
             lane_tr[b] = a > half ? tr_t : wp::sub(f64(1.0), f64(a));
+            const v3 lo_rgb = knot_rgb[i], hi_rgb = knot_rgb[wp::min(i + 1, n_knots - 1)];  // at_knots of the colours
+            const f32 w0 = wp::sub(one, w);
+            cr_of[b] = wp::add(wp::mul(lo_rgb[0], w0), wp::mul(hi_rgb[0], w));
+            cg_of[b] = wp::add(wp::mul(lo_rgb[1], w0), wp::mul(hi_rgb[1], w));
+            cb_of[b] = wp::add(wp::mul(lo_rgb[2], w0), wp::mul(hi_rgb[2], w));
         }}
         int lane_of[B];  // the lit lanes (a > 0), compacted without a branch
         for (int b = 0; b < nb; ++b) {{
@@ -176,42 +194,15 @@ _TRANSFER = """
             lane_of[lit] = b;
             lit += lane_a[b] > zero ? 1 : 0;
         }}
-        for (int m = 0; m < lit; ++m) {{
-            const int b = lane_of[m];
-            const int i = knot_of[b];
-            const f32 w = w_of[b];
-            pixel_of[m] = pixel_all[b];
-            a_of[m] = lane_a[b];
-            tr_of[m] = lane_tr[b];
-            gx_of[m] = qx_of[b];
-            gy_of[m] = qy_of[b];
-            gz_of[m] = qz_of[b];
-            const v3 c = wp::add(wp::mul(knot_rgb[i], wp::sub(one, w)),  // at_knots of the colours
-                                 wp::mul(knot_rgb[wp::min(i + 1, n_knots - 1)], w));
-            cr_of[m] = c[0];
-            cg_of[m] = c[1];
-            cb_of[m] = c[2];
-            const int pixel = pixel_all[b];
-            if (!ORTHOGRAPHIC) {{  // each ray's own view direction and segment ratio
-                const v3 v = wp::index(rays.view_dir, pixel);
-                vx_of[m] = v[0]; vy_of[m] = v[1]; vz_of[m] = v[2];
-                ratio_of[m] = wp::index(rays.segment_ratio, pixel);
-            }}
-            if (POINT || SPOT) {{  // the sample's world point (sweep.py: origin + t step)
-                const v3 step_world = ORTHOGRAPHIC ? step_world_same : wp::index(rays.step_world, pixel);
-                const v3 pw = wp::add(wp::index(rays.origin_world, pixel), wp::mul(t_plane, step_world));
-                px_of[m] = pw[0]; py_of[m] = pw[1]; pz_of[m] = pw[2];
-            }}
-        }}
 """
 
 _LIGHTS = """
-        // stage 3, loops over the lit lanes in structure-of-arrays form, which the compiler vectorizes: normal
+        // stage 3, loops over all the batch's lanes in structure-of-arrays form, which the compiler vectorizes: normal
         // (gradient.py shading_normal's common case), ambient, then each light's Phong terms (lighting.py
         // shade_sample), each operation and its order as there; min/max are Warp's (selects)
 #pragma clang loop vectorize(enable)
         for (int m = 0; m < B; ++m) {{
-            const f32 gx = gx_of[m], gy = gy_of[m], gz = gz_of[m];
+            const f32 gx = qx_of[m], gy = qy_of[m], gz = qz_of[m];
             const f32 l2 = gx * gx + gy * gy + gz * gz;  // wp::dot
             keep[m] = l2 > tiny && l2 < huge;
             const f32 side = (gx * vx_of[m] + gy * vy_of[m] + gz * vz_of[m]) > zero ? one : -one;
@@ -375,17 +366,19 @@ _COMPOSITE = """
         // stage 4: opacity correction (sweep.py corrected_transparency; calls only), then compositing (float64)
         f64 big_a_of[B];
         for (int m = 0; m < lit; ++m) {{
-            const f32 a = a_of[m];
-            if (a > f32(1e-3)) big_a_of[m] = f64(wp::pow(f32(tr_of[m]), ratio_of[m]));
-            else big_a_of[m] = wp::pow(tr_of[m], f64(ratio_of[m]));
+            const int b = lane_of[m];
+            const f32 a = lane_a[b];
+            if (a > f32(1e-3)) big_a_of[m] = f64(wp::pow(f32(lane_tr[b]), ratio_of[b]));
+            else big_a_of[m] = wp::pow(lane_tr[b], f64(ratio_of[b]));
         }}
         for (int m = 0; m < lit; ++m) {{
-            if (!keep[m]) {{ deferred_lane[lane_of[m]] = true; n_defer += 1; continue; }}
-            const int pixel = pixel_of[m];
+            const int b = lane_of[m];
+            if (!keep[b]) {{ deferred_lane[b] = true; n_defer += 1; continue; }}
+            const int pixel = pixel_all[b];
             const f64 big_a = big_a_of[m];
             const f64 t_old = wp::index(rays.transmittance, pixel);
-            const v3d i64 = v3d(static_cast<f64>(wp::min(out_r[m], big)), static_cast<f64>(wp::min(out_g[m], big)),
-                                static_cast<f64>(wp::min(out_b[m], big)));  // lighting.py saturate
+            const v3d i64 = v3d(static_cast<f64>(wp::min(out_r[b], big)), static_cast<f64>(wp::min(out_g[b], big)),
+                                static_cast<f64>(wp::min(out_b[b], big)));  // lighting.py saturate
             wp::index(rays.color, pixel) = wp::add(wp::index(rays.color, pixel),
                                                    wp::mul(i64, wp::mul(wp::sub(f64(1.0), big_a), t_old)));
             const f64 t_new = wp::mul(t_old, big_a);
@@ -409,7 +402,7 @@ def _snippet(record_type: str, orthographic: bool, ambient: bool, directional: b
     flags = "".join(f"    constexpr bool {name} = {'true' if on else 'false'};\n" for name, on in
                     (("ORTHOGRAPHIC", orthographic), ("AMBIENT", ambient), ("DIRECTIONAL", directional),
                      ("POINT", point), ("SPOT", spot), ("DIFFUSE", diffuse), ("SPECULAR", specular)))
-    trilinear = packed_trilinear_lines("wp::float32", "nodes", "cell", "u", "q4")
+    trilinear = packed_trilinear_lines("wp::float32", "nodes", "cell", "u", "q4", corners="corner")
     return "#pragma clang fp contract(off)\n" + flags + "".join(
         (_PRELUDE, _BATCH_START, _NODES, _TRANSFER, _LIGHTS, _COMPOSITE)).format(
         record_type=record_type, BATCH=BATCH, COUNTED_KNOTS=COUNTED_KNOTS, trilinear=trilinear)
@@ -467,7 +460,7 @@ _CANDIDATES = """
     f32 fu[B] = {{}}, fv[B] = {{}}, fw[B] = {{}}, ox[B] = {{}}, oy[B] = {{}}, oz[B] = {{}};
     f32 sx[B], sy[B], sz[B];
     for (int b = 0; b < B; ++b) {{ sx[b] = step[0]; sy[b] = step[1]; sz[b] = step[2]; }}
-    bool alive[B] = {{}};
+    bool alive[B] = {{}}, listed_of[B] = {{}};
     int at[B] = {{}}, listed[B];
     for (int c0 = 0; c0 < candidates; c0 += B) {{
         const int nb = candidates - c0 < B ? candidates - c0 : B;
@@ -504,12 +497,13 @@ _CANDIDATES = """
         }}
         // compaction without a branch: each lane is written at the next slot, which moves on only if it stays;
         // the listed lanes' indices first, then their records
+        for (int b = 0; b < nb; ++b) listed_of[b] = alive[b] && visible[at[b]] != 0;
         int n_listed = 0;
         for (int b = 0; b < nb; ++b) {{
             active_w[active_out + n_active] = pixel_of[b];
             n_active += alive[b] ? 1 : 0;
             listed[n_listed] = b;
-            n_listed += alive[b] && visible[at[b]] != 0 ? 1 : 0;
+            n_listed += listed_of[b] ? 1 : 0;
         }}
         for (int m = 0; m < n_listed; ++m) {{
             const int b = listed[m];

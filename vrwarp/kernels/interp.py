@@ -48,23 +48,34 @@ def value_type_of(values) -> str:
     return next((name for name, t in VALUE_TYPES.items() if values.dtype == t), "")
 
 
-def packed_trilinear_lines(scalar: str, nodes: str, cell: str, u: str, out: str) -> str:
+def packed_trilinear_lines(scalar: str, nodes: str, cell: str, u: str, out: str, corners: str = "") -> str:
     """C++ statements of the packed vec4 node trilinear (clang vector types, one statement an operation: no
     contraction to FMA) that declare ``out`` (4 lanes) from the array ``nodes``, the cell ``cell`` (indices
     >= 0, the caller clamps them) and fractions ``u``; node (i, j, k) lies at data + i s0 + j s1 + k s2.
+    ``corners``: the name of a caller's ``size_t[8]`` of the 8 corners' byte offsets from node (i, j, k)
+    (corner c at (i + (c & 1), j + (c >> 1 & 1), k + (c >> 2))), else they are formed here.
     Shared by trilinear_packed and kernels/batched.py, so both give the same bits."""
+    if corners:
+        fetch = f"""
+    const char* at = (const char*){nodes}.data + size_t(i) * {nodes}.strides[0] + size_t(j) * {nodes}.strides[1]
+                     + size_t(k) * {nodes}.strides[2];
+    for (int c = 0; c < 8; ++c) __builtin_memcpy(&n[c], at + {corners}[c], sizeof(lanes));
+"""
+    else:
+        fetch = f"""
+    const char* base = (const char*){nodes}.data;
+    const size_t s0 = {nodes}.strides[0], s1 = {nodes}.strides[1], s2 = {nodes}.strides[2];
+    for (int c = 0; c < 8; ++c) {{
+        const size_t at = size_t(i + (c & 1)) * s0 + size_t(j + ((c >> 1) & 1)) * s1 + size_t(k + (c >> 2)) * s2;
+        __builtin_memcpy(&n[c], base + at, sizeof(lanes));
+    }}
+"""
     return f"""
     typedef {scalar} lanes __attribute__((ext_vector_type(4)));
     lanes {out};
     {{
     const int i = {cell}[0], j = {cell}[1], k = {cell}[2];
-    const char* base = (const char*){nodes}.data;
-    const size_t s0 = {nodes}.strides[0], s1 = {nodes}.strides[1], s2 = {nodes}.strides[2];
-    lanes n[8];
-    for (int c = 0; c < 8; ++c) {{
-        const size_t at = size_t(i + (c & 1)) * s0 + size_t(j + ((c >> 1) & 1)) * s1 + size_t(k + (c >> 2)) * s2;
-        __builtin_memcpy(&n[c], base + at, sizeof(lanes));
-    }}
+    lanes n[8];""" + fetch + f"""
     const {scalar} one = {scalar}(1.0);
     const {scalar} w0 = one - {u}[0], w1 = one - {u}[1], w2 = one - {u}[2];
     lanes a, b;
