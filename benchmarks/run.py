@@ -390,13 +390,17 @@ def run_scene(sid: int, args, log, tmp: Path) -> tuple[list[dict], dict]:
         for w in workers:
             if w.system != "numpy":
                 w.ask("frame")
-        for rnd in range(frames):
-            # the order rotates every round: no system always follows the same one (on this VM a core that
-            # idled through another system's single-threaded frame wakes slowly for the next frame)
-            k = rnd % len(workers)
-            for w in workers[k:] + workers[:k]:
-                if rnd < w.frames:
-                    w.frame()
+        # the systems that use both cores, then the single-threaded ones, each group in interleaved rounds: on
+        # this VM a core that idled through a single-threaded frame runs the next two-thread frame up to 2x
+        # slower (measured: vrwarp 15 ms against 8.5 ms), which hurts the shorter frame more; the ratios
+        # compare systems of one group only. Within a group the order rotates every round, so that no system
+        # always follows the same one
+        for group in ([w for w in workers if w.threads != 1], [w for w in workers if w.threads == 1]):
+            for rnd in range(frames):
+                k = rnd % max(len(group), 1)
+                for w in group[k:] + group[:k]:
+                    if rnd < w.frames:
+                        w.frame()
         extra["load_end"] = load_str()
         # images: vrwarp vs NumPy (max abs difference), vrwarp vs VTK (mean abs RGB in [0, 1])
         imgs = {}

@@ -109,7 +109,9 @@ _BATCH_START = """
         vx_of[m] = view[0]; vy_of[m] = view[1]; vz_of[m] = view[2]; ratio_of[m] = segment_ratio_same;
     }}
     f64 lane_tr[B] = {{}};
-    bool keep[B] = {{}}, rare[B] = {{}}, on_of[B] = {{}};
+    bool keep[B] = {{}}, rare[B] = {{}}, on_of[B] = {{}}, inside_of[B] = {{}}, soft_of[B] = {{}};
+    f32 cos_of[B] = {{}}, r_of[B] = {{}}, cone_of[B] = {{}}, focus_of[B] = {{}};
+    int soft_lane[B];
     for (int start = 0; start < count; start += B) {{
         const int nb = count - start < B ? count - start : B;
         int lit = 0;  // the batch's lanes with opacity a > 0, compacted
@@ -314,7 +316,7 @@ _LIGHTS = """
             }}
             add_sums();
         }}
-        if (SPOT) {{  // lighting.py spot_lights and spot_factor, lane by lane (acos and pow where they are needed)
+        if (SPOT) {{  // lighting.py spot_lights and spot_factor: vectorized, acos and pow lane by lane where needed
             for (int light = 0; light < lights.spot_count; ++light) {{
                 const int l = wp::max(light, 0);
                 const v3 pos = wp::index(lights.spot_pos, l);
@@ -323,37 +325,54 @@ _LIGHTS = """
                 const f32 cone = wp::index(lights.spot_cone, l), softness = wp::index(lights.spot_softness, l);
                 const f32 focus = wp::index(lights.spot_focus, l), r_min = wp::index(lights.spot_rmin, l);
                 const f32 cos_cone = wp::index(lights.spot_cos_cone, l), cos_inner = wp::index(lights.spot_cos_inner, l);
+                int n_soft = 0;
+#pragma clang loop vectorize(enable)
                 for (int m = 0; m < B; ++m) {{
-                    const v3 d = wp::sub(pos, v3(px_of[m], py_of[m], pz_of[m]));
-                    const f32 r = wp::length(d);
-                    on_of[m] = false;
-                    tl_x[m] = zero; tl_y[m] = zero; tl_z[m] = zero;
-                    if (!(r > zero)) continue;  // L = 0: no diffuse or specular
-                    const v3 to_light = wp::div(d, r);
-                    if (!(wp::dot(v3(nx[m], ny[m], nz[m]), to_light) > zero)) continue;
-                    const f32 cos_t = wp::clamp(wp::dot(wp::neg(to_light), axis), -one, one);
-                    v3 s(zero, zero, zero);
-                    if (!(cos_t < cos_cone)) {{
-                        f32 cone_f = one;
-                        if (cos_t < cos_inner) {{  // the soft edge: smoothstep(cone (1 - softness), cone, theta)
-                            const f32 e0 = wp::mul(cone, wp::sub(one, softness)), x = wp::acos(cos_t);
-                            f32 step_v;
-                            if (e0 == cone) step_v = x <= e0 ? zero : one;
-                            else {{
-                                const f32 t = wp::clamp(wp::div(wp::sub(x, e0), wp::sub(cone, e0)), zero, one);
-                                step_v = wp::mul(wp::mul(t, t), wp::sub(f32(3.0), wp::mul(two, t)));
-                            }}
-                            cone_f = wp::sub(one, step_v);
-                        }}
-                        f32 fo = one;
-                        if (focus != zero) fo = wp::pow(wp::max(cos_t, zero), focus);
-                        s = wp::mul(cone_f, wp::add(tint, wp::mul(wp::sub(v3(one, one, one), tint), fo)));
+                    const f32 dx = pos[0] - px_of[m], dy = pos[1] - py_of[m], dz = pos[2] - pz_of[m];
+                    const f32 r = wp::sqrt(dx * dx + dy * dy + dz * dz);  // wp::length
+                    const bool away = r > zero;  // else L = 0: no diffuse or specular
+                    const f32 lx = dx / r, ly = dy / r, lz = dz / r;
+                    const bool reach = away && nx[m] * lx + ny[m] * ly + nz[m] * lz > zero;
+                    const f32 cos_t = wp::clamp(-lx * axis[0] + -ly * axis[1] + -lz * axis[2], -one, one);
+                    tl_x[m] = reach ? lx : zero;
+                    tl_y[m] = reach ? ly : zero;
+                    tl_z[m] = reach ? lz : zero;
+                    on_of[m] = reach;
+                    inside_of[m] = reach && !(cos_t < cos_cone);
+                    soft_of[m] = reach && !(cos_t < cos_cone) && cos_t < cos_inner;
+                    cos_of[m] = cos_t;
+                    r_of[m] = r;
+                    cone_of[m] = one;
+                    focus_of[m] = one;  // max(cos, 0)^0 = 1: no pow call for the default focus
+                }}
+                for (int m = 0; m < B; ++m) {{ soft_lane[n_soft] = m; n_soft += soft_of[m] ? 1 : 0; }}
+                const f32 e0 = wp::mul(cone, wp::sub(one, softness));
+                for (int q = 0; q < n_soft; ++q) {{  // the soft edge: 1 - smoothstep(cone (1 - softness), cone, theta)
+                    const int m = soft_lane[q];
+                    const f32 x = wp::acos(cos_of[m]);
+                    f32 step_v;
+                    if (e0 == cone) step_v = x <= e0 ? zero : one;
+                    else {{
+                        const f32 t = wp::clamp(wp::div(wp::sub(x, e0), wp::sub(cone, e0)), zero, one);
+                        step_v = wp::mul(wp::mul(t, t), wp::sub(f32(3.0), wp::mul(two, t)));
                     }}
-                    const f32 rr = wp::max(r, r_min);
-                    const v3 e = wp::div(wp::cw_mul(se, s), wp::mul(rr, rr));
-                    e_r[m] = wp::min(e[0], big); e_g[m] = wp::min(e[1], big); e_b[m] = wp::min(e[2], big);
-                    tl_x[m] = to_light[0]; tl_y[m] = to_light[1]; tl_z[m] = to_light[2];
-                    on_of[m] = true;
+                    cone_of[m] = wp::sub(one, step_v);
+                }}
+                if (focus != zero)
+                    for (int m = 0; m < B; ++m)
+                        if (inside_of[m]) focus_of[m] = wp::pow(wp::max(cos_of[m], zero), focus);
+#pragma clang loop vectorize(enable)
+                for (int m = 0; m < B; ++m) {{
+                    const f32 cf = cone_of[m], fo = focus_of[m];
+                    const bool in = inside_of[m];
+                    const f32 sr = in ? cf * (tint[0] + (one - tint[0]) * fo) : zero;
+                    const f32 sg = in ? cf * (tint[1] + (one - tint[1]) * fo) : zero;
+                    const f32 sb = in ? cf * (tint[2] + (one - tint[2]) * fo) : zero;
+                    const f32 rr = wp::max(r_of[m], r_min);
+                    const f32 rr2 = rr * rr;
+                    e_r[m] = wp::min((se[0] * sr) / rr2, big);
+                    e_g[m] = wp::min((se[1] * sg) / rr2, big);
+                    e_b[m] = wp::min((se[2] * sb) / rr2, big);
                 }}
                 phong_pass(wp::index(lights.spot_kd, l), wp::index(lights.spot_ks, l));
             }}
