@@ -202,6 +202,19 @@ def test_batched_levers_change_nothing(lever, knots, lights, threads):
     assert np.array_equal(img, _render_without(lever, scene, st))
 
 
+@pytest.mark.parametrize("approximation", [dict(transfer_table=512), dict(shading="table"),
+                                           dict(transfer_table=512, shading="table")])
+def test_batched_shading_with_approximations(approximation):
+    """The opt-in approximations (a baked transfer function, a shading table for the directional lights) take
+    the batched pass too, with the generic body's image bit for bit (faint media included: exp in float64)."""
+    scene = _batched_scene(9, [vr.AmbientLight(intensity=0.5), vr.DirectionalLight((-1, -1, -1)),
+                               vr.DirectionalLight((0.4, -1, 0.3), intensity=0.5), vr.PointLight((1.5, 1.8, 1.2))])
+    st = vr.RenderSettings(width=35, height=27, samples_per_ray=40, **approximation)
+    img = vr.render(scene, st)
+    assert img[..., 3].max() > 0.5 and np.all(np.isfinite(img))
+    assert np.array_equal(img, _render_without("batched_shading", scene, st))
+
+
 @pytest.mark.parametrize("shaded", [True, False])
 def test_batched_candidates_in_perspective(shaded):
     """batched_candidates with each ray's own step (a perspective camera), shaded and unshaded: bit for bit."""

@@ -36,8 +36,7 @@ def batched_eligible(effects, code) -> bool:
     return (code.batched_shading and code.packed_nodes and code.packed_list and e.precision == "float32"
             and e.compositing == "physical" and e.interpolation == "trilinear"
             and e.gradient == "paper" and e.shading and e.normals and e.blend == "composite"
-            and not (e.shadows or e.gradient_opacity or e.color_field or e.shading_table
-                     or e.transfer_table or e.face_split) and e.gradient_storage == "exact"
+            and not (e.shadows or e.gradient_opacity or e.color_field or e.face_split) and e.gradient_storage == "exact"
             and e.value_type != "nanovdb")
 
 
@@ -50,12 +49,16 @@ _PRELUDE = """
     typedef wp::vec_t<3, f64> v3d;
     const int count = wp::index(lists.counts, plane, 0);
     const int n_knots = static_cast<int>(tf.merged_x.shape[0]);
-    if (count <= 0 || shade.normal_map_scalar == 0 || tf.log10 != 0 || tf.constant != 0 || n_knots < 2
-        || (SPECULAR && shade.shininess_int < 0) || tf.merged_x.strides[0] != sizeof(f32)
-        || tf.merged_inv_width.strides[0] != sizeof(f32) || tf.merged_a.strides[0] != sizeof(f32)
-        || tf.merged_t.strides[0] != sizeof(f32) || tf.merged_rgb.strides[0] != sizeof(v3)
-        || tf.merged_a.shape[0] != n_knots || tf.merged_t.shape[0] != n_knots || tf.merged_rgb.shape[0] != n_knots
-        || tf.merged_inv_width.shape[0] < n_knots - 1 || lists.live_entry.strides[0] != sizeof({record_type}))
+    const bool knots_ok = tf.constant == 0 && n_knots >= 2 && tf.merged_x.strides[0] == sizeof(f32)
+        && tf.merged_inv_width.strides[0] == sizeof(f32) && tf.merged_a.strides[0] == sizeof(f32)
+        && tf.merged_t.strides[0] == sizeof(f32) && tf.merged_rgb.strides[0] == sizeof(v3)
+        && tf.merged_a.shape[0] == n_knots && tf.merged_t.shape[0] == n_knots && tf.merged_rgb.shape[0] == n_knots
+        && tf.merged_inv_width.shape[0] >= n_knots - 1;
+    const bool table_ok = tf.table_rgba.strides[0] == sizeof(wp::vec_t<4, f32>) && tf.table_lt.strides[0] == sizeof(f32)
+        && tf.table_last >= 0 && tf.table_rgba.shape[0] >= tf.table_last + 2 && tf.table_lt.shape[0] >= tf.table_last + 2;
+    if (count <= 0 || shade.normal_map_scalar == 0 || tf.log10 != 0 || !(TRANSFER_TABLE ? table_ok : knots_ok)
+        || (SPECULAR && !SHADING_TABLE && shade.shininess_int < 0) || (SPECULAR && (POINT || SPOT) && shade.shininess_int < 0)
+        || lists.live_entry.strides[0] != sizeof({record_type}))
         return count;  // every entry to the generic body
     const f32 zero = f32(0.0), one = f32(1.0), half = f32(0.5), two = f32(2.0);
     const f32 big = f32(3.4028234663852886e38), tiny = f32(1e-30), huge = f32(1e30);
@@ -109,6 +112,7 @@ _BATCH_START = """
         vx_of[m] = view[0]; vy_of[m] = view[1]; vz_of[m] = view[2]; ratio_of[m] = segment_ratio_same;
     }}
     f64 lane_tr[B] = {{}};
+    f32 lt_of[B] = {{}};
     bool keep[B] = {{}}, rare[B] = {{}}, on_of[B] = {{}}, inside_of[B] = {{}}, soft_of[B] = {{}};
     f32 cos_of[B] = {{}}, r_of[B] = {{}}, cone_of[B] = {{}}, focus_of[B] = {{}};
     int soft_lane[B];
@@ -148,6 +152,28 @@ _NODES = """
 """
 
 _TRANSFER = """
+        if (TRANSFER_TABLE) {{
+            // stage 2 from the baked table (transfer.py table_at; RenderSettings.transfer_table): no search
+            const wp::vec_t<4, f32>* table_rgba = tf.table_rgba.data;
+            const f32* table_lt = tf.table_lt.data;
+            const int table_last = tf.table_last;
+#pragma clang loop vectorize(enable)
+            for (int b = 0; b < B; ++b) {{
+                const f32 f = wp::clamp(wp::mul(wp::sub(v_of[b], tf.table_lo), tf.table_inv_h), zero,
+                                        f32(table_last + 1));
+                const int i = wp::min(static_cast<int>(f), table_last);
+                const f32 w = wp::min(wp::sub(f, f32(i)), one);
+                const int j = wp::max(i, 0);
+                const f32 w0 = wp::sub(one, w);
+                const wp::vec_t<4, f32> lo4 = table_rgba[j], hi4 = table_rgba[j + 1];
+                cr_of[b] = wp::add(wp::mul(lo4[0], w0), wp::mul(hi4[0], w));
+                cg_of[b] = wp::add(wp::mul(lo4[1], w0), wp::mul(hi4[1], w));
+                cb_of[b] = wp::add(wp::mul(lo4[2], w0), wp::mul(hi4[2], w));
+                lane_a[b] = wp::add(wp::mul(lo4[3], w0), wp::mul(hi4[3], w));
+                lt_of[b] = wp::add(wp::mul(table_lt[j], w0), wp::mul(table_lt[j + 1], w));
+                rare[b] = false;
+            }}
+        }} else {{
         // stage 2: the transfer function, lane by lane (search.py search_unrolled, transfer.py knot_interval)
         for (int b = 0; b < B; ++b) knot_of[b] = 0;
         if (last <= COUNTED_KNOTS) {{
@@ -189,6 +215,7 @@ _TRANSFER = """
             cr_of[b] = wp::add(wp::mul(lo_rgb[0], w0), wp::mul(hi_rgb[0], w));
             cg_of[b] = wp::add(wp::mul(lo_rgb[1], w0), wp::mul(hi_rgb[1], w));
             cb_of[b] = wp::add(wp::mul(lo_rgb[2], w0), wp::mul(hi_rgb[2], w));
+        }}
         }}
         int lane_of[B];  // the lit lanes (a > 0), compacted without a branch
         for (int b = 0; b < nb; ++b) {{
@@ -277,7 +304,36 @@ _LIGHTS = """
                 sum_b[m] = zero;
             }}
         }};
-        if (DIRECTIONAL) {{
+        if (DIRECTIONAL && SHADING_TABLE) {{  // lighting.py table_shading: the frame's (D, S) at the nearest node
+            const v3* table = shade.table.data;
+            const f32 half_r = shade.table_half;
+            const int res = shade.table_res;
+            int at[B];
+#pragma clang loop vectorize(enable)
+            for (int m = 0; m < B; ++m) {{
+                const f32 s1 = wp::abs(nx[m]) + wp::abs(ny[m]) + wp::abs(nz[m]);
+                const f32 h = half_r / s1;
+                const f32 px = nx[m] * h, py = ny[m] * h;
+                const bool lower = nz[m] < zero;
+                const f32 qx = lower ? (px < zero ? -one : one) * (half_r - wp::abs(py)) : px;
+                const f32 qy = lower ? (py < zero ? -one : one) * (half_r - wp::abs(px)) : py;
+                const bool some = s1 > zero;  // (n = 0: no term, and no int() of a NaN)
+                const int i = wp::clamp(static_cast<int>(some ? qx + half_r + half : zero), 0, res);
+                const int j = wp::clamp(static_cast<int>(some ? qy + half_r + half : zero), 0, res);
+                at[m] = some ? 2 * (j * (res + 1) + i) : -1;
+            }}
+            for (int m = 0; m < B; ++m) {{
+                v3 t(zero, zero, zero);
+                if (at[m] >= 0) {{
+                    if (DIFFUSE) t = wp::cw_mul(table[at[m]], v3(cr_of[m], cg_of[m], cb_of[m]));
+                    if (SPECULAR) t = wp::add(t, table[at[m] + 1]);
+                }}
+                out_r[m] = out_r[m] + t[0];
+                out_g[m] = out_g[m] + t[1];
+                out_b[m] = out_b[m] + t[2];
+            }}
+        }}
+        if (DIRECTIONAL && !SHADING_TABLE) {{
             for (int light = 0; light < lights.dir_count; ++light) {{
                 const int l = wp::max(light, 0);
                 const v3 to_light = wp::index(lights.dir_to_light, l);
@@ -387,7 +443,10 @@ _COMPOSITE = """
         for (int m = 0; m < lit; ++m) {{
             const int b = lane_of[m];
             const f32 a = lane_a[b];
-            if (a > f32(1e-3)) big_a_of[m] = f64(wp::pow(f32(lane_tr[b]), ratio_of[b]));
+            if (TRANSFER_TABLE) {{  // exp(ratio ln(1 - a)), faint media in float64
+                const f32 x = wp::mul(ratio_of[b], lt_of[b]);
+                big_a_of[m] = x > f32(-1e-3) ? wp::exp(f64(x)) : f64(wp::exp(x));
+            }} else if (a > f32(1e-3)) big_a_of[m] = f64(wp::pow(f32(lane_tr[b]), ratio_of[b]));
             else big_a_of[m] = wp::pow(lane_tr[b], f64(ratio_of[b]));
         }}
         for (int m = 0; m < lit; ++m) {{
@@ -415,12 +474,13 @@ _COMPOSITE = """
 """
 
 def _snippet(record_type: str, orthographic: bool, ambient: bool, directional: bool, point: bool, spot: bool,
-             diffuse: bool, specular: bool) -> str:
+             diffuse: bool, specular: bool, transfer_table: bool, shading_table: bool) -> str:
     """C++ of the batched pass (``record_type``: the C++ name of types.LiveEntry); the light terms that exist
     in the variant are compile-time constants."""
     flags = "".join(f"    constexpr bool {name} = {'true' if on else 'false'};\n" for name, on in
                     (("ORTHOGRAPHIC", orthographic), ("AMBIENT", ambient), ("DIRECTIONAL", directional),
-                     ("POINT", point), ("SPOT", spot), ("DIFFUSE", diffuse), ("SPECULAR", specular)))
+                     ("POINT", point), ("SPOT", spot), ("DIFFUSE", diffuse), ("SPECULAR", specular),
+                     ("TRANSFER_TABLE", transfer_table), ("SHADING_TABLE", shading_table)))
     trilinear = packed_trilinear_lines("wp::float32", "nodes", "cell", "u", "q4", corners="corner")
     return "#pragma clang fp contract(off)\n" + flags + "".join(
         (_PRELUDE, _BATCH_START, _NODES, _TRANSFER, _LIGHTS, _COMPOSITE)).format(
@@ -429,14 +489,14 @@ def _snippet(record_type: str, orthographic: bool, ambient: bool, directional: b
 
 @functools.cache
 def batched_plane_func(dtype, orthographic: bool, ambient: bool, directional: bool, point: bool, spot: bool,
-                       diffuse: bool, specular: bool):
+                       diffuse: bool, specular: bool, transfer_table: bool = False, shading_table: bool = False):
     """``batched_plane(plane, nodes, tf, lights, shade, rays, lists) -> int``: the plane's list work for the
     entries it takes; returns how many entries it left, at the front of ``lists.live_entry``, for the
     generic body (all of them, untouched, where the frame is not one it takes)."""
     T = types_for(dtype)
 
     @wp.func_native(_snippet(T.LiveEntry.native_name, orthographic, ambient, directional, point, spot, diffuse,
-                             specular))
+                             specular, transfer_table, shading_table))
     def batched_plane(plane: int, nodes: wp.array3d(dtype=T.vec4), tf: T.TransferArg, lights: T.LightsArg,
                       shade: T.ShadeArg, rays: T.RayArg, lists: T.ListArg) -> int:
         ...

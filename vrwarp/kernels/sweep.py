@@ -725,7 +725,8 @@ def shade_func(effects: EffectSet, code: CodePaths = CodePaths(packed_nodes=Fals
     blend_sample = blend_sample_func(dtype, blend)
     batched = batched_eligible(effects, code)  # the common entries in batches first (batched.py)
     batched_plane = batched_plane_func(dtype, ortho, effects.ambient, effects.directional, effects.point, effects.spot,
-                                       effects.diffuse, effects.specular) if batched else None
+                                       effects.diffuse, effects.specular, transfer_table,
+                                       effects.directional and getattr(effects, "shading_table", False)) if batched else None
 
     @wp.func
     def end_ray(rays: T.RayArg, pixel: int, plane: int):
