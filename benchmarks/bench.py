@@ -136,7 +136,10 @@ def suite_levers(frames: int) -> list[dict]:
         "no brick leaping": (full, {"brick_leaping": False}),
         "rays set up every frame (none kept from the last)": (full, {"keep_rays": False}),
         "one launch per process and plane (no tile launch)": (full, {"fused_sweep": False}),
-        # exact code paths (bit-identical images; docs/performance.md levers 2, 3 and 5)
+        # exact code paths (bit-identical images; docs/performance.md levers 1-3 and 5, and "Batches")
+        "list work not in batches (the generic per-sample body)": (full, {"batched_shading": False}),
+        "process 2's candidates not in batches": (full, {"batched_candidates": False}),
+        "neither in batches": (full, {"batched_shading": False, "batched_candidates": False}),
         "vec4 node trilinear not packed": (full, {"packed_nodes": False}),
         "knot search as a loop (not unrolled)": (full, {"unrolled_search": False}),
         "live list as three arrays (not records)": (full, {"packed_list": False}),
@@ -144,6 +147,8 @@ def suite_levers(frames: int) -> list[dict]:
         "approximation: transfer_table=4096": (dataclasses.replace(full, transfer_table=4096), {}),
         "approximation: gradient_storage=float16": (dataclasses.replace(full, gradient_storage="float16"), {}),
         "approximation: shading=table": (dataclasses.replace(full, shading="table"), {}),
+        "approximations: transfer_table=4096 and shading=table": (
+            dataclasses.replace(full, transfer_table=4096, shading="table"), {}),
     }
 
     def runner(settings, levers):

@@ -202,6 +202,24 @@ def test_batched_levers_change_nothing(lever, knots, lights, threads):
     assert np.array_equal(img, _render_without(lever, scene, st))
 
 
+@pytest.mark.parametrize("shading", ["unshaded", "ambient only"])
+def test_batched_shading_without_normals(shading):
+    """Without normals (emission-absorption, or ambient light only) the batched pass reads the values, not the
+    node gradients: the generic body's image bit for bit."""
+    from vrwarp.kernels.batched import batched_eligible
+    from vrwarp.kernels.keys import CodePaths
+
+    scene = _batched_scene(6, [vr.AmbientLight(intensity=0.8)])
+    if shading == "unshaded":
+        scene = scene.replace(material=vr.Material(shading=False), lights=())
+    st = vr.RenderSettings(width=35, height=27, samples_per_ray=40)
+    es = vr.effect_set(scene, st)
+    assert not es.normals and batched_eligible(es, CodePaths())
+    img = vr.render(scene, st)
+    assert img[..., 3].max() > 0.5 and np.all(np.isfinite(img))
+    assert np.array_equal(img, _render_without("batched_shading", scene, st))
+
+
 @pytest.mark.parametrize("approximation", [dict(transfer_table=512), dict(shading="table"),
                                            dict(transfer_table=512, shading="table")])
 def test_batched_shading_with_approximations(approximation):

@@ -34,8 +34,9 @@ def batched_eligible(effects, code) -> bool:
     """Whether ``effects`` (a keys.EffectSet) with ``code`` (keys.CodePaths) has the batched list pass."""
     e = effects
     return (code.batched_shading and code.packed_nodes and code.packed_list and e.precision == "float32"
-            and e.compositing == "physical" and e.interpolation == "trilinear"
-            and e.gradient == "paper" and e.shading and e.normals and e.blend == "composite"
+            and e.compositing == "physical" and e.interpolation == "trilinear" and e.blend == "composite"
+            # the paper's fused node gradients, or no gradient at all (then the values are read, float32 only)
+            and ((e.normals and e.gradient == "paper") or (not e.gradients and e.value_type == ""))
             and not (e.shadows or e.gradient_opacity or e.color_field or e.face_split) and e.gradient_storage == "exact"
             and e.value_type != "nanovdb")
 
@@ -132,11 +133,27 @@ _NODES = """
             const wp::vec_t<3, int> cell(wp::max(record.cell[0], 0), wp::max(record.cell[1], 0),
                                          wp::max(record.cell[2], 0));
             const v3 u = record.fraction;
+            if (NORMALS) {{
 {trilinear}
-            qx_of[b] = q4[0];
-            qy_of[b] = q4[1];
-            qz_of[b] = q4[2];
-            v_of[b] = q4[3];
+                qx_of[b] = q4[0];
+                qy_of[b] = q4[1];
+                qz_of[b] = q4[2];
+                v_of[b] = q4[3];
+            }} else {{  // no gradient: interp.py trilinear_value on the values
+                const int i = cell[0], j = cell[1], k = cell[2];
+                auto at = [&](int di, int dj, int dk) -> f32 {{
+                    return *(const f32*)((const char*)values.data + size_t(i + di) * values.strides[0]
+                                         + size_t(j + dj) * values.strides[1] + size_t(k + dk) * values.strides[2]);
+                }};
+                const f32 w0 = wp::sub(one, u[0]), w1 = wp::sub(one, u[1]), w2 = wp::sub(one, u[2]);
+                const f32 c00 = wp::add(wp::mul(at(0, 0, 0), w0), wp::mul(at(1, 0, 0), u[0]));
+                const f32 c10 = wp::add(wp::mul(at(0, 1, 0), w0), wp::mul(at(1, 1, 0), u[0]));
+                const f32 c01 = wp::add(wp::mul(at(0, 0, 1), w0), wp::mul(at(1, 0, 1), u[0]));
+                const f32 c11 = wp::add(wp::mul(at(0, 1, 1), w0), wp::mul(at(1, 1, 1), u[0]));
+                const f32 c0 = wp::add(wp::mul(c00, w1), wp::mul(c10, u[1]));
+                const f32 c1 = wp::add(wp::mul(c01, w1), wp::mul(c11, u[1]));
+                v_of[b] = wp::add(wp::mul(c0, w2), wp::mul(c1, u[2]));
+            }}
             const int pixel = pixel_all[b];
             if (!ORTHOGRAPHIC) {{  // each ray's own view direction and segment ratio
                 const v3 v = wp::index(rays.view_dir, pixel);
@@ -229,8 +246,15 @@ _LIGHTS = """
         // stage 3, loops over all the batch's lanes in structure-of-arrays form, which the compiler vectorizes: normal
         // (gradient.py shading_normal's common case), ambient, then each light's Phong terms (lighting.py
         // shade_sample), each operation and its order as there; min/max are Warp's (selects)
+        if (!NORMALS)
+            for (int m = 0; m < B; ++m) {{  // shade_sample: c unshaded, else the ambient term only
+                keep[m] = true;
+                out_r[m] = !SHADING ? cr_of[m] : AMBIENT ? shade.ka * (cr_of[m] * lights.ambient_e[0]) : zero;
+                out_g[m] = !SHADING ? cg_of[m] : AMBIENT ? shade.ka * (cg_of[m] * lights.ambient_e[1]) : zero;
+                out_b[m] = !SHADING ? cb_of[m] : AMBIENT ? shade.ka * (cb_of[m] * lights.ambient_e[2]) : zero;
+            }}
 #pragma clang loop vectorize(enable)
-        for (int m = 0; m < B; ++m) {{
+        for (int m = 0; m < (NORMALS ? B : 0); ++m) {{
             const f32 gx = qx_of[m], gy = qy_of[m], gz = qz_of[m];
             const f32 l2 = gx * gx + gy * gy + gz * gz;  // wp::dot
             keep[m] = l2 > tiny && l2 < huge;
@@ -304,7 +328,7 @@ _LIGHTS = """
                 sum_b[m] = zero;
             }}
         }};
-        if (DIRECTIONAL && SHADING_TABLE) {{  // lighting.py table_shading: the frame's (D, S) at the nearest node
+        if (NORMALS && DIRECTIONAL && SHADING_TABLE) {{  // lighting.py table_shading: the frame's (D, S) at the nearest node
             const v3* table = shade.table.data;
             const f32 half_r = shade.table_half;
             const int res = shade.table_res;
@@ -333,7 +357,7 @@ _LIGHTS = """
                 out_b[m] = out_b[m] + t[2];
             }}
         }}
-        if (DIRECTIONAL && !SHADING_TABLE) {{
+        if (NORMALS && DIRECTIONAL && !SHADING_TABLE) {{
             for (int light = 0; light < lights.dir_count; ++light) {{
                 const int l = wp::max(light, 0);
                 const v3 to_light = wp::index(lights.dir_to_light, l);
@@ -347,7 +371,7 @@ _LIGHTS = """
             }}
             add_sums();
         }}
-        if (POINT) {{  // lighting.py point_lights
+        if (NORMALS && POINT) {{  // lighting.py point_lights
             for (int light = 0; light < lights.point_count; ++light) {{
                 const int l = wp::max(light, 0);
                 const v3 pos = wp::index(lights.point_pos, l);
@@ -372,7 +396,7 @@ _LIGHTS = """
             }}
             add_sums();
         }}
-        if (SPOT) {{  // lighting.py spot_lights and spot_factor: vectorized, acos and pow lane by lane where needed
+        if (NORMALS && SPOT) {{  // lighting.py spot_lights and spot_factor: vectorized, acos and pow lane by lane where needed
             for (int light = 0; light < lights.spot_count; ++light) {{
                 const int l = wp::max(light, 0);
                 const v3 pos = wp::index(lights.spot_pos, l);
@@ -473,12 +497,13 @@ _COMPOSITE = """
     return deferred;
 """
 
-def _snippet(record_type: str, orthographic: bool, ambient: bool, directional: bool, point: bool, spot: bool,
-             diffuse: bool, specular: bool, transfer_table: bool, shading_table: bool) -> str:
+def _snippet(record_type: str, orthographic: bool, shading: bool, normals: bool, ambient: bool, directional: bool,
+             point: bool, spot: bool, diffuse: bool, specular: bool, transfer_table: bool, shading_table: bool) -> str:
     """C++ of the batched pass (``record_type``: the C++ name of types.LiveEntry); the light terms that exist
     in the variant are compile-time constants."""
     flags = "".join(f"    constexpr bool {name} = {'true' if on else 'false'};\n" for name, on in
-                    (("ORTHOGRAPHIC", orthographic), ("AMBIENT", ambient), ("DIRECTIONAL", directional),
+                    (("ORTHOGRAPHIC", orthographic), ("SHADING", shading), ("NORMALS", normals),
+                     ("AMBIENT", ambient), ("DIRECTIONAL", directional),
                      ("POINT", point), ("SPOT", spot), ("DIFFUSE", diffuse), ("SPECULAR", specular),
                      ("TRANSFER_TABLE", transfer_table), ("SHADING_TABLE", shading_table)))
     trilinear = packed_trilinear_lines("wp::float32", "nodes", "cell", "u", "q4", corners="corner")
@@ -488,17 +513,20 @@ def _snippet(record_type: str, orthographic: bool, ambient: bool, directional: b
 
 
 @functools.cache
-def batched_plane_func(dtype, orthographic: bool, ambient: bool, directional: bool, point: bool, spot: bool,
-                       diffuse: bool, specular: bool, transfer_table: bool = False, shading_table: bool = False):
-    """``batched_plane(plane, nodes, tf, lights, shade, rays, lists) -> int``: the plane's list work for the
+def batched_plane_func(dtype, value_t, orthographic: bool, shading: bool, normals: bool, ambient: bool,
+                       directional: bool, point: bool, spot: bool, diffuse: bool, specular: bool,
+                       transfer_table: bool = False, shading_table: bool = False):
+    """``batched_plane(plane, nodes, values, tf, lights, shade, rays, lists) -> int`` (``values`` of type
+    ``value_t``, read only without normals, when it is float32): the plane's list work for the
     entries it takes; returns how many entries it left, at the front of ``lists.live_entry``, for the
     generic body (all of them, untouched, where the frame is not one it takes)."""
     T = types_for(dtype)
 
-    @wp.func_native(_snippet(T.LiveEntry.native_name, orthographic, ambient, directional, point, spot, diffuse,
-                             specular, transfer_table, shading_table))
-    def batched_plane(plane: int, nodes: wp.array3d(dtype=T.vec4), tf: T.TransferArg, lights: T.LightsArg,
-                      shade: T.ShadeArg, rays: T.RayArg, lists: T.ListArg) -> int:
+    @wp.func_native(_snippet(T.LiveEntry.native_name, orthographic, shading, normals, ambient, directional, point,
+                             spot, diffuse, specular, transfer_table, shading_table))
+    def batched_plane(plane: int, nodes: wp.array3d(dtype=T.vec4), values: wp.array3d(dtype=value_t),
+                      tf: T.TransferArg, lights: T.LightsArg, shade: T.ShadeArg, rays: T.RayArg,
+                      lists: T.ListArg) -> int:
         ...
 
     return batched_plane
