@@ -12,11 +12,14 @@ written back to the front of the live list, and the generic body then renders th
 operation is the generic body's, in its order, on Warp's own inline functions, with no contraction to
 FMA: the image is the same bit for bit.
 
-Taken by: float32, point-sampled physical compositing, trilinear with the paper's fused node gradients
-(vec4 nodes), normals, any light kinds without shadows, no effect beyond the paper. The frame must
-also have a linear, non-log transfer function with 2 or more merged knots, a normal matrix that is a
-positive multiple of the identity, and a whole-number shininess; otherwise every entry goes to the
-generic body. Process 2's batches are taken on uniform grids without blend modes or segments.
+Taken by (``batched_eligible``): float32, point-sampled physical compositing, trilinear; with normals
+the paper's fused node gradients (vec4 nodes), or no gradient at all (unshaded or ambient-only frames,
+float32 values); any light kinds without shadows, either projection; the opt-in transfer and shading
+tables; no other effect beyond the paper. The frame must also have a non-log, non-constant transfer
+function with 2 or more merged knots (or its baked table), a normal matrix that is a positive multiple
+of the identity, and a whole-number shininess where specular terms are computed; otherwise every entry
+goes to the generic body. Process 2's batches (``candidates_eligible``) are taken on uniform grids
+without blend modes or segments.
 """
 
 import functools
