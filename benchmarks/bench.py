@@ -140,9 +140,9 @@ def suite_levers(frames: int) -> list[dict]:
         "list work not in batches (the generic per-sample body)": (full, {"batched_shading": False}),
         "process 2's candidates not in batches": (full, {"batched_candidates": False}),
         "neither in batches": (full, {"batched_shading": False, "batched_candidates": False}),
-        "vec4 node trilinear not packed": (full, {"packed_nodes": False}),
+        "vec4 node trilinear not packed (and so no batches)": (full, {"packed_nodes": False}),
         "knot search as a loop (not unrolled)": (full, {"unrolled_search": False}),
-        "live list as three arrays (not records)": (full, {"packed_list": False}),
+        "live list as three arrays, not records (and so no batches)": (full, {"packed_list": False}),
         # the opt-in approximations (docs/accuracy.md gives their PSNR), each alone
         "approximation: transfer_table=4096": (dataclasses.replace(full, transfer_table=4096), {}),
         "approximation: gradient_storage=float16": (dataclasses.replace(full, gradient_storage="float16"), {}),
