@@ -221,10 +221,12 @@ def test_batched_shading_without_normals(shading):
 
 
 @pytest.mark.parametrize("approximation", [dict(transfer_table=512), dict(shading="table"),
-                                           dict(transfer_table=512, shading="table")])
+                                           dict(transfer_table=512, shading="table"),
+                                           dict(gradient_storage="float16")])
 def test_batched_shading_with_approximations(approximation):
-    """The opt-in approximations (a baked transfer function, a shading table for the directional lights) take
-    the batched pass too, with the generic body's image bit for bit (faint media included: exp in float64)."""
+    """The opt-in approximations (a baked transfer function, a shading table for the directional lights,
+    float16 node gradients) take the batched pass too, with the generic body's image bit for bit (faint
+    media included: exp in float64)."""
     scene = _batched_scene(9, [vr.AmbientLight(intensity=0.5), vr.DirectionalLight((-1, -1, -1)),
                                vr.DirectionalLight((0.4, -1, 0.3), intensity=0.5), vr.PointLight((1.5, 1.8, 1.2))])
     st = vr.RenderSettings(width=35, height=27, samples_per_ray=40, **approximation)

@@ -40,8 +40,9 @@ def batched_eligible(effects, code) -> bool:
             and e.compositing == "physical" and e.interpolation == "trilinear" and e.blend == "composite"
             # the paper's fused node gradients, or no gradient at all (then the values are read, float32 only)
             and ((e.normals and e.gradient == "paper") or (not e.gradients and e.value_type == ""))
-            and not (e.shadows or e.gradient_opacity or e.color_field or e.face_split) and e.gradient_storage == "exact"
-            and e.value_type != "nanovdb")
+            and not (e.shadows or e.gradient_opacity or e.color_field or e.face_split)
+            # float16 node gradients: the value from the values, float32 only
+            and (e.gradient_storage == "exact" or e.value_type == "") and e.value_type != "nanovdb")
 
 
 # The C++ of the pass, stage by stage (str.format fields: record_type, BATCH, COUNTED_KNOTS, trilinear).
@@ -138,11 +139,12 @@ _NODES = """
             const v3 u = record.fraction;
             if (NORMALS) {{
 {trilinear}
-                qx_of[b] = q4[0];
-                qy_of[b] = q4[1];
-                qz_of[b] = q4[2];
+                qx_of[b] = HALF_NODES ? q4[0] * gradient_scale : q4[0];  // gradient_at: g * grid.gradient_scale
+                qy_of[b] = HALF_NODES ? q4[1] * gradient_scale : q4[1];
+                qz_of[b] = HALF_NODES ? q4[2] * gradient_scale : q4[2];
                 v_of[b] = q4[3];
-            }} else {{  // no gradient: interp.py trilinear_value on the values
+            }}
+            if (!NORMALS || HALF_NODES) {{  // interp.py trilinear_value on the values (the float16 nodes' value is not)
                 const int i = cell[0], j = cell[1], k = cell[2];
                 auto at = [&](int di, int dj, int dk) -> f32 {{
                     return *(const f32*)((const char*)values.data + size_t(i + di) * values.strides[0]
@@ -501,15 +503,17 @@ _COMPOSITE = """
 """
 
 def _snippet(record_type: str, orthographic: bool, shading: bool, normals: bool, ambient: bool, directional: bool,
-             point: bool, spot: bool, diffuse: bool, specular: bool, transfer_table: bool, shading_table: bool) -> str:
+             point: bool, spot: bool, diffuse: bool, specular: bool, transfer_table: bool, shading_table: bool,
+             half_nodes: bool = False) -> str:
     """C++ of the batched pass (``record_type``: the C++ name of types.LiveEntry); the light terms that exist
     in the variant are compile-time constants."""
     flags = "".join(f"    constexpr bool {name} = {'true' if on else 'false'};\n" for name, on in
                     (("ORTHOGRAPHIC", orthographic), ("SHADING", shading), ("NORMALS", normals),
                      ("AMBIENT", ambient), ("DIRECTIONAL", directional),
                      ("POINT", point), ("SPOT", spot), ("DIFFUSE", diffuse), ("SPECULAR", specular),
-                     ("TRANSFER_TABLE", transfer_table), ("SHADING_TABLE", shading_table)))
-    trilinear = packed_trilinear_lines("wp::float32", "nodes", "cell", "u", "q4", corners="corner")
+                     ("TRANSFER_TABLE", transfer_table), ("SHADING_TABLE", shading_table),
+                     ("HALF_NODES", half_nodes)))
+    trilinear = packed_trilinear_lines("wp::float32", "nodes", "cell", "u", "q4", corners="corner", half=half_nodes)
     return "#pragma clang fp contract(off)\n" + flags + "".join(
         (_PRELUDE, _BATCH_START, _NODES, _TRANSFER, _LIGHTS, _COMPOSITE)).format(
         record_type=record_type, BATCH=BATCH, COUNTED_KNOTS=COUNTED_KNOTS, trilinear=trilinear)
@@ -518,17 +522,20 @@ def _snippet(record_type: str, orthographic: bool, shading: bool, normals: bool,
 @functools.cache
 def batched_plane_func(dtype, value_t, orthographic: bool, shading: bool, normals: bool, ambient: bool,
                        directional: bool, point: bool, spot: bool, diffuse: bool, specular: bool,
-                       transfer_table: bool = False, shading_table: bool = False):
-    """``batched_plane(plane, nodes, values, tf, lights, shade, rays, lists) -> int`` (``values`` of type
-    ``value_t``, read only without normals, when it is float32): the plane's list work for the
+                       transfer_table: bool = False, shading_table: bool = False, node_t=None):
+    """``batched_plane(plane, nodes, values, gradient_scale, tf, lights, shade, rays, lists) -> int`` (``values``
+    of type ``value_t``, read without normals or with float16 node gradients, when it is float32; ``node_t``:
+    the nodes' type, the precision's vec4 or vec4h for RenderSettings.gradient_storage="float16", whose
+    gradients are over ``gradient_scale``): the plane's list work for the
     entries it takes; returns how many entries it left, at the front of ``lists.live_entry``, for the
     generic body (all of them, untouched, where the frame is not one it takes)."""
     T = types_for(dtype)
+    node_t = T.vec4 if node_t is None else node_t
 
     @wp.func_native(_snippet(T.LiveEntry.native_name, orthographic, shading, normals, ambient, directional, point,
-                             spot, diffuse, specular, transfer_table, shading_table))
-    def batched_plane(plane: int, nodes: wp.array3d(dtype=T.vec4), values: wp.array3d(dtype=value_t),
-                      tf: T.TransferArg, lights: T.LightsArg, shade: T.ShadeArg, rays: T.RayArg,
+                             spot, diffuse, specular, transfer_table, shading_table, node_t is wp.vec4h))
+    def batched_plane(plane: int, nodes: wp.array3d(dtype=node_t), values: wp.array3d(dtype=value_t),
+                      gradient_scale: dtype, tf: T.TransferArg, lights: T.LightsArg, shade: T.ShadeArg, rays: T.RayArg,
                       lists: T.ListArg) -> int:
         ...
 

@@ -48,14 +48,27 @@ def value_type_of(values) -> str:
     return next((name for name, t in VALUE_TYPES.items() if values.dtype == t), "")
 
 
-def packed_trilinear_lines(scalar: str, nodes: str, cell: str, u: str, out: str, corners: str = "") -> str:
+def packed_trilinear_lines(scalar: str, nodes: str, cell: str, u: str, out: str, corners: str = "",
+                           half: bool = False) -> str:
     """C++ statements of the packed vec4 node trilinear (clang vector types, one statement an operation: no
     contraction to FMA) that declare ``out`` (4 lanes) from the array ``nodes``, the cell ``cell`` (indices
     >= 0, the caller clamps them) and fractions ``u``; node (i, j, k) lies at data + i s0 + j s1 + k s2.
     ``corners``: the name of a caller's ``size_t[8]`` of the 8 corners' byte offsets from node (i, j, k)
-    (corner c at (i + (c & 1), j + (c >> 1 & 1), k + (c >> 2))), else they are formed here.
+    (corner c at (i + (c & 1), j + (c >> 1 & 1), k + (c >> 2))), else they are formed here; ``half`` (with
+    ``corners``): the nodes are vec4h, widened to ``scalar`` lane by lane.
     Shared by trilinear_packed and kernels/batched.py, so both give the same bits."""
-    if corners:
+    if corners and half:
+        fetch = f"""
+    const char* at = (const char*){nodes}.data + size_t(i) * {nodes}.strides[0] + size_t(j) * {nodes}.strides[1]
+                     + size_t(k) * {nodes}.strides[2];
+    typedef _Float16 halves __attribute__((ext_vector_type(4)));
+    for (int c = 0; c < 8; ++c) {{  // a vec4h node, each lane widened (exact, as Warp's vec4h -> vec4)
+        halves h;
+        __builtin_memcpy(&h, at + {corners}[c], sizeof(h));
+        n[c] = __builtin_convertvector(h, lanes);
+    }}
+"""
+    elif corners:
         fetch = f"""
     const char* at = (const char*){nodes}.data + size_t(i) * {nodes}.strides[0] + size_t(j) * {nodes}.strides[1]
                      + size_t(k) * {nodes}.strides[2];

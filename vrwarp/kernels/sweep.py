@@ -727,7 +727,7 @@ def shade_func(effects: EffectSet, code: CodePaths = CodePaths(packed_nodes=Fals
     batched_plane = batched_plane_func(
         dtype, value_t, ortho, effects.shading, normals, effects.ambient, effects.directional, effects.point,
         effects.spot, effects.diffuse, effects.specular, transfer_table,
-        effects.directional and getattr(effects, "shading_table", False)) if batched else None
+        effects.directional and getattr(effects, "shading_table", False), node_t) if batched else None
 
     @wp.func
     def end_ray(rays: T.RayArg, pixel: int, plane: int):
@@ -1215,7 +1215,7 @@ def shade_func(effects: EffectSet, code: CodePaths = CodePaths(packed_nodes=Fals
         step_grid_same = rays.step_grid[0]
         count = lists.counts[plane, 0]
         if wp.static(batched):  # serial (the tile kernel): what it leaves is at the list's front
-            count = batched_plane(plane, nodes, values, tf, lights, shade, rays, lists)
+            count = batched_plane(plane, nodes, values, grid.gradient_scale, tf, lights, shade, rays, lists)
         for entry in range(wp.max(worker, 0), count, stride):
             s = wp.max(entry, 0)  # max: the compiler drops negative-index wrapping (stride's sign is unknown)
             pixel = int(0)
