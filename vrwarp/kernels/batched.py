@@ -13,8 +13,8 @@ operation is the generic body's, in its order, on Warp's own inline functions, w
 FMA: the image is the same bit for bit.
 
 Taken by (``batched_eligible``): float32, point-sampled physical compositing, trilinear; with normals
-the paper's fused node gradients (vec4 nodes), or no gradient at all (unshaded or ambient-only frames,
-float32 values); any light kinds without shadows, either projection; the opt-in transfer and shading
+the paper's fused node gradients (vec4 nodes, or vec4h with float16 gradient storage and float32
+values), or no gradient at all (unshaded or ambient-only frames, float32 values); any light kinds without shadows, either projection; the opt-in transfer and shading
 tables; no other effect beyond the paper. The frame must also have a non-log, non-constant transfer
 function with 2 or more merged knots (or its baked table), a normal matrix that is a positive multiple
 of the identity, and a whole-number shininess where specular terms are computed; otherwise every entry
