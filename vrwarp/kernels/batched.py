@@ -251,13 +251,13 @@ _LIGHTS = """
         // stage 3, loops over all the batch's lanes in structure-of-arrays form, which the compiler vectorizes: normal
         // (gradient.py shading_normal's common case), ambient, then each light's Phong terms (lighting.py
         // shade_sample), each operation and its order as there; min/max are Warp's (selects)
-        if (!NORMALS)
-            for (int m = 0; m < B; ++m) {{  // shade_sample: c unshaded, else the ambient term only
-                keep[m] = true;
-                out_r[m] = !SHADING ? cr_of[m] : AMBIENT ? shade.ka * (cr_of[m] * lights.ambient_e[0]) : zero;
-                out_g[m] = !SHADING ? cg_of[m] : AMBIENT ? shade.ka * (cg_of[m] * lights.ambient_e[1]) : zero;
-                out_b[m] = !SHADING ? cb_of[m] : AMBIENT ? shade.ka * (cb_of[m] * lights.ambient_e[2]) : zero;
-            }}
+#pragma clang loop vectorize(enable)
+        for (int m = 0; m < B; ++m) {{  // shade_sample: c unshaded, else the ambient term to start from
+            keep[m] = true;
+            out_r[m] = !SHADING ? cr_of[m] : AMBIENT ? shade.ka * (cr_of[m] * lights.ambient_e[0]) : zero;
+            out_g[m] = !SHADING ? cg_of[m] : AMBIENT ? shade.ka * (cg_of[m] * lights.ambient_e[1]) : zero;
+            out_b[m] = !SHADING ? cb_of[m] : AMBIENT ? shade.ka * (cb_of[m] * lights.ambient_e[2]) : zero;
+        }}
 #pragma clang loop vectorize(enable)
         for (int m = 0; m < (NORMALS ? B : 0); ++m) {{
             const f32 gx = qx_of[m], gy = qy_of[m], gz = qz_of[m];
@@ -269,9 +269,6 @@ _LIGHTS = """
             nx[m] = none ? zero : gx * f;
             ny[m] = none ? zero : gy * f;
             nz[m] = none ? zero : gz * f;
-            out_r[m] = AMBIENT ? shade.ka * (cr_of[m] * lights.ambient_e[0]) : zero;
-            out_g[m] = AMBIENT ? shade.ka * (cg_of[m] * lights.ambient_e[1]) : zero;
-            out_b[m] = AMBIENT ? shade.ka * (cb_of[m] * lights.ambient_e[2]) : zero;
         }}
         // one light's E * (kd kd_l c max(N.L, 0) + ks ks_l max(R.V, 0)^n) at every lane (lighting.py phong), from
         // its direction (tl_*) and E (e_*) there, added to sum_* where on_of (a spot light that reaches the lane)

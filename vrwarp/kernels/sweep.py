@@ -570,12 +570,12 @@ def advance_func(dtype, grid_kind: str = GRID_UNIFORM, skip_empty: bool = True, 
                 pixel = wp.max(lists.entrants[wp.max(entrants_start + e, 0)], 0)
                 lists.active[wp.max(active_in + active_in_count + e, 0)] = pixel
                 rays.last_plane[pixel] = rays.plane_range[pixel][1]
-        if wp.static(batched):  # the same loop in batches (batched.py)
+        if wp.static(batched):  # the same loop in batches (batched.py), which gives the plane's counts
             counted = batched_candidates(plane, active_in, active_out, candidates, t_plane, step_same, grid, rays,
                                          cell_visible, lists)
-            n_live = counted[0]
-            n_active = counted[1]
-            candidates = 0
+            lists.counts[plane, 0] = counted[0]
+            lists.counts[plane, 1] = counted[1]
+            return
         for c in range(worker, candidates, stride):
             pixel = int(0)
             # max(., 0): indices the compiler can see are >= 0 need no negative-index wrapping
