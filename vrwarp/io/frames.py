@@ -15,6 +15,7 @@ truncated frame under the final name.
 
 from __future__ import annotations
 
+import contextlib
 import errno
 import hashlib
 import json
@@ -274,6 +275,26 @@ def _fsync_dir(folder: Path) -> None:
         os.close(fd)
 
 
+@contextlib.contextmanager
+def _folder_lock(folder: Path):
+    """An exclusive lock on ``folder`` (flock on the folder itself: no file of its own) while a frame and its
+    sidecar are renamed in. Two renders writing the same frame then leave one writer's pair, not one's frame
+    beside the other's check (their bytes differ: metadata holds each render's time). Where flock is not
+    available (not POSIX) the renames go unlocked."""
+    try:
+        import fcntl
+
+        fd = os.open(folder, os.O_RDONLY)
+    except (ImportError, OSError):
+        yield
+        return
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX)
+        yield
+    finally:
+        os.close(fd)  # releases the lock
+
+
 def _store_verified(path: Path, data: bytes) -> None:
     """Write the frame and its sidecar under temporary names, verify both, rename both into place."""
     tmp, side, side_tmp = temp_name(path), sidecar_name(path), temp_name(sidecar_name(path), "")
@@ -281,8 +302,9 @@ def _store_verified(path: Path, data: bytes) -> None:
     try:
         _write_file(tmp, data)
         _write_file(side_tmp, check)
-        os.replace(tmp, path)
-        os.replace(side_tmp, side)
+        with _folder_lock(path.parent):
+            os.replace(tmp, path)
+            os.replace(side_tmp, side)
         _fsync_dir(path.parent)
     except OSError as exc:
         raise RenderError(f"{path}: write failed: {exc.strerror or exc}; nothing was left under this name") \
