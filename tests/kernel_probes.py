@@ -12,6 +12,7 @@ from vrwarp.kernels.gradient import sample_gradient_func
 from vrwarp.kernels.interp import sample_funcs
 from vrwarp.kernels.keys import EffectSet
 from vrwarp.kernels.lighting import shade_funcs
+from vrwarp.kernels.powers import pow_funcs
 from vrwarp.kernels.types import DTYPES, types_for
 
 
@@ -110,3 +111,20 @@ def light_terms_kernel(effects: EffectSet):
                                         shadow, wp.vec3i(0, 0, 0), vec3(dtype(0.0), dtype(0.0), dtype(0.0)))
 
     return shade_points
+
+
+@functools.cache
+def power_kernel():
+    """The opacity correction's x^y of float32 frames (kernels/powers.py): both widths at once."""
+    pow32, pow64 = pow_funcs()
+
+    @wp.kernel(enable_backward=False, module="unique")
+    def powers(x32: wp.array(dtype=wp.float32), y32: wp.array(dtype=wp.float32), x64: wp.array(dtype=wp.float64),
+               y64: wp.array(dtype=wp.float64),
+               # outputs
+               out32: wp.array(dtype=wp.float32), out64: wp.array(dtype=wp.float64)):
+        s = wp.tid()
+        out32[s] = pow32(x32[s], y32[s])
+        out64[s] = pow64(x64[s], y64[s])
+
+    return powers

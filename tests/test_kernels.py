@@ -8,6 +8,7 @@ import math
 
 import numpy as np
 import pytest
+import warp as wp
 
 import vrwarp as vr
 import device_helpers as dev  # tests/device_helpers.py
@@ -585,3 +586,40 @@ def test_unrolled_search_is_the_loop(precision):
             np.testing.assert_array_equal(got_i[:, 1], got_i[:, 0], err_msg=f"unrolled search, n={n}")
             np.testing.assert_array_equal(got_i[:, 3], got_i[:, 2], err_msg=f"knot interval, n={n}")
             np.testing.assert_array_equal(got_w[:, 1], got_w[:, 0], err_msg=f"knot weight, n={n}")
+
+
+# a few float64 ulps, times 1 + |y ln x|: two Taylor series after exact range reductions, but y ln x itself
+# is rounded to float64, which exp turns into a relative error of |y ln x| ulps (kernels/powers.py)
+POW64_REL_TOL = 2e-14
+
+
+def test_opacity_power_is_correctly_rounded():
+    """The opacity correction's (1 - a)^(LEN / L_ref) of float32 frames (kernels/powers.py, one body for the
+    generic and the batched pass): the float32 power is the correctly rounded x^y (against NumPy's extended
+    precision) at every argument tried, the float64 one is within a few ulps down to 2^-1000 and 0 below;
+    0^y = 0, 1^y = 1, and a power below float32's range is 0 or its subnormal, never NaN."""
+    from kernel_probes import power_kernel
+
+    if np.finfo(np.longdouble).nmant < 60:
+        pytest.skip("needs an extended-precision long double for the reference")
+    rng = np.random.default_rng(3)
+    n = 200_000
+    x = np.concatenate([rng.random(n // 2), 1.0 - rng.random(n // 4) ** 4 * 1e-3, rng.random(n // 4) ** 8,
+                        [0.0, 1.0, 0.5, 1e-30, np.nextafter(np.float32(1.0), np.float32(0.0))]])
+    y = np.concatenate([rng.uniform(0.05, 20.0, x.size - 5), [1.3, 2.7, 1.0, 4.0, 0.7]])
+    x32, y32 = x.astype(np.float32), y.astype(np.float32)
+    out32 = wp.zeros(x.size, dtype=wp.float32, device="cpu")
+    out64 = wp.zeros(x.size, dtype=wp.float64, device="cpu")
+    wp.launch(power_kernel(), dim=x.size, inputs=[wp.array(x32), wp.array(y32), wp.array(x), wp.array(y)],
+              outputs=[out32, out64], device="cpu")
+    got32, got64 = out32.numpy(), out64.numpy()
+    exact32 = np.power(x32.astype(np.longdouble), y32.astype(np.longdouble))
+    np.testing.assert_array_equal(got32, exact32.astype(np.float32))
+    exact64 = np.power(x.astype(np.longdouble), y.astype(np.longdouble))
+    normal = exact64 > 2.0 ** -1000  # below, the power is flushed to 0 (an opaque segment's transparency)
+    rel = np.abs(got64[normal] - exact64[normal]) / exact64[normal]
+    exponent = np.abs(y[normal] * np.log(x[normal]))
+    assert float((rel / (1.0 + exponent)).max()) < POW64_REL_TOL
+    assert np.all(got64[~normal] == 0.0) and np.count_nonzero(~normal) > 0
+    assert got32[-5] == 0.0 and got32[-4] == 1.0 and got64[-5] == 0.0 and got64[-4] == 1.0
+    assert np.all(np.isfinite(got32)) and np.all(np.isfinite(got64))

@@ -27,6 +27,7 @@ import functools
 import warp as wp
 
 from .interp import packed_trilinear_lines
+from .powers import POW_LAMBDA
 from .types import types_for
 
 BATCH = 64  # list entries a batch: enough independent lanes to fill the reorder window, few enough for L1
@@ -464,22 +465,28 @@ _LIGHTS = """
 
 
 _COMPOSITE = """
-        // stage 4: opacity correction (sweep.py corrected_transparency; calls only), then compositing (float64)
+        // stage 4: opacity correction (sweep.py corrected_transparency), then compositing (float64)
         f64 big_a_of[B];
-        for (int m = 0; m < lit; ++m) {{
-            const int b = lane_of[m];
-            const f32 a = lane_a[b];
-            if (TRANSFER_TABLE) {{  // exp(ratio ln(1 - a)), faint media in float64
+        if (TRANSFER_TABLE) {{  // exp(ratio ln(1 - a)), faint media in float64: calls, for the lit lanes only
+            for (int m = 0; m < lit; ++m) {{
+                const int b = lane_of[m];
                 const f32 x = wp::mul(ratio_of[b], lt_of[b]);
-                big_a_of[m] = x > f32(-1e-3) ? wp::exp(f64(x)) : f64(wp::exp(x));
-            }} else if (a > f32(1e-3)) big_a_of[m] = f64(wp::pow(f32(lane_tr[b]), ratio_of[b]));
-            else big_a_of[m] = wp::pow(lane_tr[b], f64(ratio_of[b]));
+                big_a_of[b] = x > f32(-1e-3) ? wp::exp(f64(x)) : f64(wp::exp(x));
+            }}
+        }} else {{  // powers.py vr_pow at every lane (vectorized, no gather): float32 unless the medium is faint
+#pragma clang loop vectorize(enable)
+            for (int b = 0; b < B; ++b) {{
+                const bool coarse = lane_a[b] > f32(1e-3);
+                const f64 tr = lane_tr[b];
+                const f64 p = vr_pow(coarse ? f64(f32(tr)) : tr, f64(ratio_of[b]));
+                big_a_of[b] = coarse ? f64(f32(p)) : p;
+            }}
         }}
         for (int m = 0; m < lit; ++m) {{
             const int b = lane_of[m];
             if (!keep[b]) {{ deferred_lane[b] = true; n_defer += 1; continue; }}
             const int pixel = pixel_all[b];
-            const f64 big_a = big_a_of[m];
+            const f64 big_a = big_a_of[b];
             const f64 t_old = wp::index(rays.transmittance, pixel);
             const v3d i64 = v3d(static_cast<f64>(wp::min(out_r[b], big)), static_cast<f64>(wp::min(out_g[b], big)),
                                 static_cast<f64>(wp::min(out_b[b], big)));  // lighting.py saturate
@@ -511,7 +518,7 @@ def _snippet(record_type: str, orthographic: bool, shading: bool, normals: bool,
                      ("TRANSFER_TABLE", transfer_table), ("SHADING_TABLE", shading_table),
                      ("HALF_NODES", half_nodes)))
     trilinear = packed_trilinear_lines("wp::float32", "nodes", "cell", "u", "q4", corners="corner", half=half_nodes)
-    return "#pragma clang fp contract(off)\n" + flags + "".join(
+    return "#pragma clang fp contract(off)\n" + flags + POW_LAMBDA + "".join(
         (_PRELUDE, _BATCH_START, _NODES, _TRANSFER, _LIGHTS, _COMPOSITE)).format(
         record_type=record_type, BATCH=BATCH, COUNTED_KNOTS=COUNTED_KNOTS, trilinear=trilinear)
 

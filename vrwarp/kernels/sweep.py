@@ -29,6 +29,7 @@ from .gradient import normal_funcs, sample_gradient_func
 from .interp import NANOVDB, sample_funcs, value_dtype, value_funcs
 from .keys import GRID_UNIFORM, CodePaths, EffectSet
 from .lighting import shade_funcs
+from .powers import pow_funcs
 from .preintegrate import preintegrate_funcs
 from .transfer import transfer_funcs
 from .types import DTYPES, finite_func, types_for
@@ -722,6 +723,7 @@ def shade_func(effects: EffectSet, code: CodePaths = CodePaths(packed_nodes=Fals
     sparse = getattr(effects, "value_type", "") == NANOVDB  # a wp.Volume: node gradients found from lookups
     ortho = effects.projection == "orthographic"
     single = dtype is wp.float32
+    pow32, pow64 = pow_funcs()
     blend_sample = blend_sample_func(dtype, blend)
     batched = batched_eligible(effects, code)  # the common entries in batches first (batched.py)
     batched_plane = batched_plane_func(
@@ -1196,9 +1198,11 @@ def shade_func(effects: EffectSet, code: CodePaths = CodePaths(packed_nodes=Fals
                 return wp.exp(wp.float64(x))
             return wp.float64(wp.exp(x))
         if wp.static(single):
-            # float32 is exact enough unless 1 - a sits within a few ulps of 1 (faint media)
+            # float32 is exact enough unless 1 - a sits within a few ulps of 1 (faint media); powers.py's
+            # power, shared with the batched pass
             if a > dtype(1e-3):
-                return wp.float64(wp.pow(dtype(tr), segment_ratio))
+                return wp.float64(pow32(dtype(tr), segment_ratio))
+            return pow64(tr, ratio)
         return wp.pow(tr, ratio)
 
     @wp.func
