@@ -87,14 +87,25 @@ _PRELUDE = """
     const f32* knot_a = tf.merged_a.data;
     const f32* knot_t = tf.merged_t.data;
     const v3* knot_rgb = tf.merged_rgb.data;
+#if defined(__AVX512F__)
+    // with up to 16 knot intervals, each of the 12 knot arrays the transfer stage reads (the value, 1 / width, a,
+    // 1 - a and the colour at an interval's two ends) fits one 16-lane register
+    typedef float vr_v16f __attribute__((vector_size(64)));
+    typedef int vr_v16i __attribute__((vector_size(64)));
+    const bool knots_in_registers = !TRANSFER_TABLE && last <= 15;
+    vr_v16f knot_reg[12] = {{}};
+    if (knots_in_registers)
+        for (int q = 0; q < 16; ++q) {{
+            const int i = wp::min(q, last), i1 = wp::min(i + 1, n_knots - 1);
+            knot_reg[0][q] = knot_x[i]; knot_reg[1][q] = knot_inv[i];
+            knot_reg[2][q] = knot_a[i]; knot_reg[3][q] = knot_a[i1];
+            knot_reg[4][q] = knot_t[i]; knot_reg[5][q] = knot_t[i1];
+            for (int c = 0; c < 3; ++c) {{ knot_reg[6 + c][q] = knot_rgb[i][c]; knot_reg[9 + c][q] = knot_rgb[i1][c]; }}
+        }}
+#endif
     auto probe = [&](int j, f32 v) -> int {{  // search.py probe
         const int c = wp::max(wp::min(j, last), 0);
         return (j <= last ? 1 : 0) & (knot_x[c] <= v ? 1 : 0);
-    }};
-    auto at_knots = [&](const f32* y, int j, f32 w) -> f32 {{  // transfer.py at_knots, j in [0, n - 2]
-        const f32 lo = wp::mul(y[j], wp::sub(one, w));
-        const f32 hi = wp::mul(y[wp::min(j + 1, n_knots - 1)], w);
-        return wp::add(lo, hi);
     }};
 
 """
@@ -220,24 +231,51 @@ _TRANSFER = """
             if (step == 1)
                 for (int b = 0; b < nb; ++b) knot_of[b] = knot_of[b] + probe(knot_of[b] + 1, v_of[b]);
         }}
-        // each lane's interval, weight, opacity and 1 - opacity, without a branch (a = 0 at one lane in five)
-#pragma clang loop vectorize(enable)
-        for (int b = 0; b < B; ++b) {{
-            const int i = wp::max(knot_of[b], 0);
-            knot_of[b] = i;
-            const f32 num = wp::sub(v_of[b], knot_x[i]);
-            const f32 inv = knot_inv[i];
+        // each lane's interval, weight, opacity and 1 - opacity, without a branch (a = 0 at one lane in five), from
+        // the knots' values at the ends of its interval (transfer.py knot_interval and at_knots)
+        auto tf_lane = [&](int b, f32 x, f32 inv, f32 a0, f32 a1, f32 t0, f32 t1, f32 r0, f32 g0, f32 b0, f32 r1,
+                           f32 g1, f32 b1) {{
+            const f32 num = wp::sub(v_of[b], x);
             rare[b] = inv == zero || !(wp::abs(num) <= big);  // knot_interval's division: the generic body's
             const f32 w = wp::clamp(wp::mul(num, inv), zero, one);
-            const f32 a = at_knots(knot_a, i, w);
-            const f64 tr_t = f64(at_knots(knot_t, i, w));  // 1 - a formed in float64 at the knots
+            const f32 w0 = wp::sub(one, w);
+            const f32 a = wp::add(wp::mul(a0, w0), wp::mul(a1, w));
+            const f64 tr_t = f64(wp::add(wp::mul(t0, w0), wp::mul(t1, w)));  // 1 - a formed in float64 at the knots
             lane_a[b] = a;
             lane_tr[b] = a > half ? tr_t : wp::sub(f64(1.0), f64(a));
-            const v3 lo_rgb = knot_rgb[i], hi_rgb = knot_rgb[wp::min(i + 1, n_knots - 1)];  // at_knots of the colours
-            const f32 w0 = wp::sub(one, w);
-            cr_of[b] = wp::add(wp::mul(lo_rgb[0], w0), wp::mul(hi_rgb[0], w));
-            cg_of[b] = wp::add(wp::mul(lo_rgb[1], w0), wp::mul(hi_rgb[1], w));
-            cb_of[b] = wp::add(wp::mul(lo_rgb[2], w0), wp::mul(hi_rgb[2], w));
+            cr_of[b] = wp::add(wp::mul(r0, w0), wp::mul(r1, w));
+            cg_of[b] = wp::add(wp::mul(g0, w0), wp::mul(g1, w));
+            cb_of[b] = wp::add(wp::mul(b0, w0), wp::mul(b1, w));
+        }};
+#if defined(__AVX512F__)
+        if (knots_in_registers) {{  // the knots' values by a permute of the registers above, 16 lanes at a time
+            f32 at_lo[12][B];
+            for (int b0 = 0; b0 < B; b0 += 16) {{
+                vr_v16i i16;
+                __builtin_memcpy(&i16, knot_of + b0, sizeof(i16));
+                i16 = __builtin_elementwise_max(i16, vr_v16i{{}});
+                __builtin_memcpy(knot_of + b0, &i16, sizeof(i16));
+                for (int q = 0; q < 12; ++q) {{
+                    const vr_v16f got = __builtin_ia32_permvarsf512(knot_reg[q], i16);
+                    __builtin_memcpy(&at_lo[q][b0], &got, sizeof(got));
+                }}
+            }}
+#pragma clang loop vectorize(enable)
+            for (int b = 0; b < B; ++b)
+                tf_lane(b, at_lo[0][b], at_lo[1][b], at_lo[2][b], at_lo[3][b], at_lo[4][b], at_lo[5][b], at_lo[6][b],
+                        at_lo[7][b], at_lo[8][b], at_lo[9][b], at_lo[10][b], at_lo[11][b]);
+        }} else
+#endif
+        {{
+#pragma clang loop vectorize(enable)
+        for (int b = 0; b < B; ++b) {{  // the knots' values gathered
+            const int i = wp::max(knot_of[b], 0);
+            const int i1 = wp::min(i + 1, n_knots - 1);
+            knot_of[b] = i;
+            const v3 lo_rgb = knot_rgb[i], hi_rgb = knot_rgb[i1];
+            tf_lane(b, knot_x[i], knot_inv[i], knot_a[i], knot_a[i1], knot_t[i], knot_t[i1], lo_rgb[0], lo_rgb[1],
+                    lo_rgb[2], hi_rgb[0], hi_rgb[1], hi_rgb[2]);
+        }}
         }}
         }}
         int lane_of[B];  // the lit lanes (a > 0), compacted without a branch
