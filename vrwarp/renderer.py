@@ -14,6 +14,7 @@ Images do not depend on which Renderer renders them, nor on what it rendered bef
 from __future__ import annotations
 
 import dataclasses
+import math
 import threading
 import time
 import warnings
@@ -277,7 +278,9 @@ class Renderer:
 
 
 SATURATED_SHARE = 0.5  # of the covered pixels with a channel at 1 or more: "mostly saturated"
-EXPOSURE_PIXELS = 16384  # pixels the saturation share is estimated from (a regular subsample)
+# pixels the saturation share is estimated from (a regular subsample: +-1.6 % at 2 sigma around the 50 % it is
+# checked against, for ~0.05 ms a frame; every pixel of a 250^2 frame took 0.3 ms, 4 % of a two-thread frame)
+EXPOSURE_PIXELS = 4096
 
 
 def _checked(scene, settings, what: str) -> RenderSettings:
@@ -302,7 +305,7 @@ def _check_exposure(image: np.ndarray, scene: Scene, settings: RenderSettings) -
             _warn("the frame is empty: no sample of the volume in view has a non-zero opacity (check the "
                   "transfer function's opacities against the data's values, and the camera)", EmptyFrameWarning)
         return
-    step = max(1, int(np.sqrt(image.shape[0] * image.shape[1] / EXPOSURE_PIXELS)))
+    step = max(1, math.ceil(math.sqrt(image.shape[0] * image.shape[1] / EXPOSURE_PIXELS)))
     sample = image[::step, ::step]  # a share, not a count: a regular subsample of the pixels will do
     covered = sample[..., 3] > 1e-3
     n = int(np.count_nonzero(covered))
