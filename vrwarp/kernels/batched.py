@@ -621,6 +621,98 @@ _CANDIDATES = """
     for (int b = 0; b < B; ++b) {{ sx[b] = step[0]; sy[b] = step[1]; sz[b] = step[2]; }}
     bool alive[B] = {{}}, listed_of[B] = {{}};
     int at[B] = {{}}, listed[B];
+#if defined(__AVX512F__)
+    // AVX-512: 16 candidates a step as explicit vectors: the loads as gathers, the sample point, cell and fractions
+    // as below (the same operations in the same order, no contraction), the visibility byte from a gathered
+    // 32-bit word, and both compactions by compress and a masked store (no branch, no scalar loop but the
+    // records' own writes)
+    const int vis_last_word = (cell_visible.shape[0] - 1) * s0 + (cell_visible.shape[1] - 1) * s1
+                              + (cell_visible.shape[2] - 1) * s2 - 3;  // the last 32-bit word a cell's byte is in
+    if (vis_last_word >= 0 && s0 >= 0 && s1 >= 0 && s2 >= 0) {{
+#pragma clang fp contract(off)
+        typedef int vi16 __attribute__((vector_size(64)));
+        typedef float vf16 __attribute__((vector_size(64)));
+        typedef bool vb16 __attribute__((ext_vector_type(16)));
+        const f32* origin_f = (const f32*)rays.origin_grid.data;  // v3: 3 packed floats
+        const f32* steps_f = (const f32*)rays.step_grid.data;
+        const vi16 zero_i = {{}}, plane_v = zero_i + plane, top_i_v = zero_i + top_i, top_j_v = zero_i + top_j;
+        const vi16 top_k_v = zero_i + top_k, last_word_v = zero_i + vis_last_word;
+        const vf16 zero_f = {{}}, one_f = zero_f + one, t_v = zero_f + t_plane;
+        auto mask_of = [](vi16 x) -> unsigned short {{ return __builtin_bit_cast(unsigned short, __builtin_convertvector(x, vb16)); }};
+        auto clamp01 = [&](vf16 x) -> vf16 {{  // wp::clamp(x, 0, 1) = fmin(fmax(0, x), 1), as selects (a NaN gives 0)
+            const vf16 lo_x = x > zero_f ? x : zero_f;
+            return lo_x < one_f ? lo_x : one_f;
+        }};
+        auto cell_axis = [&](vf16 o, vf16 st, f32 lo_a, f32 inv_a, vi16 top, vi16& cell, vf16& frac) {{
+            const vf16 tp = t_v * st;  // interp.py sample_point: o + t step
+            const vf16 pt = o + tp;
+            const vf16 d = pt - lo_a;
+            const vf16 f = d * inv_a;
+            const vi16 fl = __builtin_convertvector(__builtin_elementwise_floor(f), vi16);
+            const vi16 capped = fl < top ? fl : top;
+            cell = capped > zero_i ? capped : zero_i;
+            frac = clamp01(f - __builtin_convertvector(cell, vf16));
+        }};
+        for (int c0 = 0; c0 < candidates; c0 += 16) {{
+            const int ng = candidates - c0 < 16 ? candidates - c0 : 16;
+            const unsigned short in_batch = static_cast<unsigned short>(ng == 16 ? 0xffffu : (1u << ng) - 1u);
+            vi16 pixel = __builtin_ia32_loaddqusi512_mask(active + active_in + c0, zero_i, in_batch);
+            pixel = pixel > zero_i ? pixel : zero_i;  // wp::max(., 0)
+            const vi16 lp = __builtin_ia32_gathersiv16si(zero_i, last_plane, pixel, in_batch, 4);
+            const unsigned short alive_m = in_batch & mask_of(lp >= plane_v);  // else done for good
+            const vi16 at3 = pixel * 3;
+            const vf16 ox = __builtin_ia32_gathersiv16sf(zero_f, origin_f, at3, in_batch, 4);
+            const vf16 oy = __builtin_ia32_gathersiv16sf(zero_f, origin_f + 1, at3, in_batch, 4);
+            const vf16 oz = __builtin_ia32_gathersiv16sf(zero_f, origin_f + 2, at3, in_batch, 4);
+            vf16 sx = zero_f + step[0], sy = zero_f + step[1], sz = zero_f + step[2];
+            if (!ORTHOGRAPHIC) {{
+                sx = __builtin_ia32_gathersiv16sf(zero_f, steps_f, at3, in_batch, 4);
+                sy = __builtin_ia32_gathersiv16sf(zero_f, steps_f + 1, at3, in_batch, 4);
+                sz = __builtin_ia32_gathersiv16sf(zero_f, steps_f + 2, at3, in_batch, 4);
+            }}
+            vi16 ci, cj, ck;
+            vf16 fu, fv, fw;
+            cell_axis(ox, sx, lo[0], inv[0], top_i_v, ci, fu);
+            cell_axis(oy, sy, lo[1], inv[1], top_j_v, cj, fv);
+            cell_axis(oz, sz, lo[2], inv[2], top_k_v, ck, fw);
+            const vi16 at = ci * s0 + cj * s1 + ck * s2;
+            const vi16 w = at < last_word_v ? at : last_word_v;
+            const vi16 word = __builtin_ia32_gathersiv16si(zero_i, visible, w, alive_m, 1);
+            const vi16 byte = (word >> ((at - w) * 8)) & 0xff;  // (little-endian; an arithmetic shift, masked)
+            const unsigned short listed_m = alive_m & mask_of(byte != zero_i);
+            // the active list: the alive lanes' pixels, in order
+            const int n_alive = __builtin_popcount(alive_m);
+            __builtin_ia32_storedqusi512_mask(active_w + active_out + n_active,
+                                              __builtin_ia32_compresssi512_mask(pixel, zero_i, alive_m),
+                                              static_cast<unsigned short>((1u << n_alive) - 1u));
+            n_active += n_alive;
+            // the listed lanes' records, in order
+            const int n_listed = __builtin_popcount(listed_m);
+            if (n_listed > 0) {{
+                int p_l[16], i_l[16], j_l[16], k_l[16];
+                f32 u_l[16], v_l[16], w_l[16];
+                const vi16 cp = __builtin_ia32_compresssi512_mask(pixel, zero_i, listed_m);
+                const vi16 cci = __builtin_ia32_compresssi512_mask(ci, zero_i, listed_m);
+                const vi16 ccj = __builtin_ia32_compresssi512_mask(cj, zero_i, listed_m);
+                const vi16 cck = __builtin_ia32_compresssi512_mask(ck, zero_i, listed_m);
+                const vf16 cu = __builtin_ia32_compresssf512_mask(fu, zero_f, listed_m);
+                const vf16 cv = __builtin_ia32_compresssf512_mask(fv, zero_f, listed_m);
+                const vf16 cw = __builtin_ia32_compresssf512_mask(fw, zero_f, listed_m);
+                __builtin_memcpy(p_l, &cp, 64); __builtin_memcpy(i_l, &cci, 64); __builtin_memcpy(j_l, &ccj, 64);
+                __builtin_memcpy(k_l, &cck, 64); __builtin_memcpy(u_l, &cu, 64); __builtin_memcpy(v_l, &cv, 64);
+                __builtin_memcpy(w_l, &cw, 64);
+                for (int m = 0; m < n_listed; ++m) {{
+                    {record_type}& entry = live[n_live + m];
+                    entry.pixel = p_l[m];
+                    entry.cell = wp::vec_t<3, int>(i_l[m], j_l[m], k_l[m]);
+                    entry.fraction = v3(u_l[m], v_l[m], w_l[m]);
+                }}
+                n_live += n_listed;
+            }}
+        }}
+        return wp::vec_t<2, int>(n_live, n_active);
+    }}
+#endif
     for (int c0 = 0; c0 < candidates; c0 += B) {{
         const int nb = candidates - c0 < B ? candidates - c0 : B;
         for (int b = 0; b < nb; ++b) {{  // the lanes' pixels and origins (loads)
