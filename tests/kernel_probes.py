@@ -12,7 +12,7 @@ from vrwarp.kernels.gradient import sample_gradient_func
 from vrwarp.kernels.interp import sample_funcs
 from vrwarp.kernels.keys import EffectSet
 from vrwarp.kernels.lighting import shade_funcs
-from vrwarp.kernels.powers import pow_funcs
+from vrwarp.kernels.powers import exp_funcs, pow_funcs
 from vrwarp.kernels.types import DTYPES, types_for
 
 
@@ -128,3 +128,19 @@ def power_kernel():
         out64[s] = pow64(x64[s], y64[s])
 
     return powers
+
+
+@functools.cache
+def exp_kernel():
+    """The transfer table's exp(ratio ln(1 - a)) of float32 frames (kernels/powers.py): both widths at once."""
+    exp32, exp64 = exp_funcs()
+
+    @wp.kernel(enable_backward=False, module="unique")
+    def exps(x32: wp.array(dtype=wp.float32), x64: wp.array(dtype=wp.float64),
+             # outputs
+             out32: wp.array(dtype=wp.float32), out64: wp.array(dtype=wp.float64)):
+        s = wp.tid()
+        out32[s] = exp32(x32[s])
+        out64[s] = exp64(x64[s])
+
+    return exps

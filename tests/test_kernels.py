@@ -623,3 +623,25 @@ def test_opacity_power_is_correctly_rounded():
     assert np.all(got64[~normal] == 0.0) and np.count_nonzero(~normal) > 0
     assert got32[-5] == 0.0 and got32[-4] == 1.0 and got64[-5] == 0.0 and got64[-4] == 1.0
     assert np.all(np.isfinite(got32)) and np.all(np.isfinite(got64))
+
+
+def test_table_exp_is_correctly_rounded():
+    """The transfer table's exp(ratio ln(1 - a)) of float32 frames (kernels/powers.py vr_exp, shared by the
+    generic and the batched pass): float32 correctly rounded (against extended precision) at every argument
+    tried in [-100, 0], float64 within POW64_REL_TOL of it (|x| < 1e-3, the faint media it serves, and
+    beyond), 0 below -693 and at -inf."""
+    from kernel_probes import exp_kernel
+
+    if np.finfo(np.longdouble).nmant < 60:
+        pytest.skip("needs an extended-precision long double for the reference")
+    rng = np.random.default_rng(5)
+    x = np.concatenate([-rng.random(100_000) * 100.0, -rng.random(50_000) * 1e-3, [0.0, -1e-30, -700.0, -np.inf]])
+    x32 = x.astype(np.float32)
+    out32 = wp.zeros(x.size, dtype=wp.float32, device="cpu")
+    out64 = wp.zeros(x.size, dtype=wp.float64, device="cpu")
+    wp.launch(exp_kernel(), dim=x.size, inputs=[wp.array(x32), wp.array(x)], outputs=[out32, out64], device="cpu")
+    got32, got64 = out32.numpy(), out64.numpy()
+    np.testing.assert_array_equal(got32[:-2], np.exp(x32[:-2].astype(np.longdouble)).astype(np.float32))
+    exact64 = np.exp(x[:-2].astype(np.longdouble))
+    assert float((np.abs(got64[:-2] - exact64) / exact64).max()) < POW64_REL_TOL
+    assert got32[-4] == 1.0 and got64[-4] == 1.0 and got64[-2] == 0.0 and got64[-1] == 0.0 and got32[-1] == 0.0

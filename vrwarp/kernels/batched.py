@@ -505,11 +505,12 @@ _LIGHTS = """
 _COMPOSITE = """
         // stage 4: opacity correction (sweep.py corrected_transparency), then compositing (float64)
         f64 big_a_of[B];
-        if (TRANSFER_TABLE) {{  // exp(ratio ln(1 - a)), faint media in float64: calls, for the lit lanes only
-            for (int m = 0; m < lit; ++m) {{
-                const int b = lane_of[m];
+        if (TRANSFER_TABLE) {{  // powers.py vr_exp(ratio ln(1 - a)) at every lane (vectorized): float32 unless faint
+#pragma clang loop vectorize(enable)
+            for (int b = 0; b < B; ++b) {{
                 const f32 x = wp::mul(ratio_of[b], lt_of[b]);
-                big_a_of[b] = x > f32(-1e-3) ? wp::exp(f64(x)) : f64(wp::exp(x));
+                const f64 e = vr_exp(f64(x));
+                big_a_of[b] = x > f32(-1e-3) ? e : f64(static_cast<f32>(e));
             }}
         }} else {{  // powers.py vr_pow at every lane (vectorized, no gather): float32 unless the medium is faint
 #pragma clang loop vectorize(enable)

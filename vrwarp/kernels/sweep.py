@@ -29,7 +29,7 @@ from .gradient import normal_funcs, sample_gradient_func
 from .interp import NANOVDB, sample_funcs, value_dtype, value_funcs
 from .keys import GRID_UNIFORM, CodePaths, EffectSet
 from .lighting import shade_funcs
-from .powers import pow_funcs
+from .powers import exp_funcs, pow_funcs
 from .preintegrate import preintegrate_funcs
 from .transfer import transfer_funcs
 from .types import DTYPES, finite_func, types_for
@@ -724,6 +724,7 @@ def shade_func(effects: EffectSet, code: CodePaths = CodePaths(packed_nodes=Fals
     ortho = effects.projection == "orthographic"
     single = dtype is wp.float32
     pow32, pow64 = pow_funcs()
+    exp32, exp64 = exp_funcs()
     blend_sample = blend_sample_func(dtype, blend)
     batched = batched_eligible(effects, code)  # the common entries in batches first (batched.py)
     batched_plane = batched_plane_func(
@@ -1194,9 +1195,11 @@ def shade_func(effects: EffectSet, code: CodePaths = CodePaths(packed_nodes=Fals
         """A = (1 - a)^(LEN / L_ref) (rendering model §4); from the table's ln(1 - a), exp(ratio ln(1 - a))."""
         if wp.static(transfer_table):
             x = segment_ratio * lt
-            if x > dtype(-1e-3):  # faint media in float64, as below
-                return wp.exp(wp.float64(x))
-            return wp.float64(wp.exp(x))
+            if wp.static(single):  # powers.py's exp, shared with the batched pass
+                if x > dtype(-1e-3):  # faint media in float64, as below
+                    return exp64(wp.float64(x))
+                return wp.float64(exp32(dtype(x)))
+            return wp.exp(wp.float64(x))
         if wp.static(single):
             # float32 is exact enough unless 1 - a sits within a few ulps of 1 (faint media); powers.py's
             # power, shared with the batched pass
