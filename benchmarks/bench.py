@@ -140,6 +140,7 @@ def suite_levers(frames: int) -> list[dict]:
         "list work not in batches (the generic per-sample body)": (full, {"batched_shading": False}),
         "process 2's candidates not in batches": (full, {"batched_candidates": False}),
         "neither in batches": (full, {"batched_shading": False, "batched_candidates": False}),
+        "batches without explicit AVX-512 vectors (the portable loops)": (full, {"avx512": False}),
         "vec4 node trilinear not packed (and so no batches)": (full, {"packed_nodes": False}),
         "knot search as a loop (not unrolled)": (full, {"unrolled_search": False}),
         "live list as three arrays, not records (and so no batches)": (full, {"packed_list": False}),

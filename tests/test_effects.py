@@ -202,6 +202,21 @@ def test_batched_levers_change_nothing(lever, knots, lights, threads):
     assert np.array_equal(img, _render_without(lever, scene, st))
 
 
+@pytest.mark.parametrize("camera", ["orthographic", "perspective"])
+def test_avx512_vectors_change_nothing(camera):
+    """CodePaths.avx512 (the batches' explicit AVX-512 vectors: the knots in registers, process 2's candidates
+    16 at a time with compress and masked stores) gives the portable loops' image bit for bit. On a CPU without
+    AVX-512 both renders take the portable loops."""
+    scene = _batched_scene(5, [vr.AmbientLight(intensity=0.7), vr.DirectionalLight((-1, -1, -1)),
+                               vr.PointLight((1.5, 1.8, 1.2), intensity=3)])
+    if camera == "perspective":
+        scene = scene.replace(camera=vr.Camera.look_at((3.0, 2.2, 4.0), (0.7, 0.6, 0.8)))
+    st = vr.RenderSettings(width=37, height=29, samples_per_ray=45)  # 37 * 29 pixels: a short last lane group
+    img = vr.render(scene, st)
+    assert img[..., 3].max() > 0.5 and np.all(np.isfinite(img))
+    assert np.array_equal(img, _render_without("avx512", scene, st))
+
+
 @pytest.mark.parametrize("shading", ["unshaded", "ambient only"])
 def test_batched_shading_without_normals(shading):
     """Without normals (emission-absorption, or ambient light only) the batched pass reads the values, not the

@@ -21,10 +21,11 @@ class Levers:
     packed_list: bool = True  # the live list as one array of (pixel, cell, fraction) records
     batched_shading: bool = True  # CPU tile kernel: the plane's list work in batches of short stages
     batched_candidates: bool = True  # CPU tile kernel: process 2's candidates in batches, without a branch
+    avx512: bool = True  # batches: explicit AVX-512 vectors where the CPU has them (else the portable loops)
 
     def code_paths(self):
         from ..kernels.keys import CodePaths  # keys imports no Warp
 
         return CodePaths(packed_nodes=self.packed_nodes, unrolled_search=self.unrolled_search,
                          packed_list=self.packed_list, batched_shading=self.batched_shading,
-                         batched_candidates=self.batched_candidates)
+                         batched_candidates=self.batched_candidates, avx512=self.avx512)

@@ -92,7 +92,7 @@ _PRELUDE = """
     // 1 - a and the colour at an interval's two ends) fits one 16-lane register
     typedef float vr_v16f __attribute__((vector_size(64)));
     typedef int vr_v16i __attribute__((vector_size(64)));
-    const bool knots_in_registers = !TRANSFER_TABLE && last <= 15;
+    const bool knots_in_registers = AVX512 && !TRANSFER_TABLE && last <= 15;
     vr_v16f knot_reg[12] = {{}};
     if (knots_in_registers)
         for (int q = 0; q < 16; ++q) {{
@@ -547,7 +547,7 @@ _COMPOSITE = """
 
 def _snippet(record_type: str, orthographic: bool, shading: bool, normals: bool, ambient: bool, directional: bool,
              point: bool, spot: bool, diffuse: bool, specular: bool, transfer_table: bool, shading_table: bool,
-             half_nodes: bool = False) -> str:
+             half_nodes: bool = False, avx512: bool = True) -> str:
     """C++ of the batched pass (``record_type``: the C++ name of types.LiveEntry); the light terms that exist
     in the variant are compile-time constants."""
     flags = "".join(f"    constexpr bool {name} = {'true' if on else 'false'};\n" for name, on in
@@ -555,7 +555,7 @@ def _snippet(record_type: str, orthographic: bool, shading: bool, normals: bool,
                      ("AMBIENT", ambient), ("DIRECTIONAL", directional),
                      ("POINT", point), ("SPOT", spot), ("DIFFUSE", diffuse), ("SPECULAR", specular),
                      ("TRANSFER_TABLE", transfer_table), ("SHADING_TABLE", shading_table),
-                     ("HALF_NODES", half_nodes)))
+                     ("HALF_NODES", half_nodes), ("AVX512", avx512)))
     trilinear = packed_trilinear_lines("wp::float32", "nodes", "cell", "u", "q4", corners="corner", half=half_nodes)
     return "#pragma clang fp contract(off)\n" + flags + POW_LAMBDA + "".join(
         (_PRELUDE, _BATCH_START, _NODES, _TRANSFER, _LIGHTS, _COMPOSITE)).format(
@@ -565,7 +565,7 @@ def _snippet(record_type: str, orthographic: bool, shading: bool, normals: bool,
 @functools.cache
 def batched_plane_func(dtype, value_t, orthographic: bool, shading: bool, normals: bool, ambient: bool,
                        directional: bool, point: bool, spot: bool, diffuse: bool, specular: bool,
-                       transfer_table: bool = False, shading_table: bool = False, node_t=None):
+                       transfer_table: bool = False, shading_table: bool = False, node_t=None, avx512: bool = True):
     """``batched_plane(plane, nodes, values, gradient_scale, tf, lights, shade, rays, lists) -> int`` (``values``
     of type ``value_t``, read without normals or with float16 node gradients, when it is float32; ``node_t``:
     the nodes' type, the precision's vec4 or vec4h for RenderSettings.gradient_storage="float16", whose
@@ -576,7 +576,7 @@ def batched_plane_func(dtype, value_t, orthographic: bool, shading: bool, normal
     node_t = T.vec4 if node_t is None else node_t
 
     @wp.func_native(_snippet(T.LiveEntry.native_name, orthographic, shading, normals, ambient, directional, point,
-                             spot, diffuse, specular, transfer_table, shading_table, node_t is wp.vec4h))
+                             spot, diffuse, specular, transfer_table, shading_table, node_t is wp.vec4h, avx512))
     def batched_plane(plane: int, nodes: wp.array3d(dtype=node_t), values: wp.array3d(dtype=value_t),
                       gradient_scale: dtype, tf: T.TransferArg, lights: T.LightsArg, shade: T.ShadeArg, rays: T.RayArg,
                       lists: T.ListArg) -> int:
@@ -596,7 +596,7 @@ def candidates_eligible(grid_kind: str, skip_empty: bool, segments: bool, blend:
 
 
 _CANDIDATES = """
-    constexpr bool ORTHOGRAPHIC = {orthographic};
+    constexpr bool ORTHOGRAPHIC = {orthographic}, AVX512 = {avx512};
     typedef wp::float32 f32;
     typedef wp::vec_t<3, f32> v3;
     constexpr int B = {BATCH};
@@ -629,7 +629,7 @@ _CANDIDATES = """
     // records' own writes)
     const int vis_last_word = (cell_visible.shape[0] - 1) * s0 + (cell_visible.shape[1] - 1) * s1
                               + (cell_visible.shape[2] - 1) * s2 - 3;  // the last 32-bit word a cell's byte is in
-    if (vis_last_word >= 0 && s0 >= 0 && s1 >= 0 && s2 >= 0) {{
+    if (AVX512 && vis_last_word >= 0 && s0 >= 0 && s1 >= 0 && s2 >= 0) {{
 #pragma clang fp contract(off)
         typedef int vi16 __attribute__((vector_size(64)));
         typedef float vf16 __attribute__((vector_size(64)));
@@ -771,7 +771,7 @@ _CANDIDATES = """
 
 
 @functools.cache
-def batched_candidates_func(dtype, orthographic: bool):
+def batched_candidates_func(dtype, orthographic: bool, avx512: bool = True):
     """``batched_candidates(plane, active_in, active_out, candidates, t_plane, step, grid, rays, cell_visible,
     lists) -> (live, active)``: process 2's candidate loop for sweep.advance_func's serial variant on a uniform
     grid, in batches without a data-dependent branch (a cell shows at 4 candidates in 10 on the paper's
@@ -780,7 +780,8 @@ def batched_candidates_func(dtype, orthographic: bool):
     T = types_for(dtype)
 
     @wp.func_native(_CANDIDATES.format(BATCH=BATCH, record_type=T.LiveEntry.native_name,
-                                       orthographic='true' if orthographic else 'false'))
+                                       orthographic='true' if orthographic else 'false',
+                                       avx512='true' if avx512 else 'false'))
     def batched_candidates(plane: int, active_in: int, active_out: int, candidates: int, t_plane: dtype,
                            step: T.vec3, grid: T.GridArg, rays: T.RayArg, cell_visible: wp.array3d(dtype=wp.uint8),
                            lists: T.ListArg) -> wp.vec2i:

@@ -36,6 +36,7 @@ class CodePaths:
     packed_list: bool = True  # the live list as one array of (pixel, cell, fraction) records (types.LiveEntry)
     batched_shading: bool = True  # CPU tile kernel: the plane's list work in batches of short stages (batched.py)
     batched_candidates: bool = True  # CPU tile kernel: process 2's candidates in batches, without a branch
+    avx512: bool = True  # batches: explicit AVX-512 vectors where the CPU has them (knots in registers, candidates)
 
 
 @dataclass(frozen=True)

@@ -503,7 +503,7 @@ def advance_func(dtype, grid_kind: str = GRID_UNIFORM, skip_empty: bool = True, 
     blend_sample = blend_sample_func(dtype, blend)
     batched = dtype is wp.float32 and candidates_eligible(grid_kind, skip_empty, segments, blend, fused_blend,
                                                           value_type, serial, code)
-    batched_candidates = batched_candidates_func(dtype, orthographic) if batched else None
+    batched_candidates = batched_candidates_func(dtype, orthographic, code.avx512) if batched else None
 
     @wp.func
     def segment_empty(rays: T.RayArg, pixel: int, plane: int, cell: wp.vec3i, hidden: bool,
@@ -730,7 +730,7 @@ def shade_func(effects: EffectSet, code: CodePaths = CodePaths(packed_nodes=Fals
     batched_plane = batched_plane_func(
         dtype, value_t, ortho, effects.shading, normals, effects.ambient, effects.directional, effects.point,
         effects.spot, effects.diffuse, effects.specular, transfer_table,
-        effects.directional and getattr(effects, "shading_table", False), node_t) if batched else None
+        effects.directional and getattr(effects, "shading_table", False), node_t, code.avx512) if batched else None
 
     @wp.func
     def end_ray(rays: T.RayArg, pixel: int, plane: int):
