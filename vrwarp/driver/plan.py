@@ -133,7 +133,8 @@ def split_tiles(width: int, height: int, settings: RenderSettings, pixel_bytes: 
     without extra tiles; G grows until the tiles the threads hold at once fit ``max_memory``.
     Without a budget, a frame whose row groups would hold over 16 MB of state each is cut into
     bands of adjacent rows (about 4.5 MB each) instead, and one whose row groups would take over
-    SAMPLES_PER_TILE_MAX samples into tiles of at most that many (so Ctrl-C is seen between them).
+    SAMPLES_PER_TILE_MAX samples into bands of at most that many (so Ctrl-C is seen between them) and
+    at most 4.5 MB.
     """
     tile_size = getattr(settings, "tile_size", None)
     if tile_size is not None:
@@ -150,7 +151,9 @@ def split_tiles(width: int, height: int, settings: RenderSettings, pixel_bytes: 
         if width * planes > SAMPLES_PER_TILE_MAX:
             cols = max(1, SAMPLES_PER_TILE_MAX // planes)
             return [Tile(y, 1, 1, x, min(cols, width - x)) for y in range(height) for x in range(0, width, cols)]
-        rows = max(1, SAMPLES_PER_TILE_MAX // (width * planes))
+        # and of at most _BAND_BYTES of state, as the bands below: the queue then evens out the threads
+        # (1024^2 at 256 samples a ray: 0.67x of 256-row tiles; 4096^2 at 72: 0.62x of 227-row tiles)
+        rows = max(1, min(SAMPLES_PER_TILE_MAX // (width * planes), _BAND_BYTES // (width * pixel_bytes)))
         return [Tile(y, 1, min(rows, height - y), 0, width) for y in range(0, height, rows)]
     if budget is None and width * -(-height // groups) * pixel_bytes > _BANDS_FROM_BYTES:
         # a big frame: bands of adjacent rows whose state stays in cache, taken from a queue
