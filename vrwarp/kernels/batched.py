@@ -608,6 +608,12 @@ _CANDIDATES = """
     const v3* origin = rays.origin_grid.data;
     const v3* steps = rays.step_grid.data;
     {record_type}* live = lists.live_entry.data;
+    auto write_record = [&](int slot, int pixel, int i, int j, int k, f32 u, f32 v, f32 w) {{  // a listed sample
+        {record_type}& entry = live[slot];
+        entry.pixel = pixel;
+        entry.cell = wp::vec_t<3, int>(i, j, k);
+        entry.fraction = v3(u, v, w);
+    }};
     const char* visible = (const char*)cell_visible.data;
     // byte offsets in 32 bits (one vector multiply a lane): the visibility array is far below 2 GB
     const int s0 = static_cast<int>(cell_visible.strides[0]), s1 = static_cast<int>(cell_visible.strides[1]);
@@ -702,12 +708,8 @@ _CANDIDATES = """
                 __builtin_memcpy(p_l, &cp, 64); __builtin_memcpy(i_l, &cci, 64); __builtin_memcpy(j_l, &ccj, 64);
                 __builtin_memcpy(k_l, &cck, 64); __builtin_memcpy(u_l, &cu, 64); __builtin_memcpy(v_l, &cv, 64);
                 __builtin_memcpy(w_l, &cw, 64);
-                for (int m = 0; m < n_listed; ++m) {{
-                    {record_type}& entry = live[n_live + m];
-                    entry.pixel = p_l[m];
-                    entry.cell = wp::vec_t<3, int>(i_l[m], j_l[m], k_l[m]);
-                    entry.fraction = v3(u_l[m], v_l[m], w_l[m]);
-                }}
+                for (int m = 0; m < n_listed; ++m)
+                    write_record(n_live + m, p_l[m], i_l[m], j_l[m], k_l[m], u_l[m], v_l[m], w_l[m]);
                 n_live += n_listed;
             }}
         }}
@@ -759,10 +761,7 @@ _CANDIDATES = """
         }}
         for (int m = 0; m < n_listed; ++m) {{
             const int b = listed[m];
-            {record_type}& entry = live[n_live + m];
-            entry.pixel = pixel_of[b];
-            entry.cell = wp::vec_t<3, int>(ci[b], cj[b], ck[b]);
-            entry.fraction = v3(fu[b], fv[b], fw[b]);
+            write_record(n_live + m, pixel_of[b], ci[b], cj[b], ck[b], fu[b], fv[b], fw[b]);
         }}
         n_live += n_listed;
     }}
