@@ -12,7 +12,7 @@ from vrwarp.kernels.gradient import sample_gradient_func
 from vrwarp.kernels.interp import sample_funcs
 from vrwarp.kernels.keys import EffectSet
 from vrwarp.kernels.lighting import shade_funcs
-from vrwarp.kernels.powers import exp_funcs, pow_funcs
+from vrwarp.kernels.powers import acos_func, exp_funcs, pow_funcs
 from vrwarp.kernels.types import DTYPES, types_for
 
 
@@ -144,3 +144,18 @@ def exp_kernel():
         out64[s] = exp64(x64[s])
 
     return exps
+
+
+@functools.cache
+def acos_kernel():
+    """A spot light's soft-edge angle of float32 frames (kernels/powers.py vr_acos)."""
+    acos32 = acos_func()
+
+    @wp.kernel(enable_backward=False, module="unique")
+    def acoses(x32: wp.array(dtype=wp.float32),
+               # outputs
+               out32: wp.array(dtype=wp.float32)):
+        s = wp.tid()
+        out32[s] = acos32(x32[s])
+
+    return acoses

@@ -625,6 +625,24 @@ def test_opacity_power_is_correctly_rounded():
     assert np.all(np.isfinite(got32)) and np.all(np.isfinite(got64))
 
 
+def test_spot_acos_is_correctly_rounded():
+    """A spot light's angle in its soft edge (kernels/powers.py vr_acos, shared by the generic and the batched
+    pass): the correctly rounded float32 arccos (against extended precision) at every argument tried in
+    [-1, 1], the ends and |x| = 1/2 (where the reduction switches) included."""
+    from kernel_probes import acos_kernel
+
+    if np.finfo(np.longdouble).nmant < 60:
+        pytest.skip("needs an extended-precision long double for the reference")
+    rng = np.random.default_rng(7)
+    half = np.float32(0.5)
+    x32 = np.concatenate([rng.uniform(-1.0, 1.0, 200_000), 1.0 - rng.random(20_000) ** 3, rng.random(20_000) ** 3 - 1.0,
+                          [-1.0, 1.0, 0.0, -0.0, half, -half, np.nextafter(half, np.float32(1)),
+                           np.nextafter(half, np.float32(0))]]).astype(np.float32)
+    out32 = wp.zeros(x32.size, dtype=wp.float32, device="cpu")
+    wp.launch(acos_kernel(), dim=x32.size, inputs=[wp.array(x32)], outputs=[out32], device="cpu")
+    np.testing.assert_array_equal(out32.numpy(), np.arccos(x32.astype(np.longdouble)).astype(np.float32))
+
+
 def test_table_exp_is_correctly_rounded():
     """The transfer table's exp(ratio ln(1 - a)) of float32 frames (kernels/powers.py vr_exp, shared by the
     generic and the batched pass): float32 correctly rounded (against extended precision) at every argument

@@ -27,7 +27,7 @@ import functools
 import warp as wp
 
 from .interp import packed_trilinear_lines
-from .powers import POW_LAMBDA
+from .powers import ACOS_LAMBDA, POW_LAMBDA
 from .types import types_for
 
 BATCH = 64  # list entries a batch: enough independent lanes to fill the reorder window, few enough for L1
@@ -133,6 +133,7 @@ _BATCH_START = """
     bool keep[B] = {{}}, rare[B] = {{}}, on_of[B] = {{}}, inside_of[B] = {{}}, soft_of[B] = {{}};
     f32 cos_of[B] = {{}}, r_of[B] = {{}}, cone_of[B] = {{}}, focus_of[B] = {{}};
     int soft_lane[B];
+    f32 soft_cos[B], soft_theta[B];
     for (int start = 0; start < count; start += B) {{
         const int nb = count - start < B ? count - start : B;
         int lit = 0;  // the batch's lanes with opacity a > 0, compacted
@@ -468,9 +469,13 @@ _LIGHTS = """
                 }}
                 for (int m = 0; m < B; ++m) {{ soft_lane[n_soft] = m; n_soft += soft_of[m] ? 1 : 0; }}
                 const f32 e0 = wp::mul(cone, wp::sub(one, softness));
+                for (int q = 0; q < n_soft; ++q) soft_cos[q] = cos_of[soft_lane[q]];
+#pragma clang loop vectorize(enable)
+                for (int q = 0; q < n_soft; ++q)  // powers.py vr_acos (vectorized), as spot_factor's
+                    soft_theta[q] = static_cast<f32>(vr_acos(static_cast<f64>(soft_cos[q])));
                 for (int q = 0; q < n_soft; ++q) {{  // the soft edge: 1 - smoothstep(cone (1 - softness), cone, theta)
                     const int m = soft_lane[q];
-                    const f32 x = wp::acos(cos_of[m]);
+                    const f32 x = soft_theta[q];
                     f32 step_v;
                     if (e0 == cone) step_v = x <= e0 ? zero : one;
                     else {{
@@ -557,7 +562,7 @@ def _snippet(record_type: str, orthographic: bool, shading: bool, normals: bool,
                      ("TRANSFER_TABLE", transfer_table), ("SHADING_TABLE", shading_table),
                      ("HALF_NODES", half_nodes), ("AVX512", avx512)))
     trilinear = packed_trilinear_lines("wp::float32", "nodes", "cell", "u", "q4", corners="corner", half=half_nodes)
-    return "#pragma clang fp contract(off)\n" + flags + POW_LAMBDA + "".join(
+    return "#pragma clang fp contract(off)\n" + flags + POW_LAMBDA + ACOS_LAMBDA + "".join(
         (_PRELUDE, _BATCH_START, _NODES, _TRANSFER, _LIGHTS, _COMPOSITE)).format(
         record_type=record_type, BATCH=BATCH, COUNTED_KNOTS=COUNTED_KNOTS, trilinear=trilinear)
 

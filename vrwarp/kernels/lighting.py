@@ -12,6 +12,7 @@ import warp as wp
 
 from .interp import sample_funcs
 from .keys import EffectSet
+from .powers import acos_func
 from .types import DTYPES, types_for
 
 
@@ -26,6 +27,8 @@ def light_funcs(dtype, diffuse: bool, specular: bool, shadows: bool = False):
     zero = dtype(0.0)
     one = dtype(1.0)
     two = dtype(2.0)
+    # float32 on the CPU: powers.py's acos, shared with the batched pass (vectorized there)
+    acos_of = acos_func() if dtype is wp.float32 else wp.acos
 
     @wp.func
     def shadow_at(shadow: wp.array4d(dtype=dtype), layer: int, cell: wp.vec3i, u: vec3, m: int):
@@ -134,7 +137,7 @@ def light_funcs(dtype, diffuse: bool, specular: bool, shadows: bool = False):
             return vec3(zero, zero, zero)
         cone_f = one
         if cos_t < cos_inner:
-            cone_f = one - smoothstep(cone * (one - softness), cone, wp.acos(cos_t))
+            cone_f = one - smoothstep(cone * (one - softness), cone, acos_of(cos_t))
         f = one  # max(cos, 0)^0 = 1: no pow call for the default focus
         if focus != zero:
             f = wp.pow(wp.max(cos_t, zero), focus)

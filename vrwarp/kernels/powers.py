@@ -1,5 +1,6 @@
 """The opacity correction's power ``(1 - a)^r`` of float32 frames on the CPU, one C++ body for the generic
-and the batched list pass (rendering model §4; docs/accuracy.md, "The opacity correction's power").
+and the batched list pass (rendering model §4; docs/accuracy.md, "The opacity correction's power"); the same
+for the transfer table's ``exp`` and a spot light's ``acos``.
 
 libm's ``powf`` and ``pow`` are calls that keep a loop over samples scalar, and a vectorized libm gives
 other bits than the scalar one, so the two passes could not share it. Here ``x^y = exp(y ln x)`` is formed
@@ -120,3 +121,69 @@ def pow_funcs():
         ...
 
     return vr_pow32, vr_pow64
+
+
+# C++: a lambda ``vr_acos(x)`` = arccos(x) for x in [-1, 1] (a NaN stays NaN), a spot light's angle in its
+# soft edge: acos x = pi/2 - asin x for |x| <= 1/2, else 2 asin s (pi - 2 asin s for x < 0) with
+# s = sqrt((1 - |x|) / 2) <= 1/2; asin s = s + s z P(z), z = s^2 <= 1/4, P the series to z^23 (the rest is
+# below 2^-58 of asin s), in Estrin's form.
+ACOS_LAMBDA = r"""
+    auto vr_acos = [](double x) -> double {
+#pragma clang fp contract(off)
+        const double ax = x < 0.0 ? -x : x;
+        const bool far = ax > 0.5;
+        const double z = far ? (1.0 - ax) * 0.5 : ax * ax;  // (1 - |x| exact for |x| >= 1/2)
+        const double s = far ? wp::sqrt(z) : ax;
+""" + """        const double a0 = 0.16666666666666666 + z * 0.075;
+        const double a1 = 0.044642857142857144 + z * 0.030381944444444444;
+        const double a2 = 0.022372159090909092 + z * 0.017352764423076924;
+        const double a3 = 0.01396484375 + z * 0.011551800896139705;
+        const double a4 = 0.009761609529194078 + z * 0.008390335809616815;
+        const double a5 = 0.0073125258735988454 + z * 0.006447210311889649;
+        const double a6 = 0.005740037670841924 + z * 0.005153309682319905;
+        const double a7 = 0.004660143486915096 + z * 0.004240907093679363;
+        const double a8 = 0.003880964558837669 + z * 0.0035692053938259347;
+        const double a9 = 0.003297059503473485 + z * 0.0030578216492580306;
+        const double a10 = 0.002846178401108942 + z * 0.00265787063820729;
+        const double a11 = 0.0024894486782468836 + z * 0.002338091892111975;
+        const double z2 = z * z, z4 = z2 * z2, z8 = z4 * z4, z16 = z8 * z8;
+        const double b0 = a0 + z2 * a1;
+        const double b1 = a2 + z2 * a3;
+        const double b2 = a4 + z2 * a5;
+        const double b3 = a6 + z2 * a7;
+        const double b4 = a8 + z2 * a9;
+        const double b5 = a10 + z2 * a11;
+        const double c0 = b0 + z4 * b1;
+        const double c1 = b2 + z4 * b3;
+        const double c2 = b4 + z4 * b5;
+        const double d0 = c0 + z8 * c1;
+        const double d1 = c2;
+        const double e0 = d0 + z16 * d1;
+        const double poly = e0;
+""" + r"""        const double asin_s = s + s * z * poly;
+        const double near_x = 1.5707963267948966 - (x < 0.0 ? -asin_s : asin_s);  // pi/2 - asin x
+        const double far_x = x < 0.0 ? 3.141592653589793 - 2.0 * asin_s : 2.0 * asin_s;
+        return far ? far_x : near_x;
+    };
+"""
+
+_ACOS_SNIPPET = """
+#if defined(__CUDA_ARCH__)
+    return wp::acos(x);
+#else
+{lambda_}
+    return static_cast<float>(vr_acos(static_cast<double>(x)));
+#endif
+"""
+
+
+@functools.cache
+def acos_func():
+    """acos32(x): arccos of a float32 x in [-1, 1], the correctly rounded float32 of ``vr_acos`` on the CPU
+    (CUDA's own ``acosf``): a spot light's angle in its soft edge (lighting.py spot_factor)."""
+
+    @wp.func_native(_ACOS_SNIPPET.format(lambda_=ACOS_LAMBDA))
+    def vr_acos32(x: wp.float32) -> wp.float32:
+        ...
+
+    return vr_acos32
