@@ -144,6 +144,23 @@ def test_big_frames_in_bands_match_one_tile(silicon):
             np.testing.assert_array_equal(got, want, err_msg=f"{threads} threads, frame {frame}")
 
 
+def test_frames_with_many_samples_are_cut_into_small_bands():
+    """A frame whose row groups would take over SAMPLES_PER_TILE_MAX samples is cut into bands of adjacent
+    rows of at most that many samples (Ctrl-C is seen between them) and at most 4.5 MB of state, so the
+    threads even out over a queue of many: 1024^2 at 256 samples a ray gives 47 bands of 22 rows, not 4 of
+    256 (analytic: 9 * 2^19 bytes // (1024 pixels * BPP))."""
+    from vrwarp.driver.plan import _BAND_BYTES, SAMPLES_PER_TILE_MAX
+
+    settings = vr.RenderSettings(width=1024, height=1024, samples_per_ray=256, threads=2)
+    bands = split_tiles(1024, 1024, settings, BPP, planes=256)
+    rows = _BAND_BYTES // (1024 * BPP)
+    assert [t.row_count for t in bands[:-1]] == [rows] * (len(bands) - 1) and bands[-1].row_count <= rows
+    assert all(t.row_step == 1 and t.col_count == 1024 for t in bands)
+    assert sum(t.pixel_count for t in bands) == 1024 * 1024
+    assert max(t.pixel_count for t in bands) * 256 <= SAMPLES_PER_TILE_MAX
+    assert max(t.pixel_count for t in bands) * BPP <= _BAND_BYTES
+
+
 def test_budget_too_small_for_one_pixel_api(silicon):
     with pytest.raises(InputError, match=rf"RenderSettings.max_memory: {BPP - 1} bytes cannot hold one pixel's state "
                                          rf"\({BPP} bytes\)"):
