@@ -20,10 +20,10 @@ import warp as wp
 # ``vr_pow(x, y)`` = x^y = vr_exp(y ln x) for x >= 0 (0 at x = 0), 0 < y, y ln x < 700.
 # One statement an operation and no contraction to FMA, so every caller gets the same bits.
 POW_LAMBDA = r"""
+    constexpr double ln2_hi = 6.93147180369123816490e-01, ln2_lo = 1.90821492927058770002e-10;
+    constexpr double shifter = 6755399441055744.0;  // 1.5 * 2^52: adding it rounds to a whole number
     auto vr_exp = [](double t) -> double {
 #pragma clang fp contract(off)
-        const double ln2_hi = 6.93147180369123816490e-01, ln2_lo = 1.90821492927058770002e-10;
-        const double shifter = 6755399441055744.0;  // 1.5 * 2^52: adding it rounds to a whole number
         // exp(t) = 2^n exp(r): n = round(t / ln 2), r = t - n ln 2 (ln 2 in two parts)
         const double nn = t * 1.4426950408889634 + shifter;
         const double nd = nn - shifter;
@@ -43,8 +43,6 @@ POW_LAMBDA = r"""
     };
     auto vr_pow = [vr_exp](double x, double y) -> double {
 #pragma clang fp contract(off)
-        const double ln2_hi = 6.93147180369123816490e-01, ln2_lo = 1.90821492927058770002e-10;
-        const double shifter = 6755399441055744.0;
         const unsigned long long ix = __builtin_bit_cast(unsigned long long, x);
         // x = 2^k m, m in [sqrt(1/2), sqrt(2)): k from the exponent of x / sqrt(1/2)
         const long long k = static_cast<long long>(ix - 0x3fe6a09e667f3bcdULL) >> 52;
@@ -71,22 +69,15 @@ POW_LAMBDA = r"""
     };
 """
 
-_SNIPPET = """
-#if defined(__CUDA_ARCH__)
-    return wp::pow(x, y);
-#else
-{lambda_}
-    return static_cast<{cast}>(vr_pow(static_cast<double>(x), static_cast<double>(y)));
-#endif
-"""
 
-
-_EXP_SNIPPET = """
+def _native(cuda: str, lambdas: str, call: str, cast: str) -> str:
+    """The C++ of a func_native: CUDA's own ``cuda``, else ``call`` on the lambdas, cast to ``cast``."""
+    return f"""
 #if defined(__CUDA_ARCH__)
-    return wp::exp(x);
+    return {cuda};
 #else
-{lambda_}
-    return static_cast<{cast}>(vr_exp(static_cast<double>(x)));
+{lambdas}
+    return static_cast<{cast}>({call});
 #endif
 """
 
@@ -96,15 +87,18 @@ def exp_funcs():
     """(exp32, exp64): e^x for float32 and float64 arguments x <= 0 (the CPU's ``vr_exp`` above, the float32
     one rounded from float64; CUDA's own ``exp``): the transfer table's exp(ratio ln(1 - a))."""
 
-    @wp.func_native(_EXP_SNIPPET.format(lambda_=POW_LAMBDA, cast="float"))
+    @wp.func_native(_native("wp::exp(x)", POW_LAMBDA, "vr_exp(static_cast<double>(x))", "float"))
     def vr_exp32(x: wp.float32) -> wp.float32:
         ...
 
-    @wp.func_native(_EXP_SNIPPET.format(lambda_=POW_LAMBDA, cast="double"))
+    @wp.func_native(_native("wp::exp(x)", POW_LAMBDA, "vr_exp(static_cast<double>(x))", "double"))
     def vr_exp64(x: wp.float64) -> wp.float64:
         ...
 
     return vr_exp32, vr_exp64
+
+
+_POW_CALL = "vr_pow(static_cast<double>(x), static_cast<double>(y))"
 
 
 @functools.cache
@@ -112,11 +106,11 @@ def pow_funcs():
     """(pow32, pow64): x^y for float32 and float64 arguments, x in [0, 1] and y > 0 (the CPU's
     ``vr_pow`` above; CUDA's own ``pow``)."""
 
-    @wp.func_native(_SNIPPET.format(lambda_=POW_LAMBDA, cast="float"))
+    @wp.func_native(_native("wp::pow(x, y)", POW_LAMBDA, _POW_CALL, "float"))
     def vr_pow32(x: wp.float32, y: wp.float32) -> wp.float32:
         ...
 
-    @wp.func_native(_SNIPPET.format(lambda_=POW_LAMBDA, cast="double"))
+    @wp.func_native(_native("wp::pow(x, y)", POW_LAMBDA, _POW_CALL, "double"))
     def vr_pow64(x: wp.float64, y: wp.float64) -> wp.float64:
         ...
 
@@ -134,7 +128,7 @@ ACOS_LAMBDA = r"""
         const bool far = ax > 0.5;
         const double z = far ? (1.0 - ax) * 0.5 : ax * ax;  // (1 - |x| exact for |x| >= 1/2)
         const double s = far ? wp::sqrt(z) : ax;
-""" + """        const double a0 = 0.16666666666666666 + z * 0.075;
+        const double a0 = 0.16666666666666666 + z * 0.075;
         const double a1 = 0.044642857142857144 + z * 0.030381944444444444;
         const double a2 = 0.022372159090909092 + z * 0.017352764423076924;
         const double a3 = 0.01396484375 + z * 0.011551800896139705;
@@ -157,32 +151,20 @@ ACOS_LAMBDA = r"""
         const double c1 = b2 + z4 * b3;
         const double c2 = b4 + z4 * b5;
         const double d0 = c0 + z8 * c1;
-        const double d1 = c2;
-        const double e0 = d0 + z16 * d1;
-        const double poly = e0;
-""" + r"""        const double asin_s = s + s * z * poly;
+        const double poly = d0 + z16 * c2;
+        const double asin_s = s + s * z * poly;
         const double near_x = 1.5707963267948966 - (x < 0.0 ? -asin_s : asin_s);  // pi/2 - asin x
         const double far_x = x < 0.0 ? 3.141592653589793 - 2.0 * asin_s : 2.0 * asin_s;
         return far ? far_x : near_x;
     };
 """
 
-_ACOS_SNIPPET = """
-#if defined(__CUDA_ARCH__)
-    return wp::acos(x);
-#else
-{lambda_}
-    return static_cast<float>(vr_acos(static_cast<double>(x)));
-#endif
-"""
-
-
 @functools.cache
 def acos_func():
     """acos32(x): arccos of a float32 x in [-1, 1], the correctly rounded float32 of ``vr_acos`` on the CPU
     (CUDA's own ``acosf``): a spot light's angle in its soft edge (lighting.py spot_factor)."""
 
-    @wp.func_native(_ACOS_SNIPPET.format(lambda_=ACOS_LAMBDA))
+    @wp.func_native(_native("wp::acos(x)", ACOS_LAMBDA, "vr_acos(static_cast<double>(x))", "float"))
     def vr_acos32(x: wp.float32) -> wp.float32:
         ...
 
